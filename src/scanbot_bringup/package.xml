@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>scanbot_bringup</name>
+  <version>0.1.0</version>
+  <description>ScanBot graph description, process launcher, in-process episode runner, bag record/replay, evaluation CLI.</description>
+  <maintainer email="dev@scanbot.invalid">ScanBot developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>scanbot_common</exec_depend>
+  <exec_depend>scanbot_sim_bridge</exec_depend>
+  <exec_depend>scanbot_perception</exec_depend>
+  <exec_depend>scanbot_navigation</exec_depend>
+  <exec_depend>scanbot_global_planner</exec_depend>
+  <exec_depend>scanbot_local_planner</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,1 @@
+"""ScanBot shared utilities: message⇄numpy conversions, QoS profiles, DDS environment, test helpers."""

@@ -1,0 +1,66 @@
+"""The process environment a ScanBot node needs: DDS profile, domain id, discovery range.
+
+Build it once with :func:`node_environment` and pass it to every child process (launcher,
+system tests, benchmarks) or apply it to the current process before ``rclpy.init``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+#: Fast DDS reads this variable once, when the first participant of a process is created.
+PROFILE_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"
+DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "SYSTEM_DEFAULT")
+#: Domain ids usable on Linux without colliding with the ephemeral port range.
+MAX_DOMAIN_ID = 101
+
+
+def profile_path() -> Path:
+    """Path of the shipped Fast DDS XML profile (16 MiB shared-memory segment)."""
+    path = Path(__file__).with_name("fastdds_profile.xml")
+    if not path.is_file():
+        raise FileNotFoundError(f"Fast DDS profile missing: {path}")
+    return path
+
+
+def node_environment(
+    domain_id: int | None = None,
+    discovery_range: str = "LOCALHOST",
+    use_profile: bool = True,
+    base: Mapping[str, str] | None = None,
+) -> dict[str, str]:
+    """Environment for a node process.
+
+    ``domain_id``: ROS_DOMAIN_ID (0..101); None keeps the base value. ``discovery_range``:
+    ROS_AUTOMATIC_DISCOVERY_RANGE (LOCALHOST for simulation; SUBNET on a robot with remote
+    viewers). ``use_profile``: export the shipped profile (False gives Fast DDS defaults, for
+    comparison). ``base`` defaults to ``os.environ``.
+    """
+    env = dict(os.environ if base is None else base)
+    if domain_id is not None:
+        if not 0 <= int(domain_id) <= MAX_DOMAIN_ID:
+            raise ValueError(f"domain_id: must be in 0..{MAX_DOMAIN_ID}, got {domain_id}")
+        env["ROS_DOMAIN_ID"] = str(int(domain_id))
+    if discovery_range not in DISCOVERY_RANGES:
+        raise ValueError(
+            f"discovery_range: must be one of {DISCOVERY_RANGES}, got {discovery_range!r}"
+        )
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range
+    env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+    if use_profile:
+        env[PROFILE_VAR] = str(profile_path())
+    else:
+        env.pop(PROFILE_VAR, None)
+    # Python children must not buffer their logs: the launcher prefixes them line by line.
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def apply_to_current_process(**kwargs) -> dict[str, str]:
+    """Set :func:`node_environment` in ``os.environ`` (call before ``rclpy.init``)."""
+    env = node_environment(**kwargs)
+    os.environ.clear()
+    os.environ.update(env)
+    return env

@@ -1,0 +1,147 @@
+"""Test helpers shared by every package: private ROS domains and the core-purity check.
+
+Import the fixtures in a package's ``test/conftest.py``::
+
+    from scanbot_common.testing import ros_domain, rclpy_context  # noqa: F401
+"""
+
+from __future__ import annotations
+
+import ast
+import contextlib
+import fcntl
+import importlib.util
+import os
+import pkgutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from scanbot_common import dds
+
+LOCK_DIR = Path(tempfile.gettempdir()) / "scanbot_domain_locks"
+#: Domain 0 is everybody's default; tests stay away from it.
+TEST_DOMAINS = range(1, dds.MAX_DOMAIN_ID + 1)
+
+
+@contextlib.contextmanager
+def allocate_domain_id(start: int | None = None):
+    """Hold an exclusive lock on a free ROS_DOMAIN_ID for the duration of the block.
+
+    Locks are files under the temp dir locked with ``flock``: they are released when the
+    process dies, so a crashed test never leaks a domain. Parallel pytest processes (colcon
+    tests packages in parallel) therefore never share a domain.
+    """
+    LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    ids = list(TEST_DOMAINS)
+    first = (os.getpid() if start is None else start) % len(ids)
+    for k in range(len(ids)):
+        domain = ids[(first + k) % len(ids)]
+        fh = open(LOCK_DIR / f"{domain}.lock", "w")  # noqa: SIM115 - held for the block
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.close()
+            continue
+        try:
+            yield domain
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+            fh.close()
+        return
+    raise RuntimeError(f"no free ROS domain id in {TEST_DOMAINS}")
+
+
+@pytest.fixture
+def ros_domain(monkeypatch):
+    """A private ROS_DOMAIN_ID plus the shipped DDS profile and localhost discovery.
+
+    Sets them in ``os.environ`` (so ``rclpy.init`` and child processes inherit them) and
+    yields the domain id. ``node_environment(domain_id=...)`` builds the same for children.
+    """
+    with allocate_domain_id() as domain:
+        for key, value in dds.node_environment(domain_id=domain).items():
+            if os.environ.get(key) != value:
+                monkeypatch.setenv(key, value)
+        yield domain
+
+
+@pytest.fixture
+def rclpy_context(ros_domain):
+    """An initialised rclpy Context on the test's private domain; shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        yield ctx
+    finally:
+        ctx.try_shutdown()
+
+
+# ------------------------------------------------------------------ core purity
+
+FORBIDDEN_EXACT = ("rclpy",)
+
+
+def _forbidden(module: str) -> bool:
+    top = module.split(".")[0]
+    return top in FORBIDDEN_EXACT or top.endswith("_msgs") or top.endswith("_srvs")
+
+
+def static_ros_imports(core_dir: Path) -> list[str]:
+    """``file:line module`` for every import of rclpy or a ``*_msgs``/``*_srvs`` package."""
+    hits = []
+    for path in sorted(Path(core_dir).rglob("*.py")):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names = [node.module]
+            hits += [f"{path}:{node.lineno} {n}" for n in names if _forbidden(n)]
+    return hits
+
+
+def runtime_ros_imports(core_package: str) -> list[str]:
+    """Import every module of ``core_package`` in a fresh interpreter; list ROS modules loaded.
+
+    Catches indirect imports (a core module importing a helper that imports rclpy).
+    """
+    code = (
+        "import importlib, pkgutil, sys\n"
+        f"pkg = importlib.import_module({core_package!r})\n"
+        "for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
+        "    importlib.import_module(m.name)\n"
+        "bad = sorted(n for n in sys.modules if n.split('.')[0] == 'rclpy'\n"
+        "             or n.split('.')[0].endswith(('_msgs', '_srvs')))\n"
+        "print('\\n'.join(bad))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
+    )
+    if out.returncode != 0:
+        raise AssertionError(f"importing {core_package} failed:\n{out.stderr}")
+    return [line for line in out.stdout.splitlines() if line.strip()]
+
+
+def assert_core_is_pure(core_package: str) -> None:
+    """Fail if ``<pkg>.core`` imports rclpy or any ``*_msgs`` package, directly or not."""
+    spec = importlib.util.find_spec(core_package)
+    if spec is None or not spec.submodule_search_locations:
+        raise AssertionError(f"{core_package} is not an importable package")
+    core_dir = Path(list(spec.submodule_search_locations)[0])
+    static = static_ros_imports(core_dir)
+    assert not static, f"{core_package} imports ROS directly:\n" + "\n".join(static)
+    loaded = runtime_ros_imports(core_package)
+    assert not loaded, f"importing {core_package} loads ROS modules: {loaded}"
+
+
+def core_modules(core_package: str) -> list[str]:
+    pkg = importlib.import_module(core_package)
+    return [m.name for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + ".")]

@@ -1,0 +1,1 @@
+"""Costmap, incremental D* Lite planner, path-following controller, and the navigator node."""
