@@ -1,6 +1,6 @@
 # ScanBot: the two commands of the README.
 #   make test   set up (idempotent), build, lint, run every test; non-zero exit on any failure
-#   make scan   set up, build, run an autonomous scan of a small house in simulation (system issue)
+#   (the main job, an autonomous scan in simulation, arrives with the ROS-graph issue)
 SHELL := /bin/bash
 VENV ?= .venv
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)

@@ -3,7 +3,7 @@
 # Exits non-zero when any test fails (colcon test alone exits 0 on failures).
 set -uo pipefail
 cd "$(dirname "$0")/.."
-set +u; source install/setup.bash; set -u
+set +u; source "${SCANBOT_VENV:-.venv}/bin/activate"; source install/setup.bash; set -u
 mkdir -p log
 rc=0
 colcon --log-base log test --return-code-on-test-failure \
