@@ -24,6 +24,9 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest", "hypothesis"]},
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "slam_fusion = scanbot_perception.slam_fusion_node:main",
+            "quality_map = scanbot_perception.quality_map_node:main",
+        ],
     },
 )

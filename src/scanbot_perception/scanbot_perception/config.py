@@ -1,0 +1,301 @@
+"""Parameters of the perception cores and nodes: frozen dataclasses, units in the field names.
+
+ROS parameters and YAML keys are the field names one-for-one (see ``config/*.yaml``). Every
+``__post_init__`` raises ValueError naming the field and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+
+def _positive(obj, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{type(obj).__name__}.{n}: must be a positive number, got {v!r}")
+
+
+def _non_negative(obj, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise ValueError(f"{type(obj).__name__}.{n}: must be ≥ 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class CloudConfig:
+    """Depth image → point cloud."""
+
+    #: Keep pixels whose depth along the optical axis is above this (metres).
+    min_depth_m: float = 0.1
+    #: ... and below this (metres). Pixels beyond are dropped, not clamped.
+    max_depth_m: float = 5.0
+    #: Keep every n-th pixel in u and v before back-projection (1 = all).
+    pixel_stride: int = 1
+
+    def __post_init__(self):
+        _non_negative(self, "min_depth_m")
+        _positive(self, "max_depth_m", "pixel_stride")
+        if self.max_depth_m <= self.min_depth_m:
+            raise ValueError("CloudConfig.max_depth_m: must be larger than min_depth_m")
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    """Pose estimation: KISS-ICP refining wheel odometry, or an external pose."""
+
+    #: "odometry_icp" (KISS-ICP with the odometry increment as prior), "odometry" (dead
+    #: reckoning only), or "external" (trust the given pose: ground truth or robot localisation).
+    mode: str = "odometry_icp"
+    #: KISS-ICP map voxel (metres); its source cloud uses 1.5× this, its map 0.5×.
+    voxel_size_m: float = 0.05
+    #: KISS-ICP keeps map points within this distance of the robot (metres).
+    max_range_m: float = 6.0
+    #: Points closer to the camera than this are ignored by ICP (metres).
+    min_range_m: float = 0.2
+    #: Max correspondence distance = 3 × this (metres). 0 = KISS-ICP's adaptive threshold,
+    #: which starts at 2 m and is far too loose indoors.
+    fixed_threshold_m: float = 0.1
+    max_points_per_voxel: int = 20
+    max_num_iterations: int = 100
+    #: Guards (below any of these the frame is not registered: odometry kept, pose degraded).
+    min_points: int = 200
+    #: Minimum spread (std, metres) of the cloud along its second principal axis.
+    min_extent_m: float = 0.3
+    #: Minimum of the horizontal point-to-plane information, as a share of the points: a
+    #: single wall constrains translation only along its normal (ICP would slide along it).
+    min_constraint_ratio: float = 0.05
+    #: Reject an ICP correction (relative to the odometry prediction) larger than these.
+    max_correction_m: float = 0.25
+    max_correction_rad: float = 0.15
+    #: Project the ICP result onto the ground plane: keep x, y, yaw from ICP and z, roll,
+    #: pitch from odometry (a wheeled robot on a flat floor).
+    planar: bool = True
+    #: Threads for KISS-ICP (0 = all cores).
+    max_num_threads: int = 1
+
+    def __post_init__(self):
+        if self.mode not in ("odometry_icp", "odometry", "external"):
+            raise ValueError(
+                f"PoseConfig.mode: one of 'odometry_icp', 'odometry', 'external', got {self.mode!r}"
+            )
+        _positive(self, "voxel_size_m", "max_range_m", "max_correction_m", "max_correction_rad")
+        _positive(self, "max_points_per_voxel", "max_num_iterations", "min_points")
+        _non_negative(self, "min_range_m", "fixed_threshold_m", "min_extent_m")
+        _non_negative(self, "min_constraint_ratio", "max_num_threads")
+        if self.max_range_m <= self.min_range_m:
+            raise ValueError("PoseConfig.max_range_m: must be larger than min_range_m")
+
+
+@dataclass(frozen=True)
+class TSDFConfig:
+    """Open3D tensor VoxelBlockGrid TSDF on the CPU."""
+
+    #: Voxel edge (metres), 0.02–0.05 in practice.
+    voxel_size_m: float = 0.05
+    #: Voxels per block edge.
+    block_resolution: int = 8
+    #: Preallocated hash-map capacity in blocks (memory ≈ block_count × block_resolution³ × 8 B);
+    #: a full map rehashes (a latency and memory spike), so size it for the largest house.
+    block_count: int = 20000
+    #: Truncation distance = this × voxel_size_m.
+    trunc_voxel_multiplier: float = 4.0
+    #: Depth beyond this is not integrated (metres).
+    max_depth_m: float = 4.0
+    #: Surface extraction keeps voxels with at least this integration weight.
+    weight_threshold: float = 1.0
+
+    def __post_init__(self):
+        _positive(self, "voxel_size_m", "block_resolution", "block_count")
+        _positive(self, "trunc_voxel_multiplier", "max_depth_m")
+        _non_negative(self, "weight_threshold")
+        if not 0.005 <= self.voxel_size_m <= 0.2:
+            raise ValueError(
+                f"TSDFConfig.voxel_size_m: expected 0.005–0.2 m, got {self.voxel_size_m}"
+            )
+
+
+@dataclass(frozen=True)
+class ObjectMapConfig:
+    """Instance-labelled surface voxels with the best observation of each (evaluation.md OQ)."""
+
+    voxel_size_m: float = 0.02
+    #: Observations count only within the valid sensing range (metres, Euclidean).
+    min_range_m: float = 0.1
+    max_range_m: float = 3.0
+    #: q(v) = exp(−ψ²/(η²ψ_t)) · exp(−(d − d_best)²/(η² d_max)) (evaluation.md).
+    best_distance_m: float = 1.5
+    max_distance_m: float = 3.0
+    eta: float = 1.0
+    psi_t_rad: float = math.pi / 4
+
+    def __post_init__(self):
+        _positive(self, "voxel_size_m", "max_range_m", "best_distance_m", "max_distance_m")
+        _positive(self, "eta", "psi_t_rad")
+        _non_negative(self, "min_range_m")
+        if self.max_range_m <= self.min_range_m:
+            raise ValueError("ObjectMapConfig.max_range_m: must be larger than min_range_m")
+
+
+#: The reference's semantic categories (reference-facts §1.2) minus stairs (single floor),
+#: plus toilet; "others" is appended as the last semantic channel.
+DEFAULT_CATEGORIES = (
+    "chair",
+    "table",
+    "cabinet",
+    "sofa",
+    "bed",
+    "sink",
+    "bathtub",
+    "counter",
+    "toilet",
+)
+#: Categories that are building structure, not objects: no semantic or quality channel.
+DEFAULT_STRUCTURAL = ("wall", "floor", "ceiling", "door", "window")
+
+
+@dataclass(frozen=True)
+class QualityMapConfig:
+    """The 2D quality map (reference-facts §1) and the policy observation built from it."""
+
+    #: Square map side (metres), centred on the start position, axis-aligned with the map frame.
+    map_size_m: float = 36.0
+    cell_size_m: float = 0.05
+    #: Depth along the optical axis kept for the map (reference NEAR/FAR, metres). Applied
+    #: where depth is known (the frame-cloud producer, :func:`project_depth`).
+    min_depth_m: float = 0.1
+    max_depth_m: float = 3.0
+    #: Height band above the floor for obstacle, quality and semantic channels (metres). The
+    #: reference's CUDA path uses the camera height as the top.
+    min_height_m: float = 0.2
+    max_height_m: float = 1.25
+    #: q = (d_max − |d − d_best|)/d_max with d_max = max(max_depth − d_best, d_best).
+    best_distance_m: float = 1.5
+    num_direction_bins: int = 8
+    #: 0 = continuous q (paper eq. 1); 5 = the reference code's quantisation ceil(5q)/5.
+    quality_levels: int = 0
+    categories: tuple[str, ...] = DEFAULT_CATEGORIES
+    structural_categories: tuple[str, ...] = DEFAULT_STRUCTURAL
+    #: The trajectory channel decays linearly to 0 over this many updates (reference: 200).
+    trajectory_length_updates: int = 200
+    #: Obstacle normalisation min(1, (count/threshold)²) (reference OBSTACLE_THRESHOLD).
+    obstacle_count_threshold: float = 10.0
+    #: Occupancy grid: a cell with at least this many band points (in any frame) is occupied.
+    occupied_min_count: int = 2
+    #: Policy observation: egocentric crop of the map max-pooled by ``crop_pool`` and the whole
+    #: map max-pooled by ``global_pool``; both must give ``map_cells / global_pool`` cells.
+    crop_pool: int = 3
+    global_pool: int = 9
+
+    def __post_init__(self):
+        _positive(self, "map_size_m", "cell_size_m", "max_depth_m", "best_distance_m")
+        _positive(self, "num_direction_bins", "trajectory_length_updates")
+        _positive(self, "obstacle_count_threshold", "occupied_min_count")
+        _positive(self, "crop_pool", "global_pool")
+        _non_negative(self, "min_depth_m", "min_height_m", "quality_levels")
+        if self.max_height_m <= self.min_height_m:
+            raise ValueError("QualityMapConfig.max_height_m: must be larger than min_height_m")
+        if self.max_depth_m <= self.min_depth_m:
+            raise ValueError("QualityMapConfig.max_depth_m: must be larger than min_depth_m")
+        cells = self.map_cells
+        if abs(cells * self.cell_size_m - self.map_size_m) > 1e-6:
+            raise ValueError(
+                "QualityMapConfig.map_size_m: must be a whole number of cells "
+                f"({self.map_size_m} / {self.cell_size_m})"
+            )
+        if cells % self.global_pool:
+            raise ValueError(
+                f"QualityMapConfig.global_pool: {self.global_pool} does not divide {cells} cells"
+            )
+        if cells % self.crop_pool:
+            raise ValueError(
+                f"QualityMapConfig.crop_pool: {self.crop_pool} does not divide {cells} cells"
+            )
+        if len(set(self.categories)) != len(self.categories) or "others" in self.categories:
+            raise ValueError("QualityMapConfig.categories: duplicates, or 'others' listed")
+
+    @property
+    def map_cells(self) -> int:
+        return int(round(self.map_size_m / self.cell_size_m))
+
+    @property
+    def max_quality_distance_m(self) -> float:
+        """d_max of the quality score (reference: max(far − best, best) = 1.5 m)."""
+        return max(self.max_depth_m - self.best_distance_m, self.best_distance_m)
+
+    @property
+    def observation_cells(self) -> int:
+        return self.map_cells // self.global_pool
+
+
+@dataclass(frozen=True)
+class SlamFusionConfig:
+    """The slam_fusion node: topics, frames and rates around the cores above."""
+
+    depth_topic: str = "/camera/depth/image_raw"
+    camera_info_topic: str = "/camera/depth/camera_info"
+    instances_topic: str = "/camera/instances/image_raw"
+    categories_topic: str = "/camera/instances/categories"
+    odom_topic: str = "/odom"
+    #: Used in mode "external": nav_msgs/Odometry in the map frame (GT or robot localisation).
+    external_pose_topic: str = "/sim/ground_truth/odom"
+    pose_topic: str = "/scanbot/pose"
+    frame_cloud_topic: str = "/scanbot/frame_cloud"
+    map_cloud_topic: str = "/scanbot/map_cloud"
+    save_service: str = "/scanbot/save"
+    map_frame: str = "map"
+    base_frame: str = "base_link"
+    #: Camera pose in base_link: translation (metres) and roll/pitch/yaw (radians) of the
+    #: REP-103 optical frame (x right, y down, z forward). Default: 1.25 m up, looking along +x.
+    camera_xyz_m: tuple[float, float, float] = (0.0, 0.0, 1.25)
+    camera_rpy_rad: tuple[float, float, float] = (-math.pi / 2, 0.0, -math.pi / 2)
+    #: Odometry older than this relative to a depth frame is not used to place it (seconds).
+    max_odom_age_s: float = 0.2
+    #: An instance image is paired with the depth frame of the same stamp within this (seconds).
+    instance_sync_tol_s: float = 0.02
+    map_cloud_period_s: float = 5.0
+    diagnostics_period_s: float = 1.0
+    #: Voxel size for the published frame cloud (metres; 0 = no down-sampling).
+    frame_cloud_voxel_m: float = 0.0
+    output_dir: str = "runs/perception"
+
+    def __post_init__(self):
+        _positive(self, "max_odom_age_s", "map_cloud_period_s", "diagnostics_period_s")
+        _non_negative(self, "instance_sync_tol_s", "frame_cloud_voxel_m")
+        if len(self.camera_xyz_m) != 3 or len(self.camera_rpy_rad) != 3:
+            raise ValueError("SlamFusionConfig.camera_xyz_m/camera_rpy_rad: 3 numbers each")
+
+
+@dataclass(frozen=True)
+class QualityMapNodeConfig:
+    frame_cloud_topic: str = "/scanbot/frame_cloud"
+    pose_topic: str = "/scanbot/pose"
+    categories_topic: str = "/camera/instances/categories"
+    quality_map_topic: str = "/scanbot/quality_map"
+    occupancy_topic: str = "/scanbot/occupancy"
+    publish_period_s: float = 0.5
+    diagnostics_period_s: float = 1.0
+    #: A frame cloud is placed with the latest pose no older than this (seconds).
+    max_pose_age_s: float = 0.2
+
+    def __post_init__(self):
+        _positive(self, "publish_period_s", "diagnostics_period_s", "max_pose_age_s")
+
+
+def fields_of(cls) -> list[dataclasses.Field]:
+    return [f for f in dataclasses.fields(cls) if f.init]
+
+
+__all__ = [
+    "CloudConfig",
+    "PoseConfig",
+    "TSDFConfig",
+    "ObjectMapConfig",
+    "QualityMapConfig",
+    "SlamFusionConfig",
+    "QualityMapNodeConfig",
+    "fields_of",
+]

@@ -1,0 +1,210 @@
+"""Robot pose in the map frame: KISS-ICP refining wheel odometry, dead reckoning, or external.
+
+KISS-ICP alone diverges on a narrow-FOV depth camera (platform-facts); with the odometry
+increment as its motion prior it refines the odometry. Its Python ``register_frame`` has no
+initial-guess argument (the guess is ``last_pose @ last_delta``), so :meth:`PoseEstimator.update`
+sets ``last_delta`` to the odometry increment and runs ``register_frame``'s steps itself —
+voxelize, align against the local map, update the threshold and the map — with the guards in
+between: the map is only updated after the result is accepted, so a rejected correction never
+pollutes it. ``deskew`` is always off and the preprocessor (the only step that reads
+timestamps, and the one that aborts the process on degenerate ones) is never called; frames
+with too few points, too small an extent or a single dominant plane are not registered
+(odometry kept, pose flagged degraded).
+
+The map frame is the odometry frame at the first frame (map = odom until ICP corrects).
+Points are registered in base_link, so KISS-ICP's pose is ``T_map_base`` directly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from kiss_icp.config import KISSConfig
+from kiss_icp.kiss_icp import KissICP
+
+from scanbot_common.core import transforms
+from scanbot_perception.config import PoseConfig
+from scanbot_perception.core.cloud import transform_points
+
+OK = ""
+TOO_FEW_POINTS = "too_few_points"
+TOO_SMALL_EXTENT = "too_small_extent"
+DEGENERATE = "degenerate_structure"
+CORRECTION_TOO_LARGE = "correction_too_large"
+FIRST_FRAME = "first_frame"
+
+
+@dataclass(frozen=True)
+class PoseEstimate:
+    """``T_map_base`` 4×4; ``degraded`` if ICP could not refine (``reason`` says why)."""
+
+    T_map_base: np.ndarray
+    degraded: bool
+    reason: str
+    icp_used: bool
+    correction_m: float = 0.0
+    correction_rad: float = 0.0
+
+
+def yaw_of(T: np.ndarray) -> float:
+    return math.atan2(T[1, 0], T[0, 0])
+
+
+def planar_merge(T_icp: np.ndarray, T_pred: np.ndarray) -> np.ndarray:
+    """x, y, yaw from ``T_icp``; z, roll, pitch from ``T_pred`` (a robot on a flat floor)."""
+    dyaw = transforms.wrap_angle(yaw_of(T_icp) - yaw_of(T_pred))
+    c, s = math.cos(dyaw), math.sin(dyaw)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    T = np.eye(4)
+    T[:3, :3] = Rz @ T_pred[:3, :3]
+    T[:2, 3] = T_icp[:2, 3]
+    T[2, 3] = T_pred[2, 3]
+    return T
+
+
+def structure_check(
+    points_base: np.ndarray, normals_base: np.ndarray | None, cfg: PoseConfig
+) -> str:
+    """Why a cloud cannot constrain ICP (a reason constant), or OK."""
+    n = len(points_base)
+    if n < cfg.min_points:
+        return TOO_FEW_POINTS
+    centred = points_base - points_base.mean(axis=0)
+    sv = np.linalg.svd(centred.astype(np.float64) / math.sqrt(n), compute_uv=False)
+    if sv[1] < cfg.min_extent_m:  # a line or a blob: second principal std too small
+        return TOO_SMALL_EXTENT
+    if normals_base is not None and cfg.min_constraint_ratio > 0:
+        nrm = np.asarray(normals_base, dtype=np.float64)
+        nrm = nrm[np.isfinite(nrm).all(axis=1)]
+        if len(nrm) < cfg.min_points:
+            return TOO_FEW_POINTS
+        # point-to-plane information of the horizontal translation: one wall (or a corridor)
+        # leaves a direction with none, along which ICP would slide freely
+        H = nrm[:, :2].T @ nrm[:, :2] / len(nrm)
+        if np.linalg.eigvalsh(H)[0] < cfg.min_constraint_ratio:
+            return DEGENERATE
+    return OK
+
+
+class PoseEstimator:
+    """One robot's pose stream. ``T_base_camera``: camera optical frame → base_link."""
+
+    def __init__(self, cfg: PoseConfig, T_base_camera: np.ndarray):
+        self.cfg = cfg
+        self.T_base_camera = transforms.check_transform(T_base_camera, "T_base_camera")
+        kcfg = KISSConfig()
+        kcfg.data.deskew = (
+            False  # SIGABRT on degenerate timestamps; depth frames are instantaneous
+        )
+        kcfg.data.max_range = cfg.max_range_m
+        kcfg.data.min_range = 0.0
+        kcfg.mapping.voxel_size = cfg.voxel_size_m  # unset unless loaded from YAML
+        kcfg.mapping.max_points_per_voxel = cfg.max_points_per_voxel
+        kcfg.registration.max_num_iterations = cfg.max_num_iterations
+        kcfg.registration.max_num_threads = cfg.max_num_threads
+        if cfg.fixed_threshold_m > 0:
+            kcfg.adaptive_threshold.fixed_threshold = cfg.fixed_threshold_m
+        self.icp = KissICP(kcfg)
+        self.T_map_base: np.ndarray | None = None
+        self._T_odom_base_prev: np.ndarray | None = None
+        self.frames = 0
+        self.degraded_frames = 0
+
+    @property
+    def initialised(self) -> bool:
+        return self.T_map_base is not None
+
+    def _accept(self, est: PoseEstimate) -> PoseEstimate:
+        self.T_map_base = est.T_map_base
+        self.frames += 1
+        self.degraded_frames += int(est.degraded)
+        return est
+
+    def update_external(self, T_map_base: np.ndarray) -> PoseEstimate:
+        """Trust a given pose (ground truth in the sim, or the robot's own localisation)."""
+        T = transforms.check_transform(T_map_base, "T_map_base")
+        return self._accept(PoseEstimate(T.copy(), False, OK, False))
+
+    def _icp_cloud(self, points_cam: np.ndarray, normals_cam: np.ndarray | None):
+        p = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+        r = np.linalg.norm(p, axis=1)
+        keep = np.isfinite(r) & (r > self.cfg.min_range_m) & (r < self.cfg.max_range_m)
+        pts = transform_points(self.T_base_camera, p[keep]).astype(np.float64)
+        nrm = None
+        if normals_cam is not None:
+            nrm = np.asarray(normals_cam, dtype=np.float64).reshape(-1, 3)[keep]
+            nrm = nrm @ self.T_base_camera[:3, :3].T
+        return pts, nrm
+
+    def update(
+        self,
+        T_odom_base: np.ndarray,
+        points_cam: np.ndarray | None = None,
+        normals_cam: np.ndarray | None = None,
+    ) -> PoseEstimate:
+        """One depth frame: odometry pose at its stamp, its (N, 3) camera-frame points and
+        optionally their (N, 3) normals (for the degeneracy check)."""
+        T_odom_base = transforms.check_transform(T_odom_base, "T_odom_base")
+        first = self._T_odom_base_prev is None
+        if first:
+            pred = T_odom_base.copy()
+        else:
+            delta = transforms.invert(self._T_odom_base_prev) @ T_odom_base
+            pred = self.T_map_base @ delta
+        self._T_odom_base_prev = T_odom_base.copy()
+        if self.cfg.mode == "odometry" or points_cam is None:
+            return self._accept(PoseEstimate(pred, False, OK, False))
+        if self.cfg.mode == "external":
+            raise ValueError("PoseEstimator.update: mode 'external' takes update_external()")
+
+        pts, nrm = self._icp_cloud(points_cam, normals_cam)
+        reason = structure_check(pts, nrm, self.cfg) if len(pts) else TOO_FEW_POINTS
+        icp = self.icp
+        if reason != OK:
+            # keep odometry; still extend the local map when the points are usable at all
+            if reason != TOO_FEW_POINTS:
+                _, frame_down = icp.voxelize(pts)
+                icp.local_map.update(frame_down, pred)
+            icp.last_pose, icp.last_delta = pred, np.eye(4)
+            return self._accept(PoseEstimate(pred, True, reason, False))
+
+        source, frame_down = icp.voxelize(pts)
+        if first or icp.local_map.empty():
+            icp.local_map.update(frame_down, pred)
+            icp.last_pose = pred
+            return self._accept(PoseEstimate(pred, False, FIRST_FRAME if first else OK, False))
+
+        # register_frame's steps with last_delta := the odometry increment
+        icp.last_delta = transforms.invert(icp.last_pose) @ pred
+        initial_guess = icp.last_pose @ icp.last_delta
+        sigma = icp.adaptive_threshold.get_threshold()
+        new_pose = icp.registration.align_points_to_map(
+            points=source,
+            voxel_map=icp.local_map,
+            initial_guess=initial_guess,
+            max_correspondance_distance=3 * sigma,
+            kernel=sigma,
+        )
+        new_pose = np.asarray(new_pose, dtype=np.float64)
+        if self.cfg.planar:
+            new_pose = planar_merge(new_pose, pred)
+        corr = transforms.invert(pred) @ new_pose
+        corr_m = float(np.linalg.norm(corr[:3, 3]))
+        corr_rad = float(math.acos(np.clip((np.trace(corr[:3, :3]) - 1) / 2, -1.0, 1.0)))
+        if (
+            not np.isfinite(new_pose).all()
+            or corr_m > self.cfg.max_correction_m
+            or corr_rad > self.cfg.max_correction_rad
+        ):
+            icp.local_map.update(frame_down, pred)
+            icp.last_pose, icp.last_delta = pred, np.eye(4)
+            return self._accept(
+                PoseEstimate(pred, True, CORRECTION_TOO_LARGE, False, corr_m, corr_rad)
+            )
+        icp.adaptive_threshold.update_model_deviation(corr)
+        icp.local_map.update(frame_down, new_pose)
+        icp.last_delta = transforms.invert(icp.last_pose) @ new_pose
+        icp.last_pose = new_pose
+        return self._accept(PoseEstimate(new_pose, False, OK, True, corr_m, corr_rad))

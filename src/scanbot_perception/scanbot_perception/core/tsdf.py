@@ -1,0 +1,175 @@
+"""TSDF fusion with Open3D 0.20's tensor VoxelBlockGrid on the CPU; surface, mesh and PLY export.
+
+Open3D's ``integrate`` and ``compute_unique_block_coordinates`` take the *extrinsic*, which is
+world→camera (``T_camera_map``), the inverse of the camera pose ``T_map_camera`` our callers
+pass. :meth:`TSDFFusion.integrate` does the inversion in one place.
+"""
+
+from __future__ import annotations
+
+import zlib
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import open3d.core as o3c
+from scipy.spatial import cKDTree
+
+from scanbot_common.core import transforms
+from scanbot_common.core.camera import CameraIntrinsics
+from scanbot_perception.config import TSDFConfig
+from scanbot_perception.core.cloud import check_depth
+
+UNLABELLED_RGB = (0.6, 0.6, 0.6)
+
+
+def label_colour(label: int) -> tuple[float, float, float]:
+    """A stable, well-spread RGB in [0, 1] for an id (0 = grey)."""
+    if label <= 0:
+        return UNLABELLED_RGB
+    h = zlib.crc32(int(label).to_bytes(8, "little", signed=True))
+    rgb = np.array([(h >> 16) & 255, (h >> 8) & 255, h & 255], dtype=np.float64) / 255.0
+    return tuple(0.2 + 0.8 * rgb)
+
+
+class TSDFFusion:
+    """A depth-only TSDF (tsdf + weight per voxel) with a preallocated block hash map."""
+
+    def __init__(self, cfg: TSDFConfig):
+        self.cfg = cfg
+        self.device = o3c.Device("CPU:0")
+        self.vbg = o3d.t.geometry.VoxelBlockGrid(
+            attr_names=("tsdf", "weight"),
+            attr_dtypes=(o3c.float32, o3c.float32),
+            attr_channels=((1), (1)),
+            voxel_size=cfg.voxel_size_m,
+            block_resolution=cfg.block_resolution,
+            block_count=cfg.block_count,
+            device=self.device,
+        )
+        self.frames = 0
+        self._intr_key = None
+        self._intr_tensor = None
+
+    @property
+    def blocks_used(self) -> int:
+        return int(self.vbg.hashmap().size())
+
+    @property
+    def capacity_used(self) -> float:
+        """Share of the preallocated blocks in use (above 1 Open3D has rehashed)."""
+        return self.blocks_used / self.cfg.block_count
+
+    def _intrinsic(self, intr: CameraIntrinsics) -> o3c.Tensor:
+        key = (intr.fx, intr.fy, intr.cx, intr.cy)
+        if key != self._intr_key:
+            self._intr_key = key
+            self._intr_tensor = o3c.Tensor(intr.K, o3c.float64)
+        return self._intr_tensor
+
+    def integrate(
+        self, depth_m: np.ndarray, intr: CameraIntrinsics, T_map_camera: np.ndarray
+    ) -> int:
+        """Fuse one (H, W) depth frame (metres, NaN invalid) seen from pose ``T_map_camera``
+        (camera optical frame → map). Returns the number of blocks touched."""
+        depth = check_depth(depth_m, intr)
+        T_map_camera = transforms.check_transform(T_map_camera, "T_map_camera")
+        depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+        if not depth.any():
+            return 0
+        img = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(depth)))
+        K = self._intrinsic(intr)
+        # Open3D wants the extrinsic world→camera: T_camera_map = inverse of the camera pose.
+        extrinsic = o3c.Tensor(transforms.invert(T_map_camera), o3c.float64)
+        cfg = self.cfg
+        blocks = self.vbg.compute_unique_block_coordinates(
+            img, K, extrinsic, 1.0, cfg.max_depth_m, cfg.trunc_voxel_multiplier
+        )
+        if blocks.shape[0] == 0:
+            return 0
+        self.vbg.integrate(
+            blocks, img, K, extrinsic, 1.0, cfg.max_depth_m, cfg.trunc_voxel_multiplier
+        )
+        self.frames += 1
+        return int(blocks.shape[0])
+
+    def surface_points(self) -> np.ndarray:
+        """(N, 3) float32 zero-crossing points of the TSDF (map frame, metres)."""
+        if self.frames == 0:
+            return np.zeros((0, 3), np.float32)
+        pcd = self.vbg.extract_point_cloud(self.cfg.weight_threshold)
+        if "positions" not in pcd.point:
+            return np.zeros((0, 3), np.float32)
+        return pcd.point.positions.numpy().astype(np.float32)
+
+    def mesh(self) -> o3d.geometry.TriangleMesh:
+        """Marching-cubes mesh of the TSDF (legacy Open3D mesh, map frame)."""
+        if self.frames == 0:
+            return o3d.geometry.TriangleMesh()
+        return self.vbg.extract_triangle_mesh(self.cfg.weight_threshold).to_legacy()
+
+
+def label_points(
+    points: np.ndarray, centres: np.ndarray, labels: np.ndarray, max_distance_m: float
+) -> np.ndarray:
+    """(N,) label of the nearest labelled centre within ``max_distance_m`` (0 if none)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    out = np.zeros(len(points), dtype=np.int64)
+    if len(points) == 0 or len(centres) == 0:
+        return out
+    dist, idx = cKDTree(np.asarray(centres, dtype=np.float64)).query(
+        points, distance_upper_bound=max_distance_m
+    )
+    hit = np.isfinite(dist)
+    out[hit] = np.asarray(labels)[idx[hit]]
+    return out
+
+
+def export_ply(
+    path: str | Path,
+    fusion: TSDFFusion,
+    centres: np.ndarray | None = None,
+    instances: np.ndarray | None = None,
+    categories: dict[int, str] | None = None,
+    colour_by: str = "instance",
+    geometry: str = "mesh",
+    label_voxel_m: float = 0.02,
+) -> Path:
+    """Write the TSDF surface as a PLY, vertices coloured by instance or category.
+
+    ``centres``/``instances``: the object map's labelled voxel centres (map frame) and ids; a
+    vertex takes the label of the nearest centre within 1.5 object voxels (``label_voxel_m``)
+    plus half a TSDF voxel.
+    ``colour_by``: "instance" or "category" (``categories`` maps id → name). ``geometry``:
+    "mesh" or "cloud".
+    """
+    if colour_by not in ("instance", "category"):
+        raise ValueError(f"colour_by: 'instance' or 'category', got {colour_by!r}")
+    if geometry not in ("mesh", "cloud"):
+        raise ValueError(f"geometry: 'mesh' or 'cloud', got {geometry!r}")
+    if geometry == "mesh":
+        geom = fusion.mesh()
+        pts = np.asarray(geom.vertices)
+    else:
+        pts = fusion.surface_points().astype(np.float64)
+        geom = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    labels = np.zeros(len(pts), np.int64)
+    if centres is not None and instances is not None and len(centres):
+        radius = 1.5 * label_voxel_m + fusion.cfg.voxel_size_m / 2
+        labels = label_points(pts, centres, instances, radius)
+    if colour_by == "category":
+        names = categories or {}
+        cat_ids = {name: k + 1 for k, name in enumerate(sorted(set(names.values())))}
+        labels = np.array([cat_ids.get(names.get(int(i), ""), 0) for i in labels], np.int64)
+    palette = {int(i): label_colour(int(i)) for i in np.unique(labels)}
+    colours = np.array([palette[int(i)] for i in labels]).reshape(-1, 3)
+    if geometry == "mesh":
+        geom.vertex_colors = o3d.utility.Vector3dVector(colours)
+        geom.compute_vertex_normals()
+        ok = o3d.io.write_triangle_mesh(str(path), geom)
+    else:
+        geom.colors = o3d.utility.Vector3dVector(colours)
+        ok = o3d.io.write_point_cloud(str(path), geom)
+    if not ok:
+        raise OSError(f"export_ply: Open3D could not write {path}")
+    return Path(path)
