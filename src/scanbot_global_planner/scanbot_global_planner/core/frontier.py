@@ -1,0 +1,126 @@
+"""Frontier exploration (Yamauchi 1997) with the explore_lite cost, as a global policy.
+
+Frontiers are free cells 8-adjacent to unknown cells, grouped by 8-connectivity. Each frontier
+of at least ``min_frontier_size_m`` gets the explore_lite cost
+``potential_scale · distance − gain_scale · size`` (both in metres; distance from the robot to
+the frontier's nearest cell), and the cheapest one wins. The goal is the frontier cell nearest
+its centroid, so it is always a known free cell. Frontiers near goals that already failed are
+blacklisted, as in explore_lite.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from scanbot_global_planner.core.interface import (
+    GlobalObservation,
+    RoiGoal,
+    free_mask,
+    near_failed,
+)
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+@dataclass(frozen=True)
+class FrontierConfig:
+    """Parameters (explore_lite names and defaults where it has them)."""
+
+    potential_scale: float = 3.0
+    """Weight of the distance to the frontier (per metre)."""
+    gain_scale: float = 1.0
+    """Weight of the frontier size (per metre of frontier)."""
+    min_frontier_size_m: float = 0.5
+    """Frontiers shorter than this (cells × resolution) are ignored."""
+    blacklist_radius_m: float = 0.5
+    """A frontier whose goal is this close to a failed goal is skipped."""
+    min_goal_distance_m: float = 0.3
+    """Frontier goals closer than this to the robot are skipped (already there)."""
+
+    def __post_init__(self):
+        for name in ("potential_scale", "gain_scale", "min_frontier_size_m", "blacklist_radius_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name}: must be finite and ≥ 0, got {v}")
+
+
+@dataclass(frozen=True)
+class Frontier:
+    cells: np.ndarray  # (K, 2) int (row, col)
+    goal_cell: tuple[int, int]
+    size_m: float
+    distance_m: float
+    cost: float
+
+
+def frontier_cells(occ: np.ndarray) -> np.ndarray:
+    """(H, W) bool: known-free cells with at least one unknown 8-neighbour."""
+    unknown = occ < 0
+    free = (occ >= 0) & (occ < 50)
+    return free & ndimage.binary_dilation(unknown, structure=_EIGHT)
+
+
+def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig) -> list[Frontier]:
+    """Every frontier of the observation's grid with its explore_lite cost, cheapest first."""
+    grid = obs.occupancy
+    res = grid.resolution_m
+    mask = frontier_cells(grid.data) & free_mask(grid)
+    labels, n = ndimage.label(mask, structure=_EIGHT)
+    if n == 0:
+        return []
+    robot_rc = grid.world_to_cell(np.array(obs.pose_xy_yaw[:2]))[0]
+    rows, cols = np.nonzero(labels)
+    lab = labels[rows, cols] - 1
+    order = np.argsort(lab, kind="stable")
+    rows, cols, lab = rows[order], cols[order], lab[order]
+    splits = np.flatnonzero(np.diff(lab)) + 1
+    out = []
+    for r, c in zip(np.split(rows, splits), np.split(cols, splits)):
+        size_m = len(r) * res
+        if size_m < cfg.min_frontier_size_m:
+            continue
+        d = np.hypot(r - robot_rc[0], c - robot_rc[1]) * res
+        cr, cc = r.mean(), c.mean()
+        k = int(np.argmin((r - cr) ** 2 + (c - cc) ** 2))
+        goal = (int(r[k]), int(c[k]))
+        goal_xy = grid.cell_to_world(np.array([goal]))[0]
+        if near_failed(goal_xy, obs.failed_goals_xy, cfg.blacklist_radius_m):
+            continue
+        dist = float(d.min())
+        if math.hypot(goal_xy[0] - obs.pose_xy_yaw[0], goal_xy[1] - obs.pose_xy_yaw[1]) < (
+            cfg.min_goal_distance_m
+        ):
+            continue
+        cost = cfg.potential_scale * dist - cfg.gain_scale * size_m
+        out.append(Frontier(np.stack([r, c], axis=1), goal, size_m, dist, cost))
+    out.sort(key=lambda f: f.cost)
+    return out
+
+
+class FrontierPolicy:
+    """Global policy: the cheapest frontier (explore_lite cost); None when none is left."""
+
+    name = "frontier"
+
+    def __init__(self, cfg: FrontierConfig | None = None):
+        self.cfg = cfg or FrontierConfig()
+
+    def reset(self, seed: int) -> None:  # deterministic: nothing to reseed
+        del seed
+
+    def select(self, obs: GlobalObservation) -> RoiGoal | None:
+        frontiers = find_frontiers(obs, self.cfg)
+        if not frontiers:
+            return None
+        best = frontiers[0]
+        xy = obs.occupancy.cell_to_world(np.array([best.goal_cell]))[0]
+        return RoiGoal(
+            (float(xy[0]), float(xy[1])),
+            self.name,
+            -best.cost,
+            {"size_m": best.size_m, "distance_m": best.distance_m, "frontiers": len(frontiers)},
+        )

@@ -1,0 +1,110 @@
+"""Frontier and random-ROI baselines on grids small enough to check by hand."""
+
+import numpy as np
+import pytest
+
+from scanbot_common.core.grid import GridMap
+from scanbot_global_planner.core.frontier import (
+    FrontierConfig,
+    FrontierPolicy,
+    find_frontiers,
+    frontier_cells,
+)
+from scanbot_global_planner.core.interface import GlobalObservation
+from scanbot_global_planner.core.random_roi import RandomRoiConfig, RandomRoiPolicy
+
+
+def _grid(data, res=0.1):
+    return GridMap(np.asarray(data, dtype=np.int8), res, (0.0, 0.0))
+
+
+def test_frontier_cells_are_free_cells_next_to_unknown():
+    occ = np.array(
+        [
+            [0, 0, -1],
+            [0, 100, -1],
+            [0, 0, 0],
+        ]
+    )
+    f = frontier_cells(occ)
+    # (0,1) touches (0,2),(1,2); (2,1),(2,2) touch (1,2); obstacles are never frontiers
+    assert f.tolist() == [
+        [False, True, False],
+        [False, False, False],
+        [False, True, True],
+    ]
+
+
+def test_explore_lite_cost_prefers_near_over_far_when_sizes_match():
+    occ = np.full((20, 40), 0, np.int8)
+    occ[:, :2] = -1  # frontier along the left edge (column 2), 20 cells
+    occ[:, 38:] = -1  # frontier along the right edge (column 37), 20 cells
+    obs = GlobalObservation(_grid(occ), (1.0, 1.0, 0.0))  # robot nearer the left edge
+    fr = find_frontiers(obs, FrontierConfig())
+    assert len(fr) == 2
+    assert fr[0].goal_cell[1] == 2 and fr[1].goal_cell[1] == 37
+    # cost = 3·distance − 1·size: left: distance (10 − 2)·0.1 = 0.8 m, size 2.0 m
+    assert fr[0].size_m == pytest.approx(2.0)
+    assert fr[0].distance_m == pytest.approx(0.8)
+    assert fr[0].cost == pytest.approx(3 * 0.8 - 2.0)
+    assert fr[1].cost == pytest.approx(3 * 2.7 - 2.0)
+    goal = FrontierPolicy().select(obs)
+    assert goal.xy_m[0] == pytest.approx(0.25)
+
+
+def test_bigger_frontier_wins_when_gain_dominates():
+    occ = np.zeros((30, 30), np.int8)
+    occ[:, :1] = -1  # long frontier (30 cells) at column 1, far from the robot
+    occ[28:, 25:] = -1  # short frontier near the robot
+    obs = GlobalObservation(_grid(occ), (2.0, 2.0, 0.0))
+    small_gain = FrontierPolicy(FrontierConfig(gain_scale=0.0)).select(obs)
+    big_gain = FrontierPolicy(FrontierConfig(gain_scale=10.0)).select(obs)
+    assert small_gain.xy_m[0] > 2.0 and big_gain.xy_m[0] < 0.5
+
+
+def test_small_frontiers_and_blacklisted_goals_are_skipped():
+    occ = np.zeros((10, 10), np.int8)
+    occ[0, 0] = -1  # 3 frontier cells = 0.3 m < 0.5 m
+    obs = GlobalObservation(_grid(occ), (0.5, 0.5, 0.0))
+    assert FrontierPolicy().select(obs) is None
+    occ = np.zeros((10, 30), np.int8)
+    occ[:, :1] = -1
+    goal = FrontierPolicy().select(GlobalObservation(_grid(occ), (2.0, 0.5, 0.0)))
+    assert goal is not None
+    again = FrontierPolicy().select(
+        GlobalObservation(_grid(occ), (2.0, 0.5, 0.0), failed_goals_xy=(goal.xy_m,))
+    )
+    assert again is None
+
+
+def test_fully_explored_map_has_no_frontier():
+    occ = np.zeros((10, 10), np.int8)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = 100
+    assert FrontierPolicy().select(GlobalObservation(_grid(occ), (0.5, 0.5, 0.0))) is None
+
+
+def test_random_roi_is_seeded_in_window_and_avoids_obstacles():
+    occ = np.full((200, 200), -1, np.int8)
+    occ[:, 100:] = 100  # the right half is wall
+    obs = GlobalObservation(_grid(occ, 0.05), (5.0, 5.0, 0.0))
+    p = RandomRoiPolicy(RandomRoiConfig(half_window_m=3.0))
+    p.reset(7)
+    goals = [p.select(obs).xy_m for _ in range(50)]
+    p.reset(7)
+    assert goals == [p.select(obs).xy_m for _ in range(50)]
+    xy = np.array(goals)
+    assert (np.abs(xy - 5.0) <= 3.0).all()
+    assert (xy[:, 0] < 5.0).all(), "goals must avoid the known obstacle half"
+
+
+def test_random_roi_gives_up_when_everything_is_blocked():
+    occ = np.full((20, 20), 100, np.int8)
+    p = RandomRoiPolicy(RandomRoiConfig(half_window_m=0.5, max_tries=20))
+    assert p.select(GlobalObservation(_grid(occ), (1.0, 1.0, 0.0))) is None
+
+
+def test_configs_reject_nonsense():
+    with pytest.raises(ValueError):
+        FrontierConfig(potential_scale=-1)
+    with pytest.raises(ValueError):
+        RandomRoiConfig(half_window_m=0)
