@@ -24,6 +24,6 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest", "hypothesis"]},
     entry_points={
-        "console_scripts": [],
+        "console_scripts": ["navigator = scanbot_navigation.navigator_node:main"],
     },
 )

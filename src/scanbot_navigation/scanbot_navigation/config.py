@@ -1,0 +1,230 @@
+"""Parameters of the costmap, planner, controller, turn counter and navigator node.
+
+Frozen dataclasses with units in the names. The navigator node declares one ROS parameter per
+field, named ``<section>.<field>`` (e.g. ``costmap.robot_radius_m``); ``config/navigator.yaml``
+uses the same names. ``__post_init__`` raises ValueError with the field at fault.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+
+def _check(cond: bool, name: str, msg: str, value) -> None:
+    if not cond:
+        raise ValueError(f"{name}: {msg}, got {value!r}")
+
+
+def _finite_pos(name: str, value: float, allow_zero: bool = False) -> None:
+    ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+    _check(ok, name, "must be finite and " + ("≥ 0" if allow_zero else "> 0"), value)
+
+
+@dataclass(frozen=True)
+class CostmapConfig:
+    """How occupancy becomes a per-cell traversal penalty (0 = free, inf = blocked)."""
+
+    #: Robot radius: cells whose centre lies within this of an occupied cell (taken as a
+    #: square, i.e. plus half a cell) are blocked (hard inflation).
+    robot_radius_m: float = 0.2
+    #: Width of the soft band beyond the robot radius where the penalty decays to 0.
+    inflation_band_m: float = 0.3
+    #: Penalty just outside the hard-inflated zone; decays linearly to 0 across the band.
+    #: A penalty p multiplies the cost of entering a cell by (1 + p) (see docs/navigation.md).
+    inflation_cost: float = 4.0
+    #: Penalty of an unknown (−1) cell: exploration needs unknown space to be traversable.
+    unknown_cost: float = 1.0
+    #: Occupancy (percent) at or above which a known cell counts as an obstacle.
+    occupied_threshold: int = 50
+    #: Treat unknown cells as blocked instead (for a "known space only" mode).
+    unknown_is_blocked: bool = False
+
+    def __post_init__(self):
+        _finite_pos("robot_radius_m", self.robot_radius_m, allow_zero=True)
+        _finite_pos("inflation_band_m", self.inflation_band_m, allow_zero=True)
+        _finite_pos("inflation_cost", self.inflation_cost, allow_zero=True)
+        _finite_pos("unknown_cost", self.unknown_cost, allow_zero=True)
+        _check(1 <= self.occupied_threshold <= 100, "occupied_threshold", "must be 1..100",
+               self.occupied_threshold)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """D* Lite search limits."""
+
+    #: Safety cap on vertex expansions per replan, as a multiple of the number of cells. D* Lite
+    #: terminates on its own (each vertex is expanded a bounded number of times); the cap only
+    #: guards against a bug ever turning into a hang.
+    max_expansions_per_cell: float = 8.0
+    #: When the robot's cell is blocked (noise, inflation grew), plan from the nearest
+    #: unblocked cell within this radius instead.
+    escape_radius_m: float = 0.5
+
+    def __post_init__(self):
+        _finite_pos("max_expansions_per_cell", self.max_expansions_per_cell)
+        _finite_pos("escape_radius_m", self.escape_radius_m, allow_zero=True)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Turn in place, then drive while steering (reference thresholds: 30°, 0.3 m)."""
+
+    #: Rotate in place while the heading error to the look-ahead point exceeds this.
+    heading_tolerance_rad: float = math.radians(30.0)
+    #: The goal is reached when the robot is within this distance of it.
+    arrival_radius_m: float = 0.3
+    #: The look-ahead point is the first path point beyond this distance from the robot.
+    lookahead_m: float = 0.4
+    max_linear_mps: float = 0.25
+    max_angular_radps: float = 1.0
+    #: Proportional gain on the heading error (rad/s per rad).
+    k_heading: float = 2.0
+    #: Turn to the goal's yaw after arriving (NBV goals are views).
+    align_goal_yaw: bool = True
+    #: Final yaw tolerance when aligning.
+    goal_yaw_tolerance_rad: float = math.radians(10.0)
+
+    def __post_init__(self):
+        _check(0 < self.heading_tolerance_rad < math.pi, "heading_tolerance_rad",
+               "must be in (0, π)", self.heading_tolerance_rad)  # fmt: skip
+        _finite_pos("arrival_radius_m", self.arrival_radius_m)
+        _finite_pos("lookahead_m", self.lookahead_m)
+        _finite_pos("max_linear_mps", self.max_linear_mps)
+        _finite_pos("max_angular_radps", self.max_angular_radps)
+        _finite_pos("k_heading", self.k_heading)
+        _check(0 < self.goal_yaw_tolerance_rad < math.pi, "goal_yaw_tolerance_rad",
+               "must be in (0, π)", self.goal_yaw_tolerance_rad)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TurnCountConfig:
+    """Turn events for the PCP auxiliary task, counted as the reference does (§4.5).
+
+    Continuous motion is cut into the reference's primitives: a forward move per
+    ``forward_step_m`` travelled, a turn per ``turn_step_rad`` of signed heading change. An event
+    is the ``counted_steps``-th consecutive turn in one direction, after at least one forward.
+    """
+
+    forward_step_m: float = 0.5
+    turn_step_rad: float = math.radians(20.0)
+    counted_steps: int = 2
+
+    def __post_init__(self):
+        _finite_pos("forward_step_m", self.forward_step_m)
+        _check(0 < self.turn_step_rad < math.pi, "turn_step_rad", "must be in (0, π)",
+               self.turn_step_rad)  # fmt: skip
+        _check(self.counted_steps >= 1, "counted_steps", "must be ≥ 1", self.counted_steps)
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    """Stuck/collision detection and what a goal may cost before it is aborted."""
+
+    #: The robot is stuck when, over this window with motion commanded, it moved less than
+    #: ``stuck_distance_m`` and turned less than ``stuck_yaw_rad``.
+    stuck_window_s: float = 3.0
+    stuck_distance_m: float = 0.05
+    stuck_yaw_rad: float = math.radians(15.0)
+    #: On stuck/collision, cells this far ahead of the robot (a patch ``stuck_patch_width_m``
+    #: wide) are marked as obstacles for the rest of the goal, and the path is replanned.
+    stuck_patch_ahead_m: float = 0.3
+    stuck_patch_width_m: float = 0.35
+    #: Abort the goal after this many stuck/collision events.
+    max_stuck_events: int = 5
+    #: Abort the goal after this long (0 = no limit).
+    goal_timeout_s: float = 300.0
+    #: Abort the goal when no pose arrives for this long while it is active.
+    pose_timeout_s: float = 1.0
+
+    def __post_init__(self):
+        _finite_pos("stuck_window_s", self.stuck_window_s)
+        _finite_pos("stuck_distance_m", self.stuck_distance_m)
+        _finite_pos("stuck_yaw_rad", self.stuck_yaw_rad)
+        _finite_pos("stuck_patch_ahead_m", self.stuck_patch_ahead_m, allow_zero=True)
+        _finite_pos("stuck_patch_width_m", self.stuck_patch_width_m)
+        _check(self.max_stuck_events >= 0, "max_stuck_events", "must be ≥ 0",
+               self.max_stuck_events)  # fmt: skip
+        _finite_pos("goal_timeout_s", self.goal_timeout_s, allow_zero=True)
+        _finite_pos("pose_timeout_s", self.pose_timeout_s)
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """Topics, frames, rates and QoS of the navigator node (QoS by scanbot_common.qos name)."""
+
+    map_frame: str = "map"
+    control_rate_hz: float = 10.0
+    diagnostics_rate_hz: float = 1.0
+    occupancy_topic: str = "/scanbot/occupancy"
+    pose_topic: str = "/scanbot/pose"
+    roi_goal_topic: str = "/scanbot/roi_goal"
+    nbv_goal_topic: str = "/scanbot/nbv_goal"
+    cmd_vel_topic: str = "/cmd_vel"
+    path_topic: str = "/scanbot/path"
+    result_topic: str = "/scanbot/navigation_result"
+    occupancy_qos: str = "latched"
+    pose_qos: str = "command"
+    goal_qos: str = "command"
+    cmd_vel_qos: str = "command"
+    path_qos: str = "command"
+    result_qos: str = "command"
+
+    def __post_init__(self):
+        _check(bool(self.map_frame), "map_frame", "must not be empty", self.map_frame)
+        _finite_pos("control_rate_hz", self.control_rate_hz)
+        _finite_pos("diagnostics_rate_hz", self.diagnostics_rate_hz)
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name.endswith("_topic"):
+                _check(isinstance(v, str) and v.startswith("/"), f.name,
+                       "must be an absolute topic name", v)  # fmt: skip
+            if f.name.endswith("_qos"):
+                _check(v in ("sensor", "latched", "command"), f.name,
+                       "must be sensor, latched or command", v)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """Everything the navigator needs; sections map to ROS parameter prefixes."""
+
+    costmap: CostmapConfig = field(default_factory=CostmapConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    turns: TurnCountConfig = field(default_factory=TurnCountConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    node: NodeConfig = field(default_factory=NodeConfig)
+
+    def flat(self) -> dict[str, object]:
+        """{"section.field": value} for every field (the ROS parameter names)."""
+        out = {}
+        for sec in fields(self):
+            sub = getattr(self, sec.name)
+            for f in fields(sub):
+                out[f"{sec.name}.{f.name}"] = getattr(sub, f.name)
+        return out
+
+    def with_flat(self, values: dict[str, object]) -> NavigatorConfig:
+        """A copy with ``{"section.field": value}`` overrides; ValueError on unknown names."""
+        sections: dict[str, dict[str, object]] = {}
+        known = self.flat()
+        for key, value in values.items():
+            if key not in known:
+                raise ValueError(f"{key}: unknown navigator parameter")
+            sec, name = key.split(".", 1)
+            default = known[key]
+            if isinstance(default, bool):
+                _check(isinstance(value, bool), key, "must be a bool", value)
+            elif isinstance(default, int):
+                _check(isinstance(value, int) and not isinstance(value, bool), key,
+                       "must be an integer", value)  # fmt: skip
+            elif isinstance(default, float):
+                _check(isinstance(value, int | float) and not isinstance(value, bool), key,
+                       "must be a number", value)  # fmt: skip
+                value = float(value)
+            elif isinstance(default, str):
+                _check(isinstance(value, str), key, "must be a string", value)
+            sections.setdefault(sec, {})[name] = value
+        return replace(
+            self, **{sec: replace(getattr(self, sec), **kv) for sec, kv in sections.items()}
+        )
