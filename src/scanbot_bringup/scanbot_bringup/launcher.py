@@ -1,0 +1,175 @@
+"""Process launcher for ScanBot graphs (there is no ``ros2 launch`` on PyPI).
+
+Starts each node's installed executable (``install/<pkg>/lib/<pkg>/<exe>``, where ``ros2 run``
+looks) with its parameters and the DDS environment, prefixes every output line with the node's
+name, and supervises:
+
+- a node marked ``on_exit: shutdown`` exiting (normally: the mission ended) shuts the graph down
+  cleanly and the run succeeds if it exited 0;
+- any other node exiting is a failure: the launcher reports its name, exit code and last log
+  lines, then shuts everything down;
+- Ctrl-C (SIGINT) or SIGTERM shuts everything down: SIGINT to each node, SIGTERM after
+  ``grace_s``, SIGKILL after twice that.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+from scanbot_bringup.graph import Graph, find_executable, node_command
+from scanbot_common import dds
+
+
+@dataclass
+class LaunchResult:
+    ok: bool
+    reason: str
+    exit_codes: dict[str, int | None] = field(default_factory=dict)
+    failed_node: str | None = None
+    last_lines: list[str] = field(default_factory=list)
+
+
+class _Proc:
+    def __init__(self, spec, popen: subprocess.Popen, tail: int, sink):
+        self.spec, self.popen = spec, popen
+        self.lines: collections.deque[str] = collections.deque(maxlen=tail)
+        self._sink = sink
+        self.thread = threading.Thread(target=self._pump, daemon=True)
+        self.thread.start()
+
+    def _pump(self):
+        for raw in self.popen.stdout:
+            line = raw.rstrip("\n")
+            self.lines.append(line)
+            self._sink(f"[{self.spec.name}] {line}")
+
+
+class Launcher:
+    """Run a :class:`Graph` until its shutdown node exits, a node dies, or a signal arrives."""
+
+    def __init__(
+        self,
+        graph: Graph,
+        domain_id: int,
+        use_sim_time: bool = False,
+        discovery_range: str = "LOCALHOST",
+        grace_s: float = 5.0,
+        tail_lines: int = 20,
+        out=None,
+        extra_env: dict[str, str] | None = None,
+    ):
+        self.graph = graph
+        self.env = dds.node_environment(domain_id=domain_id, discovery_range=discovery_range)
+        self.env.update(extra_env or {})
+        self.use_sim_time = use_sim_time
+        self.grace_s = grace_s
+        self.tail_lines = tail_lines
+        self._out = out or sys.stdout
+        self._lock = threading.Lock()
+        self.procs: list[_Proc] = []
+        self._stop = threading.Event()
+        self._stop_reason = ""
+
+    def _print(self, line: str) -> None:
+        with self._lock:
+            print(line, file=self._out, flush=True)
+
+    def start(self) -> None:
+        commands = []
+        for spec in self.graph.nodes:  # resolve everything before starting anything
+            exe = find_executable(spec.pkg, spec.exec)
+            extra = {"use_sim_time": True} if self.use_sim_time else {}
+            commands.append((spec, node_command(spec, exe, extra)))
+        for spec, cmd in commands:
+            popen = subprocess.Popen(
+                cmd,
+                env=self.env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                text=True,
+                bufsize=1,
+                start_new_session=True,  # our Ctrl-C must not hit them before we decide
+            )
+            self.procs.append(_Proc(spec, popen, self.tail_lines, self._print))
+            self._print(f"[launcher] started {spec.name} (pid {popen.pid})")
+
+    def request_stop(self, reason: str) -> None:
+        self._stop_reason = reason
+        self._stop.set()
+
+    def wait(self, timeout_s: float | None = None, poll_s: float = 0.1) -> LaunchResult:
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        result = None
+        while result is None:
+            if self._stop.is_set():
+                result = LaunchResult(False, f"stopped: {self._stop_reason}")
+                break
+            for p in self.procs:
+                code = p.popen.poll()
+                if code is None:
+                    continue
+                p.thread.join(timeout=1.0)
+                if p.spec.on_exit_shutdown:
+                    result = LaunchResult(code == 0, f"{p.spec.name} exited with code {code}")
+                    if code != 0:
+                        result.failed_node, result.last_lines = p.spec.name, list(p.lines)
+                else:
+                    result = LaunchResult(
+                        False,
+                        f"node {p.spec.name} died with exit code {code}",
+                        failed_node=p.spec.name,
+                        last_lines=list(p.lines),
+                    )
+                break
+            if result is None and deadline is not None and time.monotonic() > deadline:
+                result = LaunchResult(False, f"timed out after {timeout_s:.0f} s")
+            if result is None:
+                time.sleep(poll_s)
+        if result.failed_node:
+            self._print(f"[launcher] ERROR: {result.reason}; its last log lines:")
+            for line in result.last_lines:
+                self._print(f"[launcher]   | {line}")
+        self.shutdown()
+        result.exit_codes = {p.spec.name: p.popen.returncode for p in self.procs}
+        self._print(f"[launcher] {'finished' if result.ok else 'FAILED'}: {result.reason}")
+        return result
+
+    def shutdown(self) -> None:
+        alive = [p for p in self.procs if p.popen.poll() is None]
+        for sig, wait_s in ((signal.SIGINT, self.grace_s), (signal.SIGTERM, self.grace_s),
+                            (signal.SIGKILL, self.grace_s)):  # fmt: skip
+            for p in alive:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.popen.pid, sig)
+            end = time.monotonic() + wait_s
+            while time.monotonic() < end and any(p.popen.poll() is None for p in alive):
+                time.sleep(0.05)
+            alive = [p for p in alive if p.popen.poll() is None]
+            if not alive:
+                break
+        for p in self.procs:
+            p.thread.join(timeout=1.0)
+
+    def run(self, timeout_s: float | None = None) -> LaunchResult:
+        """start() + wait(), with SIGINT/SIGTERM turned into a clean shutdown."""
+        handlers = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                handlers[sig] = signal.signal(
+                    sig, lambda s, f: self.request_stop(signal.Signals(s).name)
+                )
+        try:
+            self.start()
+            return self.wait(timeout_s)
+        finally:
+            for sig, h in handlers.items():
+                signal.signal(sig, h)

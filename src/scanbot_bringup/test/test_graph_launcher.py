@@ -1,0 +1,167 @@
+"""Graph files (ROS 2 YAML launch subset) and the launcher, with real child processes."""
+
+import io
+import stat
+import sys
+import textwrap
+
+import pytest
+
+from scanbot_bringup.graph import load_graph, node_command, parse_graph
+from scanbot_bringup.launcher import Launcher
+
+
+@pytest.fixture
+def prefix(tmp_path, monkeypatch):
+    """A fake install prefix with package 'fakepkg' and executables written by the test."""
+    (tmp_path / "share/ament_index/resource_index/packages").mkdir(parents=True)
+    (tmp_path / "share/ament_index/resource_index/packages/fakepkg").write_text("")
+    (tmp_path / "share/fakepkg").mkdir()
+    (tmp_path / "lib/fakepkg").mkdir(parents=True)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path))
+
+    def add(name, body):
+        path = tmp_path / "lib/fakepkg" / name
+        path.write_text(f"#!{sys.executable}\n" + textwrap.dedent(body))
+        path.chmod(path.stat().st_mode | stat.S_IEXEC)
+        return path
+
+    return tmp_path, add
+
+
+WORKER = """
+import signal, sys, time
+print("worker up", sys.argv[1:], flush=True)
+signal.signal(signal.SIGINT, lambda *a: (print("worker got SIGINT", flush=True), sys.exit(0)))
+while True:
+    time.sleep(0.05)
+"""
+
+
+def test_parse_graph_args_substitutions_and_command(prefix):
+    root, _ = prefix
+    (root / "share/fakepkg/p.yaml").write_text("x: {ros__parameters: {a: 1}}\n")
+    g = parse_graph(
+        textwrap.dedent(
+            """
+            launch:
+            - arg: {name: robot, default: fetch}
+            - node:
+                pkg: fakepkg
+                exec: worker
+                name: $(var robot)_worker
+                on_exit: shutdown
+                param:
+                - {from: "$(find-pkg-share fakepkg)/p.yaml"}
+                - {name: rate_hz, value: 10}
+                - {name: flag, value: true}
+                remap:
+                - {from: /odom, to: /$(var robot)/odom}
+            """
+        ),
+        {"robot": "r2"},
+    )
+    (node,) = g.nodes
+    assert node.name == "r2_worker" and node.on_exit_shutdown
+    assert node.params_files == (str(root / "share/fakepkg/p.yaml"),)
+    cmd = node_command(node, root / "lib/fakepkg/worker", {"use_sim_time": True})
+    assert cmd[1:] == [
+        "--ros-args", "-r", "__node:=r2_worker",
+        "--params-file", str(root / "share/fakepkg/p.yaml"),
+        "-p", "rate_hz:=10", "-p", "flag:=true", "-p", "use_sim_time:=true",
+        "-r", "/odom:=/r2/odom",
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("nodes: []", "top-level 'launch:'"),
+        ("launch: [{node: {exec: x}}]", "'pkg' is required"),
+        ("launch: [{node: {pkg: a, exec: b, colour: red}}]", "unsupported keys"),
+        ("launch: [{node: {pkg: a, exec: b, name: $(var nope)}}]", "not a declared arg"),
+        ("launch: [{node: {pkg: a, exec: b}}, {node: {pkg: a, exec: b}}]", "duplicate node"),
+        ("launch: [{group: {}}]", "unsupported entry"),
+        ("launch: [{node: {pkg: a, exec: b, on_exit: respawn}}]", "on_exit"),
+        ("launch: [", "not valid YAML"),
+    ],
+)
+def test_parse_graph_rejects_bad_files(text, match):
+    with pytest.raises(ValueError, match=match):
+        parse_graph(text)
+
+
+def test_unknown_override_and_missing_executable(prefix):
+    with pytest.raises(ValueError, match="unknown args"):
+        parse_graph("launch: [{node: {pkg: a, exec: b}}]", {"x": "1"})
+    g = parse_graph("launch: [{node: {pkg: fakepkg, exec: nothere}}]")
+    with pytest.raises(ValueError, match="no executable"):
+        Launcher(g, domain_id=1, out=io.StringIO()).start()
+
+
+def _graph(*nodes):
+    return parse_graph("launch:\n" + "".join(f"- node: {n}\n" for n in nodes))
+
+
+def test_mission_end_shuts_the_graph_down_cleanly(prefix):
+    _, add = prefix
+    add("worker", WORKER)
+    add("mission", 'import time\nprint("scanning", flush=True)\ntime.sleep(1.0)\nprint("done")\n')
+    out = io.StringIO()
+    g = _graph(
+        "{pkg: fakepkg, exec: worker, name: w1}",
+        "{pkg: fakepkg, exec: mission, on_exit: shutdown}",
+    )
+    res = Launcher(g, domain_id=3, out=out).run(timeout_s=60)
+    log = out.getvalue()
+    assert res.ok, log
+    assert res.exit_codes == {"w1": 0, "mission": 0}
+    assert "[w1] worker up" in log and "[mission] scanning" in log
+    assert "[w1] worker got SIGINT" in log
+
+
+def test_dead_node_is_reported_with_its_last_lines(prefix):
+    _, add = prefix
+    add("worker", WORKER)
+    add(
+        "crasher",
+        'import sys, time\ntime.sleep(0.5)\nprint("about to fail", flush=True)\nsys.exit(3)\n',
+    )
+    out = io.StringIO()
+    g = _graph("{pkg: fakepkg, exec: worker, on_exit: shutdown}", "{pkg: fakepkg, exec: crasher}")
+    res = Launcher(g, domain_id=3, out=out).run(timeout_s=60)
+    assert not res.ok and res.failed_node == "crasher"
+    assert "exit code 3" in res.reason and "about to fail" in res.last_lines
+    assert res.exit_codes["worker"] == 0  # shut down cleanly by SIGINT
+    assert "[launcher]   | about to fail" in out.getvalue()
+
+
+def test_stubborn_node_is_escalated_to_sigkill(prefix):
+    _, add = prefix
+    add("stubborn", "import signal, time\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+        "signal.signal(signal.SIGTERM, signal.SIG_IGN)\nprint('up', flush=True)\n"
+        "while True: time.sleep(0.05)\n")  # fmt: skip
+    add("mission", "import time\ntime.sleep(1.0)\n")
+    g = _graph(
+        "{pkg: fakepkg, exec: stubborn}", "{pkg: fakepkg, exec: mission, on_exit: shutdown}"
+    )
+    res = Launcher(g, domain_id=3, grace_s=0.5, out=io.StringIO()).run(timeout_s=60)
+    assert res.ok
+    assert res.exit_codes["stubborn"] == -9
+
+
+def test_environment_has_the_dds_profile(prefix):
+    _, add = prefix
+    add("envdump", "import os\nfor k in ('ROS_DOMAIN_ID', 'FASTRTPS_DEFAULT_PROFILES_FILE',"
+        " 'ROS_AUTOMATIC_DISCOVERY_RANGE'):\n    print(k, os.environ.get(k), flush=True)\n")  # fmt: skip
+    out = io.StringIO()
+    g = _graph("{pkg: fakepkg, exec: envdump, on_exit: shutdown}")
+    assert Launcher(g, domain_id=42, out=out).run(timeout_s=30).ok
+    log = out.getvalue()
+    assert "ROS_DOMAIN_ID 42" in log and "ROS_AUTOMATIC_DISCOVERY_RANGE LOCALHOST" in log
+    assert "fastdds_profile.xml" in log
+
+
+def test_load_graph_missing_file(tmp_path):
+    with pytest.raises(ValueError, match="not found"):
+        load_graph(tmp_path / "none.yaml")
