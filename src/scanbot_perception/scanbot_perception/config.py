@@ -71,6 +71,8 @@ class PoseConfig:
     #: Reject an ICP correction (relative to the odometry prediction) larger than these.
     max_correction_m: float = 0.25
     max_correction_rad: float = 0.15
+    #: Share of the ICP correction applied (1 = all; lower trades drift for less jitter).
+    icp_weight: float = 1.0
     #: Project the ICP result onto the ground plane: keep x, y, yaw from ICP and z, roll,
     #: pitch from odometry (a wheeled robot on a flat floor).
     planar: bool = True
@@ -86,6 +88,8 @@ class PoseConfig:
         _positive(self, "max_points_per_voxel", "max_num_iterations", "min_points")
         _non_negative(self, "min_range_m", "fixed_threshold_m", "min_extent_m")
         _non_negative(self, "min_constraint_ratio", "max_num_threads")
+        if not 0.0 < self.icp_weight <= 1.0:
+            raise ValueError(f"PoseConfig.icp_weight: must be in (0, 1], got {self.icp_weight}")
         if self.max_range_m <= self.min_range_m:
             raise ValueError("PoseConfig.max_range_m: must be larger than min_range_m")
 

@@ -121,3 +121,18 @@ def voxel_downsample(points: np.ndarray, voxel_m: float, *extra: np.ndarray):
     _, idx = np.unique(keys, axis=0, return_index=True)
     idx.sort()
     return (points[idx], *(e[idx] for e in extra))
+
+
+def mount_transform(xyz_m, rpy_rad) -> np.ndarray:
+    """4×4 ``T_base_sensor`` from a translation (metres) and roll, pitch, yaw (radians),
+    R = Rz(yaw) Ry(pitch) Rx(roll) as in URDF. The default camera mount (−π/2, 0, −π/2) puts
+    the optical z axis along base +x, x along −y and y along −z."""
+    r, p, y = (float(v) for v in rpy_rad)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3] = Rz @ Ry @ Rx
+    T[:3, 3] = np.asarray(xyz_m, dtype=np.float64).reshape(3)
+    return T

@@ -64,28 +64,51 @@ def planar_merge(T_icp: np.ndarray, T_pred: np.ndarray) -> np.ndarray:
     return T
 
 
+def blend(T_a: np.ndarray, T_b: np.ndarray, w: float) -> np.ndarray:
+    """Pose between ``T_a`` (w = 0) and ``T_b`` (w = 1): translation lerp, rotation slerp."""
+    d = transforms.invert(T_a) @ T_b
+    R = d[:3, :3]
+    angle = math.acos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))
+    out = np.eye(4)
+    if angle < 1e-9:
+        out[:3, :3] = np.eye(3)
+    else:
+        k = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+        k /= np.linalg.norm(k)
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        a = w * angle
+        out[:3, :3] = np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K
+    out[:3, 3] = w * d[:3, 3]
+    return T_a @ out
+
+
 def structure_check(
     points_base: np.ndarray, normals_base: np.ndarray | None, cfg: PoseConfig
-) -> str:
-    """Why a cloud cannot constrain ICP (a reason constant), or OK."""
+) -> tuple[str, np.ndarray | None]:
+    """(reason, weak direction): why a cloud cannot constrain ICP (a reason constant) or OK.
+
+    For DEGENERATE the second item is the unit horizontal direction (base frame) along which
+    the structure gives no point-to-plane constraint (along a single wall or a corridor).
+    """
     n = len(points_base)
     if n < cfg.min_points:
-        return TOO_FEW_POINTS
+        return TOO_FEW_POINTS, None
     centred = points_base - points_base.mean(axis=0)
     sv = np.linalg.svd(centred.astype(np.float64) / math.sqrt(n), compute_uv=False)
     if sv[1] < cfg.min_extent_m:  # a line or a blob: second principal std too small
-        return TOO_SMALL_EXTENT
+        return TOO_SMALL_EXTENT, None
     if normals_base is not None and cfg.min_constraint_ratio > 0:
         nrm = np.asarray(normals_base, dtype=np.float64)
         nrm = nrm[np.isfinite(nrm).all(axis=1)]
         if len(nrm) < cfg.min_points:
-            return TOO_FEW_POINTS
+            return TOO_FEW_POINTS, None
         # point-to-plane information of the horizontal translation: one wall (or a corridor)
         # leaves a direction with none, along which ICP would slide freely
         H = nrm[:, :2].T @ nrm[:, :2] / len(nrm)
-        if np.linalg.eigvalsh(H)[0] < cfg.min_constraint_ratio:
-            return DEGENERATE
-    return OK
+        w, v = np.linalg.eigh(H)
+        if w[0] < cfg.min_constraint_ratio:
+            return DEGENERATE, np.array([v[0, 0], v[1, 0], 0.0])
+    return OK, None
 
 
 class PoseEstimator:
@@ -160,9 +183,9 @@ class PoseEstimator:
             raise ValueError("PoseEstimator.update: mode 'external' takes update_external()")
 
         pts, nrm = self._icp_cloud(points_cam, normals_cam)
-        reason = structure_check(pts, nrm, self.cfg) if len(pts) else TOO_FEW_POINTS
+        reason, weak = structure_check(pts, nrm, self.cfg) if len(pts) else (TOO_FEW_POINTS, None)
         icp = self.icp
-        if reason != OK:
+        if reason not in (OK, DEGENERATE):
             # keep odometry; still extend the local map when the points are usable at all
             if reason != TOO_FEW_POINTS:
                 _, frame_down = icp.voxelize(pts)
@@ -190,6 +213,13 @@ class PoseEstimator:
         new_pose = np.asarray(new_pose, dtype=np.float64)
         if self.cfg.planar:
             new_pose = planar_merge(new_pose, pred)
+        if weak is not None:
+            # degenerate structure: drop the correction along the unconstrained direction
+            axis = pred[:3, :3] @ weak
+            shift = new_pose[:3, 3] - pred[:3, 3]
+            new_pose[:3, 3] -= (shift @ axis) * axis
+        if self.cfg.icp_weight < 1.0:
+            new_pose = blend(pred, new_pose, self.cfg.icp_weight)
         corr = transforms.invert(pred) @ new_pose
         corr_m = float(np.linalg.norm(corr[:3, 3]))
         corr_rad = float(math.acos(np.clip((np.trace(corr[:3, :3]) - 1) / 2, -1.0, 1.0)))
@@ -207,4 +237,6 @@ class PoseEstimator:
         icp.local_map.update(frame_down, new_pose)
         icp.last_delta = transforms.invert(icp.last_pose) @ new_pose
         icp.last_pose = new_pose
-        return self._accept(PoseEstimate(new_pose, False, OK, True, corr_m, corr_rad))
+        return self._accept(
+            PoseEstimate(new_pose, weak is not None, reason, True, corr_m, corr_rad)
+        )
