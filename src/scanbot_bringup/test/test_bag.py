@@ -1,0 +1,134 @@
+"""Segmented rosbag2 recording: readable by rosbags and mcap, and survives SIGKILL."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+
+from scanbot_bringup.core.bag import TYPESTORE, BagRecorder, read_bag
+
+Odometry = TYPESTORE.types["nav_msgs/msg/Odometry"]
+Header = TYPESTORE.types["std_msgs/msg/Header"]
+Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
+
+
+def _odom(i: int) -> bytes:
+    T = TYPESTORE.types  # noqa: N806 - message classes by ROS type name
+    o = Odometry(
+        header=Header(stamp=Time(sec=i, nanosec=0), frame_id="odom"),
+        child_frame_id="base_link",
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](
+            pose=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=float(i), y=0.0, z=0.0),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            ),
+            covariance=np.zeros(36),
+        ),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](
+            twist=T["geometry_msgs/msg/Twist"](
+                linear=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+            ),
+            covariance=np.zeros(36),
+        ),
+    )
+    return TYPESTORE.serialize_cdr(o, "nav_msgs/msg/Odometry")
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_segments_read_back_with_rosbags_and_mcap(tmp_path):
+    clock = FakeClock()
+    bag = tmp_path / "run"
+    with BagRecorder(bag, segment_s=1.0, clock=clock) as rec:
+        rec.add_topic("/odom", "nav_msgs/msg/Odometry")
+        rec.add_topic("/never", "std_msgs/msg/String")
+        for i in range(30):
+            clock.t = i * 0.1  # 3 s of messages → 3 segments
+            rec.write("/odom", 1_000_000_000 + i * 100_000_000, _odom(i))
+    files = sorted(p.name for p in bag.glob("*.mcap"))
+    assert files == ["run_0.mcap", "run_1.mcap", "run_2.mcap"]
+    assert not list(bag.glob(".segment_*"))
+    with Reader(bag) as r:
+        assert r.message_count == 30
+        xs = [TYPESTORE.deserialize_cdr(raw, c.msgtype).pose.pose.position.x
+              for c, _, raw in r.messages()]  # fmt: skip
+        assert xs == [float(i) for i in range(30)]
+        assert {c.topic for c in r.connections} >= {"/odom"}
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    seen = []
+    for f in files:
+        with open(bag / f, "rb") as fh:
+            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+            seen += [m.pose.pose.position.x for *_, m in reader.iter_decoded_messages()]
+    assert seen == [float(i) for i in range(30)]
+
+
+def test_rejects_unknown_types_topics_and_existing_path(tmp_path):
+    rec = BagRecorder(tmp_path / "b")
+    with pytest.raises(ValueError, match="not a ROS 2 Jazzy message type"):
+        rec.add_topic("/x", "my_msgs/msg/Nope")
+    with pytest.raises(ValueError, match="not declared"):
+        rec.write("/x", 0, b"")
+    rec.close()
+    with pytest.raises(FileExistsError):
+        BagRecorder(tmp_path / "b")
+
+
+CHILD = textwrap.dedent(
+    """
+    import sys, time
+    sys.path.insert(0, {testdir!r})
+    from test_bag import _odom
+    from scanbot_bringup.core.bag import BagRecorder
+    rec = BagRecorder({bag!r}, segment_s=0.5)
+    rec.add_topic("/odom", "nav_msgs/msg/Odometry")
+    i = 0
+    while True:
+        rec.write("/odom", 1_000_000_000 + i * 10_000_000, _odom(i))
+        print(i, time.monotonic(), flush=True)
+        i += 1
+        time.sleep(0.01)
+    """
+)
+
+
+def test_sigkill_leaves_a_bag_with_everything_but_the_last_second(tmp_path):
+    bag = tmp_path / "killed"
+    script = CHILD.format(testdir=os.path.dirname(__file__), bag=str(bag))
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    written = []
+    t_end = time.monotonic() + 3.0
+    while time.monotonic() < t_end:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        i, t = line.split()
+        written.append((int(i), float(t)))
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(10)
+    kill_t = time.monotonic()
+    assert len(written) > 50, "the child did not write"
+    with Reader(bag) as r:
+        got = [TYPESTORE.deserialize_cdr(raw, c.msgtype).pose.pose.position.x
+               for c, _, raw in r.messages()]  # fmt: skip
+    must_have = [i for i, t in written if t < kill_t - 1.0]
+    assert got[: len(must_have)] == [float(i) for i in must_have], json.dumps(
+        {"got": len(got), "must": len(must_have)}
+    )
+    assert [t for t, *_ in read_bag(bag)]  # the helper reads it too
