@@ -66,7 +66,10 @@ def compute_shortest_path(pen, g, rhs, K, node, pos, size, Wp, ROW, COL, start, 
         a1 = K[0]
         a2 = K[1]
         ms = min(g[start], rhs[start])
-        if not (key_less(a1, a2, ms + km, ms) or rhs[start] > g[start]):
+        # Keys are float sums; one ulp must not end the search early (it did, in the oracle
+        # test), so keys within a relative 1e-9 of the start's count as "not greater".
+        s1 = ms + km
+        if not (a1 <= s1 + 1e-9 * (1.0 + abs(s1)) or rhs[start] > g[start]):
             break
         if expansions >= max_exp:
             return expansions, False

@@ -1,0 +1,325 @@
+"""The navigator's logic without ROS: goals in, velocity commands and per-goal results out.
+
+One goal at a time; a new goal preempts the old one (the old one ends ``aborted``). Each
+:meth:`Navigator.step` takes the robot pose, repairs the D* Lite search for the current cell and
+costs (cheap when nothing changed), follows the path, watches for being stuck, and finishes the
+goal as ``succeeded``, ``unreachable`` (with the reachable cell nearest the goal) or ``aborted``
+(with the reason). The ROS node and the in-process simulator evaluation both drive this class.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from scanbot_common.core.grid import GridMap
+from scanbot_common.core.transforms import wrap_angle
+from scanbot_navigation.config import NavigatorConfig
+from scanbot_navigation.core.controller import Command, PathFollower
+from scanbot_navigation.core.costmap import Costmap
+from scanbot_navigation.core.dstar_lite import BUDGET, UNREACHABLE, DStarLite
+from scanbot_navigation.core.turns import TurnCounter
+
+SUCCEEDED, ABORTED = "succeeded", "aborted"
+
+
+@dataclass(frozen=True)
+class NavResult:
+    """What one goal came to. Distances in metres, times in seconds, positions map-frame xy."""
+
+    goal_id: int
+    source: str
+    status: str  # 'succeeded' | 'unreachable' | 'aborted'
+    reason: str
+    goal_xy: tuple[float, float]
+    final_xy: tuple[float, float] | None
+    distance_m: float
+    turns_left: int
+    turns_right: int
+    replans: int
+    stuck_events: int
+    duration_s: float
+    nearest_reachable_xy: tuple[float, float] | None = None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class GoalDecision:
+    accepted: bool
+    reason: str
+    goal_id: int
+    #: the goal this one preempted, if any (already finished as 'aborted')
+    preempted: NavResult | None = None
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """Velocity command, a new path to publish (None if unchanged), finished goals."""
+
+    command: Command
+    path_xy: np.ndarray | None = None
+    results: list[NavResult] = field(default_factory=list)
+
+
+@dataclass
+class _Goal:
+    goal_id: int
+    source: str
+    x: float
+    y: float
+    yaw: float | None
+    t0: float
+    turns: TurnCounter
+    distance_m: float = 0.0
+    replans: int = 0
+    stuck_events: int = 0
+    last_pose: tuple[float, float, float] | None = None
+    planned: bool = False
+    path_cells: np.ndarray | None = None
+    history: deque = field(default_factory=deque)
+    phase: str = "plan"
+
+
+class Navigator:
+    """Costmap + D* Lite + path follower + stuck recovery + turn counting, for one robot."""
+
+    def __init__(self, cfg: NavigatorConfig | None = None):
+        self.cfg = cfg or NavigatorConfig()
+        self.costmap: Costmap | None = None
+        self.planner: DStarLite | None = None
+        self.follower = PathFollower(self.cfg.controller)
+        self.goal: _Goal | None = None
+        self._next_id = 1
+        self._costs_changed = False
+        self.last_result: NavResult | None = None
+        self.last_plan_expansions = 0
+
+    # ---------------------------------------------------------------- inputs
+    def set_map(self, grid: GridMap) -> int:
+        """Take a new occupancy grid; returns the number of cells whose cost changed.
+
+        Same geometry: the costmap is updated locally and D* Lite gets only the changed cells.
+        New geometry (size, resolution, origin): both are rebuilt and an active goal replans.
+        """
+        if grid.frame_id != self.cfg.node.map_frame:
+            raise ValueError(
+                f"OccupancyGrid.header.frame_id: {grid.frame_id!r}, expected "
+                f"{self.cfg.node.map_frame!r}"
+            )
+        if self.costmap is not None and self.costmap.matches(grid):
+            rows, cols = self.costmap.update(grid)
+            if len(rows) and self.planner is not None:
+                self.planner.update_cells(rows, cols, self.costmap.pen[rows, cols])
+                self._costs_changed = True
+            return len(rows)
+        self.costmap = Costmap(self.cfg.costmap, grid)
+        self.planner = DStarLite(self.costmap.pen, self.cfg.planner.max_expansions_per_cell)
+        if self.goal is not None:
+            self.goal.planned = False
+            self.goal.replans += 1
+        return grid.data.size
+
+    def set_goal(
+        self, x: float, y: float, yaw: float | None, frame_id: str, source: str, t_s: float
+    ) -> GoalDecision:
+        """Validate and start a goal (map-frame metres, yaw in rad or None for "any")."""
+        gid = self._next_id
+        self._next_id += 1
+        reason = self._check_goal(x, y, yaw, frame_id)
+        if reason:
+            return GoalDecision(False, reason, gid)
+        preempted = None
+        if self.goal is not None:
+            preempted = self._finish(ABORTED, f"preempted by goal {gid} from {source}", t_s)
+        self.goal = _Goal(gid, source, float(x), float(y), None if yaw is None else float(yaw),
+                          float(t_s), TurnCounter(self.cfg.turns))  # fmt: skip
+        rows, cols = self.costmap.clear_obstacles()
+        if len(rows):
+            self.planner.update_cells(rows, cols, self.costmap.pen[rows, cols])
+        return GoalDecision(True, "accepted", gid, preempted)
+
+    def _check_goal(self, x, y, yaw, frame_id) -> str:
+        if not (math.isfinite(x) and math.isfinite(y)) or (
+            yaw is not None and not math.isfinite(yaw)
+        ):
+            return f"goal has NaN or inf: x={x}, y={y}, yaw={yaw}"
+        if frame_id != self.cfg.node.map_frame:
+            return f"goal frame {frame_id!r} is not the map frame {self.cfg.node.map_frame!r}"
+        if self.costmap is None:
+            return "no occupancy grid received yet"
+        if not self.costmap.in_bounds(self.costmap.world_to_cell(x, y)):
+            return f"goal ({x:.2f}, {y:.2f}) is outside the map"
+        return ""
+
+    def cancel(self, reason: str, t_s: float) -> NavResult | None:
+        """Abort the active goal (e.g. no pose); None when idle."""
+        if self.goal is None:
+            return None
+        return self._finish(ABORTED, reason, t_s)
+
+    # ---------------------------------------------------------------- the control step
+    def step(
+        self, x: float, y: float, yaw: float, t_s: float, collided: bool = False
+    ) -> StepOutput:
+        """One control cycle at pose (x, y, yaw) (map frame) and time t_s (s)."""
+        stop = Command(0.0, 0.0, "idle")
+        g = self.goal
+        if g is None:
+            return StepOutput(stop)
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            return StepOutput(stop, results=[self._finish(ABORTED, "pose has NaN or inf", t_s)])
+        self._account_motion(g, x, y, yaw)
+        rcfg = self.cfg.recovery
+        if rcfg.goal_timeout_s > 0 and t_s - g.t0 > rcfg.goal_timeout_s:
+            return StepOutput(stop, results=[self._finish(ABORTED, "goal timeout", t_s, (x, y))])
+        cm = self.costmap
+        robot = cm.world_to_cell(x, y)
+        if not cm.in_bounds(robot):
+            return StepOutput(
+                stop, results=[self._finish(ABORTED, "robot is outside the map", t_s, (x, y))]
+            )
+        # Stuck or collided: mark what is ahead as an obstacle and plan around it.
+        if collided or self._stuck(g, x, y, yaw, t_s):
+            g.stuck_events += 1
+            g.history.clear()
+            if g.stuck_events > rcfg.max_stuck_events:
+                return StepOutput(stop, results=[self._finish(
+                    ABORTED, f"stuck {g.stuck_events} times", t_s, (x, y))])  # fmt: skip
+            self._mark_ahead(x, y, yaw)
+            g.replans += 1
+        start = self._start_cell(robot)
+        if start is None:
+            return StepOutput(stop, results=[self._finish(
+                ABORTED, "robot is inside an obstacle with no free cell nearby", t_s, (x, y))])  # fmt: skip
+        new_path = None
+        if not g.planned:
+            self.planner.set_goal(cm.world_to_cell(g.x, g.y), start)
+            g.planned = True
+            self._costs_changed = True
+        self.planner.set_start(start)
+        if self._costs_changed or g.path_cells is None or tuple(g.path_cells[0]) != start:
+            res = self.planner.plan()
+            self.last_plan_expansions = res.expansions
+            if self._costs_changed and g.path_cells is not None and res.expansions > 0:
+                g.replans += 1
+            self._costs_changed = False
+            if res.status == UNREACHABLE:
+                near = None
+                if res.nearest is not None:
+                    near = tuple(float(v) for v in cm.cell_to_world(np.array([res.nearest]))[0])
+                return StepOutput(stop, results=[self._finish(
+                    UNREACHABLE, "no path to the goal", t_s, (x, y), near)])  # fmt: skip
+            if res.status == BUDGET:
+                return StepOutput(stop, results=[self._finish(
+                    ABORTED, "planner expansion cap reached", t_s, (x, y))])  # fmt: skip
+            changed = g.path_cells is None or not np.array_equal(res.path, g.path_cells)
+            g.path_cells = res.path
+            if changed:
+                path_xy = cm.cell_to_world(res.path)
+                path_xy[-1] = (g.x, g.y)  # the goal itself lies in the last (free) cell
+                if start != robot:
+                    path_xy = np.vstack([[x, y], path_xy])
+                self.follower.set_path(path_xy)
+                new_path = path_xy
+        cmd = self.follower.command(x, y, yaw, g.yaw)
+        g.phase = cmd.phase
+        g.history.append((t_s, x, y, yaw, cmd.linear_mps != 0.0 or cmd.angular_radps != 0.0))
+        if cmd.phase == "arrived":
+            return StepOutput(Command(0.0, 0.0, "arrived"), new_path,
+                              [self._finish(SUCCEEDED, "arrived", t_s, (x, y))])  # fmt: skip
+        return StepOutput(cmd, new_path)
+
+    # ---------------------------------------------------------------- helpers
+    def _account_motion(self, g: _Goal, x: float, y: float, yaw: float) -> None:
+        if g.last_pose is not None:
+            lx, ly, lyaw = g.last_pose
+            ds = math.hypot(x - lx, y - ly)
+            dyaw = wrap_angle(yaw - lyaw)
+            g.distance_m += ds
+            if g.phase != "align":  # the final alignment is not a PCP turn (like look-around)
+                g.turns.add(ds, dyaw)
+        g.last_pose = (x, y, yaw)
+
+    def _stuck(self, g: _Goal, x, y, yaw, t_s) -> bool:
+        rc = self.cfg.recovery
+        h = g.history
+        while h and t_s - h[0][0] > rc.stuck_window_s:
+            h.popleft()
+        if not h or t_s - h[0][0] < 0.9 * rc.stuck_window_s or not all(e[4] for e in h):
+            return False
+        t0, x0, y0, yaw0, _ = h[0]
+        moved = math.hypot(x - x0, y - y0)
+        turned = max(abs(wrap_angle(e[3] - yaw0)) for e in h)
+        return moved < rc.stuck_distance_m and turned < rc.stuck_yaw_rad
+
+    def _mark_ahead(self, x: float, y: float, yaw: float) -> None:
+        rc = self.cfg.recovery
+        cm = self.costmap
+        res = cm.resolution_m
+        ahead = self.cfg.costmap.robot_radius_m + rc.stuck_patch_ahead_m
+        half = rc.stuck_patch_width_m / 2
+        pts = []
+        for a in np.arange(ahead, ahead + 2 * res + 1e-9, res / 2):
+            for b in np.arange(-half, half + 1e-9, res / 2):
+                pts.append((x + a * math.cos(yaw) - b * math.sin(yaw),
+                            y + a * math.sin(yaw) + b * math.cos(yaw)))  # fmt: skip
+        rc_cells = cm.grid.world_to_cell(np.array(pts))
+        rows, cols = cm.add_obstacles(rc_cells[:, 0], rc_cells[:, 1])
+        if len(rows):
+            self.planner.update_cells(rows, cols, cm.pen[rows, cols])
+            self._costs_changed = True
+
+    def _start_cell(self, robot: tuple[int, int]) -> tuple[int, int] | None:
+        """The robot's cell, or the nearest unblocked cell within the escape radius."""
+        pen = self.costmap.pen
+        if np.isfinite(pen[robot]):
+            return robot
+        res = self.costmap.resolution_m
+        rad = int(math.ceil(self.cfg.planner.escape_radius_m / res))
+        r0, c0 = max(0, robot[0] - rad), max(0, robot[1] - rad)
+        win = pen[r0 : robot[0] + rad + 1, c0 : robot[1] + rad + 1]
+        rr, cc = np.nonzero(np.isfinite(win))
+        if len(rr) == 0:
+            return None
+        d2 = (rr + r0 - robot[0]) ** 2 + (cc + c0 - robot[1]) ** 2
+        k = int(np.argmin(d2))
+        if d2[k] > rad * rad:
+            return None
+        return (int(rr[k] + r0), int(cc[k] + c0))
+
+    def _finish(self, status, reason, t_s, final_xy=None, nearest=None) -> NavResult:
+        g = self.goal
+        self.goal = None
+        self.follower.set_path(np.zeros((0, 2)))
+        r = NavResult(
+            goal_id=g.goal_id, source=g.source, status=status, reason=reason,
+            goal_xy=(g.x, g.y), final_xy=final_xy, distance_m=round(g.distance_m, 4),
+            turns_left=g.turns.left, turns_right=g.turns.right, replans=g.replans,
+            stuck_events=g.stuck_events, duration_s=round(t_s - g.t0, 4),
+            nearest_reachable_xy=nearest,
+        )  # fmt: skip
+        self.last_result = r
+        return r
+
+    def status(self) -> dict:
+        """State for /diagnostics."""
+        g = self.goal
+        out = {
+            "state": "idle" if g is None else g.phase,
+            "map": "none"
+            if self.costmap is None
+            else f"{self.costmap.shape[1]}x{self.costmap.shape[0]}",
+            "last_plan_expansions": self.last_plan_expansions,
+        }
+        if g is not None:
+            out.update(goal_id=g.goal_id, source=g.source, goal_xy=(g.x, g.y),
+                       distance_m=round(g.distance_m, 3), replans=g.replans,
+                       turns_left=g.turns.left, turns_right=g.turns.right)  # fmt: skip
+        if self.last_result is not None:
+            out["last_result"] = self.last_result.to_dict()
+        return out
