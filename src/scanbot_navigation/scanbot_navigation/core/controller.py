@@ -42,14 +42,31 @@ class PathFollower:
         self._i = 0
 
     def _lookahead(self, x: float, y: float) -> np.ndarray:
+        """The point ``lookahead_m`` along the path past the robot's projection onto it."""
         p = self.path
-        d = np.hypot(p[:, 0] - x, p[:, 1] - y)
-        # Progress only moves forward, within a window, so a path that doubles back near the
-        # robot does not make it skip ahead.
-        window = d[self._i : self._i + 50]
-        self._i += int(np.argmin(window))
-        beyond = np.nonzero(d[self._i :] > self.cfg.lookahead_m)[0]
-        return p[self._i + beyond[0]] if len(beyond) else p[-1]
+        if len(p) == 1:
+            return p[0]
+        # Project onto the segments near the current progress only (forward window), so a
+        # path that doubles back near the robot does not make it skip ahead.
+        j0 = self._i
+        j1 = min(len(p) - 1, j0 + 60)
+        a, b = p[j0:j1], p[j0 + 1 : j1 + 1]
+        ab = b - a
+        L2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+        t = np.clip(((x - a[:, 0]) * ab[:, 0] + (y - a[:, 1]) * ab[:, 1]) / L2, 0.0, 1.0)
+        q = a + t[:, None] * ab
+        k = int(np.argmin(np.hypot(q[:, 0] - x, q[:, 1] - y)))
+        self._i = j0 + k
+        point, left, i = q[k], self.cfg.lookahead_m, self._i
+        while i < len(p) - 1:
+            seg = p[i + 1] - point
+            d = float(np.hypot(*seg))
+            if d >= left:
+                return point + seg * (left / d)
+            left -= d
+            point = p[i + 1]
+            i += 1
+        return p[-1]
 
     def command(self, x: float, y: float, yaw: float, goal_yaw: float | None = None) -> Command:
         """Velocity towards the path's end; ``goal_yaw`` (rad) to align to after arriving."""

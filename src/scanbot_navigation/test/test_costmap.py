@@ -1,0 +1,74 @@
+"""Costmap: hard inflation, soft band, unknown cost, and local updates equal a full rebuild."""
+
+import math
+
+import numpy as np
+import pytest
+
+from scanbot_common.core.grid import GridMap
+from scanbot_navigation.config import CostmapConfig
+from scanbot_navigation.core.costmap import Costmap
+
+RES = 0.05
+
+
+def test_inflation_blocks_robot_radius_and_decays_over_the_band():
+    data = np.zeros((61, 61), np.int8)
+    data[30, 30] = 100
+    cfg = CostmapConfig(robot_radius_m=0.2, inflation_band_m=0.3, inflation_cost=4.0)
+    pen = Costmap(cfg, GridMap(data, RES)).pen
+    blocked_m = 0.2 + RES / 2
+    for dc in range(0, 20):
+        d = dc * RES
+        value = pen[30, 30 + dc]
+        if d <= blocked_m:
+            assert value == math.inf, f"cell {dc} cells away must be blocked"
+        elif d < blocked_m + 0.3:
+            assert value == pytest.approx(4.0 * (1 - (d - blocked_m) / 0.3))
+        else:
+            assert value == 0.0
+    # Monotone non-increasing away from the obstacle.
+    row = pen[30, 35:]
+    assert (np.diff(row) <= 1e-12).all()
+
+
+def test_unknown_is_traversable_at_its_cost_or_blocked_when_asked():
+    data = np.full((20, 20), -1, np.int8)
+    data[:, :10] = 0
+    pen = Costmap(CostmapConfig(unknown_cost=2.5), GridMap(data, RES)).pen
+    assert (pen[:, :10] == 0).all() and (pen[:, 10:] == 2.5).all()
+    pen = Costmap(CostmapConfig(unknown_is_blocked=True), GridMap(data, RES)).pen
+    assert np.isinf(pen[:, 10:]).all()
+
+
+def test_local_updates_equal_a_full_rebuild():
+    rng = np.random.default_rng(5)
+    cfg = CostmapConfig()
+    data = np.full((150, 170), -1, np.int8)
+    cm = Costmap(cfg, GridMap(data.copy(), RES))
+    for _ in range(60):
+        r, c = int(rng.integers(150)), int(rng.integers(170))
+        h, w = int(rng.integers(1, 30)), int(rng.integers(1, 30))
+        data[r : r + h, c : c + w] = rng.choice([-1, 0, 100, 30, 70])
+        old = cm.pen.copy()
+        rows, cols = cm.update(GridMap(data.copy(), RES))
+        full = Costmap(cfg, GridMap(data.copy(), RES)).pen
+        np.testing.assert_array_equal(cm.pen, full)
+        changed = np.zeros_like(old, bool)
+        changed[rows, cols] = True
+        np.testing.assert_array_equal(changed, old != full)
+
+
+def test_recovery_obstacles_are_added_and_cleared():
+    data = np.zeros((40, 40), np.int8)
+    cm = Costmap(CostmapConfig(), GridMap(data, RES))
+    rows, cols = cm.add_obstacles(np.array([20]), np.array([20]))
+    assert len(rows) > 0 and np.isinf(cm.pen[20, 20])
+    rows2, _ = cm.clear_obstacles()
+    assert len(rows2) == len(rows) and (cm.pen == 0).all()
+
+
+def test_geometry_change_is_refused():
+    cm = Costmap(CostmapConfig(), GridMap(np.zeros((10, 10), np.int8), RES))
+    with pytest.raises(ValueError, match="geometry"):
+        cm.update(GridMap(np.zeros((10, 11), np.int8), RES))

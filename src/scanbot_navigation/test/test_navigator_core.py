@@ -1,0 +1,165 @@
+"""The navigator core driven on a kinematic unicycle in synthetic houses (no ROS)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from scanbot_common.core.grid import GridMap
+from scanbot_navigation.config import NavigatorConfig, RecoveryConfig
+from scanbot_navigation.core.navigator import Navigator
+from scanbot_navigation.core.synthetic import house_grid
+
+RES = 0.05
+ROBOT_RADIUS_M = 0.15  # the body; the costmap inflates by 0.2 m
+
+
+def collides(occ: np.ndarray, x: float, y: float) -> bool:
+    r = int(math.ceil(ROBOT_RADIUS_M / RES))
+    cr, cc = int(y / RES), int(x / RES)
+    win = occ[max(0, cr - r) : cr + r + 1, max(0, cc - r) : cc + r + 1]
+    rr, cs = np.nonzero(win)
+    # distance from the robot centre to the nearest point of each occupied cell square
+    px = (cs + max(0, cc - r)) * RES
+    py = (rr + max(0, cr - r)) * RES
+    dx = np.maximum(np.maximum(px - x, 0), x - (px + RES))
+    dy = np.maximum(np.maximum(py - y, 0), y - (py + RES))
+    return bool((np.hypot(dx, dy) < ROBOT_RADIUS_M).any())
+
+
+def drive(nav, occ, x, y, yaw, t_max=200.0, dt=0.1, on_step=None):
+    """Step the navigator and a unicycle that stops at obstacles; returns (result, collisions)."""
+    t, collisions, collided = 0.0, 0, False
+    while t < t_max:
+        out = nav.step(x, y, yaw, t, collided=collided)
+        if on_step is not None:
+            on_step(nav, t)
+        if out.results:
+            return out.results[-1], collisions
+        v, w = out.command.linear_mps, out.command.angular_radps
+        nx, ny = x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt
+        collided = collides(occ, nx, ny)
+        if collided:
+            collisions += 1
+        else:
+            x, y = nx, ny
+        yaw += w * dt
+        t += dt
+    raise AssertionError("navigator neither finished nor aborted the goal")
+
+
+def free_cells(nav):
+    return np.argwhere(np.isfinite(nav.costmap.pen))
+
+
+def test_reaches_random_goals_in_known_houses_without_collision():
+    rng = np.random.default_rng(1)
+    outcomes = []
+    for seed in range(3):
+        gt = house_grid(160, 160, np.random.default_rng(seed), RES)
+        nav = Navigator()
+        nav.set_map(GridMap(gt, RES))
+        free = free_cells(nav)
+        for _ in range(3):
+            s, g = free[rng.integers(len(free))], free[rng.integers(len(free))]
+            x, y = (s[::-1] + 0.5) * RES
+            gx, gy = (g[::-1] + 0.5) * RES
+            d = nav.set_goal(gx, gy, 0.5, "map", "roi", 0.0)
+            assert d.accepted, d.reason
+            res, collisions = drive(nav, gt >= 50, x, y, float(rng.uniform(-3, 3)))
+            outcomes.append((res.status, collisions))
+            assert res.status == "succeeded", res
+            assert res.final_xy is not None
+            assert math.hypot(res.final_xy[0] - gx, res.final_xy[1] - gy) <= 0.3 + 1e-9
+            assert res.distance_m >= math.hypot(gx - x, gy - y) - 0.3
+            assert collisions == 0
+    assert len(outcomes) == 9
+
+
+def test_unknown_space_is_explored_and_an_unseen_wall_forces_a_replan():
+    # Known: a free corridor map; the truth has a wall with a gap the map does not show.
+    gt = np.zeros((80, 120), np.int8)
+    gt[:2, :] = gt[-2:, :] = gt[:, :2] = gt[:, -2:] = 100
+    gt[2:60, 60:62] = 100  # wall from the top, gap at rows 60..77
+    known = np.full_like(gt, -1)
+    nav = Navigator()
+    nav.set_map(GridMap(known, RES))
+    nav.set_goal(5.0, 1.0, None, "map", "nbv", 0.0)
+
+    def reveal(nav_, t):  # a crude sensor: the truth within 1.5 m of the robot becomes known
+        g = nav_.goal
+        if g is None or g.last_pose is None:
+            return
+        x, y, _ = g.last_pose
+        rr, cc = np.ogrid[: gt.shape[0], : gt.shape[1]]
+        m = (rr * RES - y) ** 2 + (cc * RES - x) ** 2 <= 1.5**2
+        known[m] = gt[m]
+        nav_.set_map(GridMap(known.copy(), RES))
+
+    res, collisions = drive(nav, gt >= 50, 1.0, 1.0, 0.0, on_step=reveal)
+    assert res.status == "succeeded", res
+    assert res.replans >= 1 and collisions == 0
+    assert res.distance_m > 4.0  # it had to go round the wall through the gap
+
+
+def test_enclosed_goal_is_unreachable_with_the_nearest_reachable_cell():
+    gt = np.zeros((60, 60), np.int8)
+    gt[20:41, 20] = gt[20:41, 40] = gt[20, 20:41] = gt[40, 20:41] = 100
+    nav = Navigator()
+    nav.set_map(GridMap(gt, RES))
+    d = nav.set_goal(1.5, 1.5, None, "map", "roi", 0.0)
+    assert d.accepted
+    res, _ = drive(nav, gt >= 50, 0.3, 0.3, 0.0)
+    assert res.status == "unreachable"
+    nx, ny = res.nearest_reachable_xy
+    assert 0.7 < math.hypot(nx - 1.5, ny - 1.5) < 0.9  # just outside the inflated box
+
+
+def test_hidden_obstacle_is_detected_by_collision_and_avoided():
+    gt = np.zeros((60, 100), np.int8)
+    gt[:2, :] = gt[-2:, :] = gt[:, :2] = gt[:, -2:] = 100
+    truth = gt.copy()
+    truth[20:40, 50:54] = 100  # a pillar the map does not know
+    cfg = NavigatorConfig(recovery=RecoveryConfig(stuck_window_s=1.0))
+    nav = Navigator(cfg)
+    nav.set_map(GridMap(gt, RES))
+    nav.set_goal(4.5, 1.5, None, "map", "roi", 0.0)
+    res, collisions = drive(nav, truth >= 50, 0.5, 1.5, 0.0)
+    assert res.status == "succeeded", res
+    assert res.stuck_events >= 1 and res.replans >= 1 and collisions >= 1
+
+
+def test_robot_that_cannot_move_is_aborted_as_stuck():
+    gt = np.zeros((40, 40), np.int8)
+    cfg = NavigatorConfig(recovery=RecoveryConfig(stuck_window_s=1.0, max_stuck_events=2))
+    nav = Navigator(cfg)
+    nav.set_map(GridMap(gt, RES))
+    nav.set_goal(1.8, 1.0, 0.0, "map", "roi", 0.0)
+    t, out = 0.0, None
+    while t < 30:
+        out = nav.step(0.3, 1.0, 0.0, t)  # wheels spin, the robot never moves
+        if out.results:
+            break
+        t += 0.1
+    assert out.results and out.results[0].status == "aborted"
+    assert "stuck" in out.results[0].reason
+
+
+def test_goal_validation_and_preemption():
+    nav = Navigator()
+    assert "no occupancy grid" in nav.set_goal(1, 1, 0, "map", "roi", 0).reason
+    nav.set_map(GridMap(np.zeros((40, 40), np.int8), RES))
+    assert "NaN" in nav.set_goal(float("nan"), 1, 0, "map", "roi", 0).reason
+    assert "NaN" in nav.set_goal(1, 1, float("inf"), "map", "roi", 0).reason
+    assert "frame" in nav.set_goal(1, 1, 0, "odom", "roi", 0).reason
+    assert "outside" in nav.set_goal(5, 1, 0, "map", "roi", 0).reason
+    assert "outside" in nav.set_goal(-0.1, 1, 0, "map", "roi", 0).reason
+    first = nav.set_goal(1.0, 1.0, 0.0, "map", "roi", 0.0)
+    assert first.accepted and first.preempted is None
+    nav.step(0.3, 0.3, 0.0, 0.1)
+    second = nav.set_goal(1.5, 1.5, 0.0, "map", "nbv", 0.2)
+    assert second.accepted and second.preempted is not None
+    assert second.preempted.status == "aborted" and "preempted" in second.preempted.reason
+    assert second.preempted.goal_id == first.goal_id
+    with pytest.raises(ValueError, match="frame_id"):
+        nav.set_map(GridMap(np.zeros((40, 40), np.int8), RES, frame_id="odom"))
