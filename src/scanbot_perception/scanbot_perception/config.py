@@ -27,12 +27,14 @@ def _non_negative(obj, *names: str) -> None:
 
 @dataclass(frozen=True)
 class CloudConfig:
-    """Depth image → point cloud."""
+    """Depth image → the published frame cloud (the quality map's and local planner's input).
+
+    Defaults are the reference map's limits on depth along the optical axis (0.1–3.0 m)."""
 
     #: Keep pixels whose depth along the optical axis is above this (metres).
     min_depth_m: float = 0.1
     #: ... and below this (metres). Pixels beyond are dropped, not clamped.
-    max_depth_m: float = 5.0
+    max_depth_m: float = 3.0
     #: Keep every n-th pixel in u and v before back-projection (1 = all).
     pixel_stride: int = 1
 
@@ -109,8 +111,8 @@ class TSDFConfig:
     trunc_voxel_multiplier: float = 4.0
     #: Depth beyond this is not integrated (metres).
     max_depth_m: float = 4.0
-    #: Surface extraction keeps voxels with at least this integration weight.
-    weight_threshold: float = 1.0
+    #: Surface extraction keeps voxels whose integration weight exceeds this (frames seen).
+    weight_threshold: float = 0.5
 
     def __post_init__(self):
         _positive(self, "voxel_size_m", "block_resolution", "block_count")

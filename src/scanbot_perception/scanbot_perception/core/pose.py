@@ -27,6 +27,9 @@ from kiss_icp.kiss_icp import KissICP
 from scanbot_common.core import transforms
 from scanbot_perception.config import PoseConfig
 from scanbot_perception.core.cloud import transform_points
+from scanbot_perception.core.se3 import blend, planar_merge, yaw_of
+
+__all__ = ["PoseEstimate", "PoseEstimator", "blend", "planar_merge", "structure_check", "yaw_of"]
 
 OK = ""
 TOO_FEW_POINTS = "too_few_points"
@@ -46,40 +49,6 @@ class PoseEstimate:
     icp_used: bool
     correction_m: float = 0.0
     correction_rad: float = 0.0
-
-
-def yaw_of(T: np.ndarray) -> float:
-    return math.atan2(T[1, 0], T[0, 0])
-
-
-def planar_merge(T_icp: np.ndarray, T_pred: np.ndarray) -> np.ndarray:
-    """x, y, yaw from ``T_icp``; z, roll, pitch from ``T_pred`` (a robot on a flat floor)."""
-    dyaw = transforms.wrap_angle(yaw_of(T_icp) - yaw_of(T_pred))
-    c, s = math.cos(dyaw), math.sin(dyaw)
-    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    T = np.eye(4)
-    T[:3, :3] = Rz @ T_pred[:3, :3]
-    T[:2, 3] = T_icp[:2, 3]
-    T[2, 3] = T_pred[2, 3]
-    return T
-
-
-def blend(T_a: np.ndarray, T_b: np.ndarray, w: float) -> np.ndarray:
-    """Pose between ``T_a`` (w = 0) and ``T_b`` (w = 1): translation lerp, rotation slerp."""
-    d = transforms.invert(T_a) @ T_b
-    R = d[:3, :3]
-    angle = math.acos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))
-    out = np.eye(4)
-    if angle < 1e-9:
-        out[:3, :3] = np.eye(3)
-    else:
-        k = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-        k /= np.linalg.norm(k)
-        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        a = w * angle
-        out[:3, :3] = np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K
-    out[:3, 3] = w * d[:3, 3]
-    return T_a @ out
 
 
 def structure_check(

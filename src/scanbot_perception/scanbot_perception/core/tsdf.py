@@ -97,7 +97,14 @@ class TSDFFusion:
         """(N, 3) float32 zero-crossing points of the TSDF (map frame, metres)."""
         if self.frames == 0:
             return np.zeros((0, 3), np.float32)
-        pcd = self.vbg.extract_point_cloud(self.cfg.weight_threshold)
+        try:
+            pcd = self.vbg.extract_point_cloud(self.cfg.weight_threshold)
+        except RuntimeError as exc:
+            # Open3D 0.20 raises (instead of returning an empty cloud) when no voxel passes
+            # the weight threshold; anything else is a real error
+            if "has shape {0}" in str(exc):
+                return np.zeros((0, 3), np.float32)
+            raise
         if "positions" not in pcd.point:
             return np.zeros((0, 3), np.float32)
         return pcd.point.positions.numpy().astype(np.float32)
@@ -106,7 +113,12 @@ class TSDFFusion:
         """Marching-cubes mesh of the TSDF (legacy Open3D mesh, map frame)."""
         if self.frames == 0:
             return o3d.geometry.TriangleMesh()
-        return self.vbg.extract_triangle_mesh(self.cfg.weight_threshold).to_legacy()
+        try:
+            return self.vbg.extract_triangle_mesh(self.cfg.weight_threshold).to_legacy()
+        except RuntimeError as exc:  # as in surface_points: no voxel above the threshold
+            if "has shape {0}" in str(exc):
+                return o3d.geometry.TriangleMesh()
+            raise
 
 
 def label_points(

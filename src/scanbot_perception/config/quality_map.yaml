@@ -1,0 +1,29 @@
+# quality_map parameters: field names of scanbot_perception.config (units in the names).
+quality_map:
+  ros__parameters:
+    frame_cloud_topic: "/scanbot/frame_cloud"
+    pose_topic: "/scanbot/pose"
+    categories_topic: "/camera/instances/categories"
+    quality_map_topic: "/scanbot/quality_map"
+    occupancy_topic: "/scanbot/occupancy"
+    publish_period_s: 0.5
+    diagnostics_period_s: 1.0
+    max_pose_age_s: 0.2
+    output_dir: "runs/perception"
+    map:
+      map_size_m: 36.0
+      cell_size_m: 0.05
+      min_depth_m: 0.1
+      max_depth_m: 3.0
+      min_height_m: 0.2
+      max_height_m: 1.25
+      best_distance_m: 1.5
+      num_direction_bins: 8
+      quality_levels: 0
+      categories: ["chair", "table", "cabinet", "sofa", "bed", "sink", "bathtub", "counter", "toilet"]
+      structural_categories: ["wall", "floor", "ceiling", "door", "window"]
+      trajectory_length_updates: 200
+      obstacle_count_threshold: 10.0
+      occupied_min_count: 2
+      crop_pool: 3
+      global_pool: 9

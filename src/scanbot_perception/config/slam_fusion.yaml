@@ -1,0 +1,58 @@
+# slam_fusion parameters: field names of scanbot_perception.config (units in the names).
+slam_fusion:
+  ros__parameters:
+    depth_topic: "/camera/depth/image_raw"
+    camera_info_topic: "/camera/depth/camera_info"
+    instances_topic: "/camera/instances/image_raw"
+    categories_topic: "/camera/instances/categories"
+    odom_topic: "/odom"
+    external_pose_topic: "/sim/ground_truth/odom"
+    pose_topic: "/scanbot/pose"
+    frame_cloud_topic: "/scanbot/frame_cloud"
+    map_cloud_topic: "/scanbot/map_cloud"
+    save_service: "/scanbot/save"
+    map_frame: "map"
+    base_frame: "base_link"
+    camera_xyz_m: [0.0, 0.0, 1.25]
+    camera_rpy_rad: [-1.570796, 0.0, -1.570796]
+    max_odom_age_s: 0.2
+    instance_sync_tol_s: 0.02
+    map_cloud_period_s: 5.0
+    diagnostics_period_s: 1.0
+    frame_cloud_voxel_m: 0.0
+    output_dir: "runs/perception"
+    pose:
+      mode: "odometry_icp"
+      voxel_size_m: 0.05
+      max_range_m: 6.0
+      min_range_m: 0.2
+      fixed_threshold_m: 0.1
+      max_points_per_voxel: 20
+      max_num_iterations: 100
+      min_points: 200
+      min_extent_m: 0.3
+      min_constraint_ratio: 0.05
+      max_correction_m: 0.25
+      max_correction_rad: 0.15
+      icp_weight: 1.0
+      planar: true
+      max_num_threads: 1
+    tsdf:
+      voxel_size_m: 0.05
+      block_resolution: 8
+      block_count: 20000
+      trunc_voxel_multiplier: 4.0
+      max_depth_m: 4.0
+      weight_threshold: 0.5
+    object_map:
+      voxel_size_m: 0.02
+      min_range_m: 0.1
+      max_range_m: 3.0
+      best_distance_m: 1.5
+      max_distance_m: 3.0
+      eta: 1.0
+      psi_t_rad: 0.785398
+    cloud:
+      min_depth_m: 0.1
+      max_depth_m: 3.0
+      pixel_stride: 1

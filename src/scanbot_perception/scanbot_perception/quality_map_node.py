@@ -1,0 +1,184 @@
+"""quality_map: frame clouds + poses → the latched 2D quality map and occupancy grid.
+
+Subscribes /scanbot/frame_cloud (map frame, x y z instance), /scanbot/pose and the category
+table; publishes /scanbot/quality_map (UInt8MultiArray C×H×W, channel names in dim[0].label),
+/scanbot/occupancy and /diagnostics; serves <quality_map_topic>/save (PNG + .npz).
+The map is centred on the first pose. Bad input is logged, counted and skipped.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String, UInt8MultiArray
+from std_srvs.srv import Trigger
+
+from scanbot_common import conversions as cv
+from scanbot_common import qos
+from scanbot_perception.config import QualityMapConfig, QualityMapNodeConfig
+from scanbot_perception.core.quality_map import QualityMap
+from scanbot_perception.core.render import render_png
+from scanbot_perception.node_support import (
+    RejectCounter,
+    StampedBuffer,
+    declare_config,
+    diagnostics,
+    parse_categories,
+    reject_runtime_changes,
+)
+
+
+class QualityMapNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("quality_map", **kwargs)
+        self.cfg = declare_config(self, QualityMapNodeConfig)
+        self.map_cfg = declare_config(self, QualityMapConfig, "map.")
+        self.declare_parameter("output_dir", "runs/perception")
+        reject_runtime_changes(self)
+        self.rejects = RejectCounter(self)
+        self.map: QualityMap | None = None
+        self.categories: dict[int, str] = {}
+        self.poses = StampedBuffer()
+        self.pending: deque[tuple[int, np.ndarray, np.ndarray | None]] = deque(maxlen=20)
+        self.last_cloud_ns: int | None = None
+        self.frames = 0
+        self._published = -1
+        cfg = self.cfg
+        self.create_subscription(PointCloud2, cfg.frame_cloud_topic, self._on_cloud, qos.SENSOR)
+        self.create_subscription(Odometry, cfg.pose_topic, self._on_pose, qos.COMMAND)
+        self.create_subscription(String, cfg.categories_topic, self._on_categories, qos.LATCHED)
+        self.map_pub = self.create_publisher(UInt8MultiArray, cfg.quality_map_topic, qos.LATCHED)
+        self.grid_pub = self.create_publisher(OccupancyGrid, cfg.occupancy_topic, qos.LATCHED)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
+        self.create_service(Trigger, cfg.quality_map_topic + "/save", self._on_save)
+        self.create_timer(cfg.publish_period_s, self._publish)
+        self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
+
+    # ------------------------------------------------------------------ inputs
+
+    def _on_categories(self, msg: String) -> None:
+        try:
+            self.categories = parse_categories(msg.data)
+        except ValueError as exc:
+            self.rejects("bad_categories", str(exc))
+            return
+        if self.map is not None:
+            self.map.set_categories(self.categories)
+
+    def _on_pose(self, msg: Odometry) -> None:
+        try:
+            st = cv.odometry_to_transform(msg)
+        except ValueError as exc:
+            self.rejects("bad_pose", str(exc))
+            return
+        if not self.poses.push(st.stamp_ns, st.T):
+            self.rejects("pose_stamp_not_newer", f"{st.stamp_ns} ns ≤ {self.poses.last_stamp} ns")
+            return
+        if self.map is None:
+            self.map = QualityMap(self.map_cfg, (st.T[0, 3], st.T[1, 3]))
+            self.map.set_categories(self.categories)
+        self._drain()
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        try:
+            stamp = cv.time_to_ns(msg.header.stamp)
+            xyz, inst = cv.cloud_to_points(msg)
+        except ValueError as exc:
+            self.rejects("bad_cloud", str(exc))
+            return
+        if not np.isfinite(xyz).all():
+            self.rejects(
+                "non_finite_cloud", f"{int((~np.isfinite(xyz)).any(axis=1).sum())} points"
+            )
+            return
+        if len(xyz) == 0:
+            self.rejects("empty_frame", "frame cloud without points")
+            return
+        newest = max([self.last_cloud_ns or -1] + [s for s, _, _ in self.pending])
+        if stamp <= newest:
+            self.rejects("cloud_stamp_not_newer", f"{stamp} ns ≤ {newest} ns")
+            return
+        self.pending.append((stamp, xyz, inst))
+        self._drain()
+
+    def _drain(self) -> None:
+        """Fuse the pending clouds whose pose has arrived; drop those it never will."""
+        tol = int(self.cfg.max_pose_age_s * 1e9)
+        while self.pending and self.map is not None:
+            stamp, xyz, inst = self.pending[0]
+            T = self.poses.at(stamp, tol)
+            if T is None:
+                if self.poses.last_stamp is not None and self.poses.last_stamp > stamp + tol:
+                    self.pending.popleft()
+                    self.rejects("no_pose", f"no pose within {self.cfg.max_pose_age_s} s")
+                    continue
+                return
+            self.pending.popleft()
+            self.map.update(xyz, inst, (T[0, 3], T[1, 3]))
+            self.last_cloud_ns = stamp
+            self.frames += 1
+
+    # ------------------------------------------------------------------ outputs
+
+    def _publish(self) -> None:
+        if self.map is None or self.frames == self._published:
+            return
+        self._published = self.frames
+        self.map_pub.publish(cv.chw_to_multiarray(self.map.to_uint8(), self.map.names))
+        stamp = self.get_clock().now().nanoseconds
+        self.grid_pub.publish(cv.grid_to_occupancy(self.map.occupancy(), stamp))
+
+    def _publish_diagnostics(self) -> None:
+        values = {"frames": self.frames, "pending_clouds": len(self.pending)}
+        if self.map is not None:
+            values["explored_cells"] = int((self.map.layers[1] > 0).sum())
+        msg = "running" if self.frames else "waiting for frame clouds and poses"
+        self.diag_pub.publish(diagnostics(self, msg, values, self.rejects))
+
+    def _on_save(self, request, response):
+        if self.map is None:
+            response.success, response.message = False, "nothing to save: no pose yet"
+            return response
+        out = Path(self.get_parameter("output_dir").value)
+        try:
+            png = render_png(self.map.channels(), self.map.names, out / "quality_map.png")
+            npz = out / "quality_map.npz"
+            np.savez_compressed(
+                npz, channels=self.map.to_uint8(), names=np.array(self.map.names),
+                origin_xy_m=np.array(self.map.origin_xy_m), cell_size_m=self.map_cfg.cell_size_m,
+            )  # fmt: skip
+        except OSError as exc:
+            response.success, response.message = False, f"save failed: {exc}"
+            return response
+        response.success, response.message = True, f"{png}, {npz}"
+        return response
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        node = QualityMapNode()
+    except ValueError as exc:  # invalid parameters: say which, exit non-zero
+        rclpy.logging.get_logger("quality_map").fatal(f"invalid configuration: {exc}")
+        rclpy.try_shutdown()
+        sys.exit(2)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

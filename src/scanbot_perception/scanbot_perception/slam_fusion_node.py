@@ -1,0 +1,301 @@
+"""slam_fusion: depth + odometry → pose (KISS-ICP on odometry), TSDF, object map, frame cloud.
+
+Subscribes depth, camera_info, instances, categories and /odom (or an external pose);
+publishes /scanbot/pose, /scanbot/frame_cloud, the latched /scanbot/map_cloud and
+/diagnostics; serves /scanbot/save. Bad input is logged, counted and skipped.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from scanbot_common import conversions as cv
+from scanbot_common import qos
+from scanbot_perception.config import (
+    CloudConfig,
+    ObjectMapConfig,
+    PoseConfig,
+    SlamFusionConfig,
+    TSDFConfig,
+)
+from scanbot_perception.core import pose as pose_core
+from scanbot_perception.core.cloud import (
+    depth_normals,
+    depth_to_cloud,
+    mount_transform,
+    transform_points,
+    voxel_downsample,
+)
+from scanbot_perception.core.object_map import ObjectMap
+from scanbot_perception.core.tsdf import TSDFFusion, export_ply
+from scanbot_perception.node_support import (
+    RejectCounter,
+    StampedBuffer,
+    declare_config,
+    diagnostics,
+    parse_categories,
+    reject_runtime_changes,
+)
+
+
+class SlamFusionNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("slam_fusion", **kwargs)
+        self.cfg = declare_config(self, SlamFusionConfig)
+        self.pose_cfg = declare_config(self, PoseConfig, "pose.")
+        self.tsdf_cfg = declare_config(self, TSDFConfig, "tsdf.")
+        self.object_cfg = declare_config(self, ObjectMapConfig, "object_map.")
+        self.cloud_cfg = declare_config(self, CloudConfig, "cloud.")
+        reject_runtime_changes(self)
+        cfg = self.cfg
+        self.T_base_camera = mount_transform(cfg.camera_xyz_m, cfg.camera_rpy_rad)
+        self.estimator = pose_core.PoseEstimator(self.pose_cfg, self.T_base_camera)
+        self.tsdf = TSDFFusion(self.tsdf_cfg)
+        self.objects = ObjectMap(self.object_cfg)
+        self.rejects = RejectCounter(self)
+        self.intrinsics = None
+        self.categories: dict[int, str] = {}
+        self.odom = StampedBuffer()
+        self.instances: deque[tuple[int, np.ndarray]] = deque(maxlen=10)
+        self.last_depth_ns: int | None = None
+        self.frames = 0
+        self.degraded = 0
+        self.last_reason = ""
+        self.trajectory: list[tuple[int, np.ndarray]] = []
+        self._published_frames = -1
+
+        self.create_subscription(Image, cfg.depth_topic, self._on_depth, qos.SENSOR)
+        self.create_subscription(
+            CameraInfo, cfg.camera_info_topic, self._on_camera_info, qos.SENSOR
+        )
+        self.create_subscription(Image, cfg.instances_topic, self._on_instances, qos.SENSOR)
+        self.create_subscription(String, cfg.categories_topic, self._on_categories, qos.LATCHED)
+        odom_topic = (
+            cfg.external_pose_topic if self.pose_cfg.mode == "external" else cfg.odom_topic
+        )
+        self.create_subscription(Odometry, odom_topic, self._on_odom, qos.COMMAND)
+        self.pose_pub = self.create_publisher(Odometry, cfg.pose_topic, qos.COMMAND)
+        self.cloud_pub = self.create_publisher(PointCloud2, cfg.frame_cloud_topic, qos.SENSOR)
+        self.map_pub = self.create_publisher(PointCloud2, cfg.map_cloud_topic, qos.LATCHED)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
+        self.create_service(Trigger, cfg.save_service, self._on_save)
+        self.create_timer(cfg.map_cloud_period_s, self._publish_map_cloud)
+        self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
+        self.get_logger().info(
+            f"pose mode {self.pose_cfg.mode}, TSDF voxel {self.tsdf_cfg.voxel_size_m} m, "
+            f"{self.tsdf_cfg.block_count} blocks preallocated; odometry from {odom_topic}"
+        )
+
+    # ------------------------------------------------------------------ inputs
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        try:
+            self.intrinsics = cv.camera_info_to_intrinsics(msg)
+        except ValueError as exc:
+            self.rejects("bad_camera_info", str(exc))
+
+    def _on_categories(self, msg: String) -> None:
+        try:
+            self.categories = parse_categories(msg.data)
+        except ValueError as exc:
+            self.rejects("bad_categories", str(exc))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            st = cv.odometry_to_transform(msg)
+        except ValueError as exc:
+            self.rejects("bad_odometry", str(exc))
+            return
+        if not self.odom.push(st.stamp_ns, st.T):
+            self.rejects(
+                "odometry_stamp_not_newer",
+                f"stamp {st.stamp_ns} ns ≤ last {self.odom.last_stamp} ns",
+            )
+
+    def _on_instances(self, msg: Image) -> None:
+        try:
+            ids = cv.instance_image_to_ids(msg)
+            stamp = cv.time_to_ns(msg.header.stamp)
+        except ValueError as exc:
+            self.rejects("bad_instances", str(exc))
+            return
+        self.instances.append((stamp, ids))
+
+    def _instances_at(self, stamp_ns: int, shape) -> np.ndarray | None:
+        tol = int(self.cfg.instance_sync_tol_s * 1e9)
+        for s, ids in reversed(self.instances):
+            if abs(s - stamp_ns) <= tol and ids.shape == shape:
+                return ids
+        return None
+
+    def _on_depth(self, msg: Image) -> None:
+        if self.intrinsics is None:
+            self.rejects("no_camera_info", "depth frame before any valid camera_info")
+            return
+        try:
+            stamp = cv.time_to_ns(msg.header.stamp)
+            depth = cv.depth_image_to_metres(msg)
+        except ValueError as exc:
+            self.rejects("bad_depth", str(exc))
+            return
+        if self.last_depth_ns is not None and stamp <= self.last_depth_ns:
+            self.rejects("depth_stamp_not_newer", f"{stamp} ns ≤ last {self.last_depth_ns} ns")
+            return
+        intr = self.intrinsics
+        if depth.shape != (intr.height, intr.width):
+            self.rejects(
+                "size_mismatch",
+                f"depth {depth.shape} vs camera_info {(intr.height, intr.width)}",
+            )
+            return
+        # REP-118: NaN = no reading, ±inf = out of range; the converter makes both NaN
+        if not (np.isfinite(depth) & (depth > 0)).any():
+            self.rejects("empty_frame", "no valid depth pixel (all NaN, ±inf or ≤ 0)")
+            return
+        tol = int(self.cfg.max_odom_age_s * 1e9)
+        T_odom = self.odom.at(stamp, tol)
+        if T_odom is None:
+            self.rejects("no_pose", f"no odometry/pose within {self.cfg.max_odom_age_s} s")
+            return
+        try:
+            self._process(stamp, depth, T_odom)
+        except ValueError as exc:
+            self.rejects("bad_frame", str(exc))
+            return
+        self.last_depth_ns = stamp
+
+    # ------------------------------------------------------------------ processing
+
+    def _process(self, stamp: int, depth: np.ndarray, T_odom_base: np.ndarray) -> None:
+        intr = self.intrinsics
+        ids = self._instances_at(stamp, depth.shape)
+        if ids is None:
+            ids = np.zeros(depth.shape, np.int32)
+        if self.pose_cfg.mode == "external":
+            est = self.estimator.update_external(T_odom_base)
+        else:
+            icp = depth_to_cloud(depth, intr, self.pose_cfg.min_range_m, self.pose_cfg.max_range_m)
+            normals = depth_normals(depth, intr)[icp.pixels[:, 0], icp.pixels[:, 1]]
+            est = self.estimator.update(T_odom_base, icp.points, normals)
+        T_map_camera = est.T_map_base @ self.T_base_camera
+        self.tsdf.integrate(depth, intr, T_map_camera)
+        obj = depth_to_cloud(
+            depth, intr, self.object_cfg.min_range_m, self.object_cfg.max_range_m, ids
+        )
+        normals = depth_normals(depth, intr)[obj.pixels[:, 0], obj.pixels[:, 1]]
+        self.objects.update(obj.points, normals, obj.instance, T_map_camera)
+
+        cc = self.cloud_cfg
+        fc = depth_to_cloud(depth, intr, cc.min_depth_m, cc.max_depth_m, ids, cc.pixel_stride)
+        pts, inst = transform_points(T_map_camera, fc.points), fc.instance
+        pts, inst = voxel_downsample(pts, self.cfg.frame_cloud_voxel_m, inst)
+        self.frames += 1
+        self.degraded += int(est.degraded)
+        self.last_reason = est.reason
+        self.trajectory.append((stamp, est.T_map_base))
+        self.pose_pub.publish(
+            cv.transform_to_odometry(
+                est.T_map_base, self.cfg.map_frame, self.cfg.base_frame, stamp
+            )
+        )
+        self.cloud_pub.publish(cv.points_to_cloud(pts, self.cfg.map_frame, stamp, inst))
+
+    # ------------------------------------------------------------------ outputs
+
+    def _publish_map_cloud(self) -> None:
+        if self.frames == self._published_frames:
+            return
+        self._published_frames = self.frames
+        pts = self.tsdf.surface_points()
+        stamp = self.get_clock().now().nanoseconds
+        self.map_pub.publish(cv.points_to_cloud(pts, self.cfg.map_frame, stamp))
+
+    def _publish_diagnostics(self) -> None:
+        values = {
+            "frames": self.frames,
+            "degraded_frames": self.degraded,
+            "last_pose_reason": self.last_reason or "ok",
+            "pose_mode": self.pose_cfg.mode,
+            "tsdf_blocks": self.tsdf.blocks_used,
+            "tsdf_capacity_used": f"{self.tsdf.capacity_used:.3f}",
+            "object_voxels": len(self.objects),
+            "camera_info": self.intrinsics is not None,
+        }
+        warn = self.tsdf.capacity_used > 0.9 or self.intrinsics is None
+        msg = "running" if self.frames else "waiting for depth, camera_info and odometry"
+        self.diag_pub.publish(diagnostics(self, msg, values, self.rejects, warn))
+
+    def save(self, directory: Path) -> list[Path]:
+        """Write the mesh (by instance and by category), the object summary and trajectory."""
+        directory.mkdir(parents=True, exist_ok=True)
+        centres, inst = self.objects.centres(), self.objects.instance[: len(self.objects)]
+        paths = [
+            export_ply(directory / "mesh_instances.ply", self.tsdf, centres, inst),
+            export_ply(
+                directory / "mesh_categories.ply", self.tsdf, centres, inst, self.categories,
+                colour_by="category",
+            ),
+        ]  # fmt: skip
+        summary = {
+            str(k): {**v, "category": self.categories.get(k, "")}
+            for k, v in self.objects.summary().items()
+        }
+        p = directory / "objects.json"
+        p.write_text(json.dumps(summary, indent=1) + "\n")
+        paths.append(p)
+        p = directory / "trajectory.csv"
+        rows = ["stamp_ns,x_m,y_m,z_m,yaw_rad"] + [
+            f"{s},{T[0, 3]:.4f},{T[1, 3]:.4f},{T[2, 3]:.4f},{pose_core.yaw_of(T):.5f}"
+            for s, T in self.trajectory
+        ]
+        p.write_text("\n".join(rows) + "\n")
+        paths.append(p)
+        return paths
+
+    def _on_save(self, request, response):
+        if self.frames == 0:
+            response.success, response.message = False, "nothing to save: no frame fused yet"
+            return response
+        directory = Path(self.cfg.output_dir)
+        try:
+            paths = self.save(directory)
+        except OSError as exc:
+            response.success, response.message = False, f"save failed: {exc}"
+            return response
+        response.success = True
+        response.message = ", ".join(str(p) for p in paths)
+        return response
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        node = SlamFusionNode()
+    except ValueError as exc:  # invalid parameters: say which, exit non-zero
+        rclpy.logging.get_logger("slam_fusion").fatal(f"invalid configuration: {exc}")
+        rclpy.try_shutdown()
+        sys.exit(2)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,336 @@
+"""The two nodes in-process with real rclpy on a private domain: every bad-input case is sent
+over DDS; the node logs, counts and skips it, keeps running and keeps its map."""
+
+import json
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+from std_msgs.msg import String, UInt8MultiArray
+from std_srvs.srv import Trigger
+from synthetic import MOUNT, base_pose, render
+
+from scanbot_common import conversions as cv
+from scanbot_common import qos
+from scanbot_common.core.camera import CameraIntrinsics
+from scanbot_perception.quality_map_node import QualityMapNode
+from scanbot_perception.slam_fusion_node import SlamFusionNode
+
+INTR = CameraIntrinsics.from_fov(80, 60, 60.0)
+ROOM = ((-3.0, -2.5, 0.0), (3.0, 2.5, 2.5))
+BOXES = [((1.5, -2.5, 0), (2.5, -1.8, 0.9)), ((0.2, 0.8, 0), (0.8, 1.4, 0.75))]
+SEC = 1_000_000_000
+
+
+class Harness:
+    """A driver node and the node under test on one executor."""
+
+    def __init__(self, ctx, node):
+        self.ctx, self.node = ctx, node
+        self.driver = rclpy.create_node("driver", context=ctx)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(node)
+        self.ex.add_node(self.driver)
+        self.got: dict[str, list] = {}
+
+    def pub(self, msg_type, topic, profile):
+        return self.driver.create_publisher(msg_type, topic, profile)
+
+    def listen(self, msg_type, topic, profile):
+        self.got[topic] = []
+        self.driver.create_subscription(msg_type, topic, self.got[topic].append, profile)
+
+    def spin_until(self, cond, timeout_s=10.0, resend=None):
+        """Spin until ``cond()``; call ``resend()`` every 0.5 s meanwhile (best effort)."""
+        deadline = time.monotonic() + timeout_s
+        next_send = 0.0
+        while time.monotonic() < deadline:
+            if resend is not None and time.monotonic() >= next_send:
+                resend()
+                next_send = time.monotonic() + 0.5
+            self.ex.spin_once(timeout_sec=0.05)
+            if cond():
+                return True
+        return False
+
+    def close(self):
+        self.ex.shutdown()
+        self.driver.destroy_node()
+        self.node.destroy_node()
+
+
+def _depth_msg(stamp_ns, T_map_base=None):
+    T = base_pose(-1.0, -1.0, 0.4) if T_map_base is None else T_map_base
+    depth, ids = render(INTR, T @ MOUNT, ROOM, BOXES, 6.0)
+    return (
+        cv.metres_to_depth_image(depth, "camera_depth_optical_frame", stamp_ns),
+        cv.ids_to_instance_image(ids, "camera_depth_optical_frame", stamp_ns),
+    )
+
+
+def _odom(stamp_ns, T):
+    return cv.transform_to_odometry(T, "odom", "base_link", stamp_ns)
+
+
+@pytest.fixture
+def slam(rclpy_context, tmp_path):
+    node = SlamFusionNode(
+        context=rclpy_context,
+        parameter_overrides=[
+            Parameter("tsdf.block_count", value=2000),
+            Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
+            Parameter("map_cloud_period_s", value=0.3),
+            Parameter("diagnostics_period_s", value=0.3),
+            Parameter("output_dir", value=str(tmp_path / "run")),
+        ],
+    )
+    h = Harness(rclpy_context, node)
+    yield h
+    h.close()
+
+
+def _map_state(node):
+    return (
+        node.frames,
+        node.tsdf.blocks_used,
+        len(node.objects),
+        node.objects.hits[: len(node.objects)].sum(),
+    )
+
+
+def test_slam_fusion_skips_bad_input_and_keeps_its_map(slam):
+    node = slam.node
+    depth_pub = slam.pub(Image, "/camera/depth/image_raw", qos.SENSOR)
+    info_pub = slam.pub(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
+    inst_pub = slam.pub(Image, "/camera/instances/image_raw", qos.SENSOR)
+    cat_pub = slam.pub(String, "/camera/instances/categories", qos.LATCHED)
+    odom_pub = slam.pub(Odometry, "/odom", qos.COMMAND)
+    for topic, t in [
+        ("/scanbot/pose", Odometry),
+        ("/scanbot/frame_cloud", PointCloud2),
+        ("/diagnostics", DiagnosticArray),
+    ]:
+        slam.listen(t, topic, qos.SENSOR if t is PointCloud2 else qos.COMMAND)
+    slam.listen(PointCloud2, "/scanbot/map_cloud", qos.LATCHED)
+    counts = node.rejects.counts
+
+    def expect(reason, send, n=1):
+        before = counts[reason]
+        ok = slam.spin_until(lambda: counts[reason] >= before + n, resend=send)
+        assert ok, f"the node never counted {reason!r}; counts: {dict(counts)}"
+
+    # no camera_info yet: depth is skipped
+    depth, inst = _depth_msg(1 * SEC)
+    expect("no_camera_info", lambda: depth_pub.publish(depth))
+
+    info = cv.intrinsics_to_camera_info(INTR, "camera_depth_optical_frame")
+    assert slam.spin_until(
+        lambda: node.intrinsics is not None, resend=lambda: info_pub.publish(info)
+    )
+    cat_pub.publish(String(data=json.dumps({"1": "table", "2": "chair"})))
+    T0 = base_pose(-1.0, -1.0, 0.4)
+    odom_pub.publish(_odom(1 * SEC, T0))
+    inst_pub.publish(inst)
+    ok = slam.spin_until(lambda: node.frames >= 1, resend=lambda: depth_pub.publish(depth))
+    assert ok and slam.spin_until(
+        lambda: slam.got["/scanbot/pose"] and slam.got["/scanbot/frame_cloud"]
+    )
+    assert slam.spin_until(lambda: node.categories == {1: "table", 2: "chair"})
+    cloud = slam.got["/scanbot/frame_cloud"][-1]
+    xyz, ids = cv.cloud_to_points(cloud)
+    assert len(xyz) > 300 and cloud.header.frame_id == "map"
+    assert set(np.unique(ids)) <= {0, 1, 2} and (ids > 0).any()
+    state = _map_state(node)
+    assert state[2] > 0, "the object map took the labelled boxes"
+
+    bad = []
+    # wrong encoding
+    m, _ = _depth_msg(2 * SEC)
+    m.encoding = "rgb8"
+    bad.append(("bad_depth", m))
+    # data length ≠ step × height
+    m, _ = _depth_msg(2 * SEC)
+    m.data = bytes(m.data)[:-4]
+    bad.append(("bad_depth", m))
+    # size mismatch with camera_info
+    small = cv.metres_to_depth_image(np.ones((30, 40), np.float32), "cam", 2 * SEC)
+    bad.append(("size_mismatch", small))
+    # empty frames: all NaN, all ±inf (REP-118 out-of-range markers), all zero (16UC1)
+    for value in (np.nan, np.inf, -np.inf):
+        d = np.full((60, 80), value, np.float32)
+        bad.append(("empty_frame", cv.numpy_to_image(d, "32FC1", "cam", 2 * SEC)))
+    bad.append(
+        ("empty_frame", cv.numpy_to_image(np.zeros((60, 80), np.uint16), "16UC1", "cam", 2 * SEC))
+    )
+    # repeated and older stamps
+    bad.append(("depth_stamp_not_newer", _depth_msg(1 * SEC)[0]))
+    bad.append(("depth_stamp_not_newer", _depth_msg(SEC // 2)[0]))
+    # no odometry near the stamp
+    bad.append(("no_pose", _depth_msg(50 * SEC)[0]))
+    for reason, msg in bad:
+        expect(reason, lambda msg=msg: depth_pub.publish(msg))
+        assert _map_state(node) == state, f"{reason}: the map changed"
+
+    # bad odometry: NaN pose, non-unit quaternion, repeated and older stamps
+    o = _odom(3 * SEC, T0)
+    o.pose.pose.position.x = float("nan")
+    expect("bad_odometry", lambda: odom_pub.publish(o))
+    o = _odom(3 * SEC, T0)
+    o.pose.pose.orientation.w = 3.0
+    expect("bad_odometry", lambda: odom_pub.publish(o))
+    expect("odometry_stamp_not_newer", lambda: odom_pub.publish(_odom(1 * SEC, T0)))
+    # bad camera_info keeps the last good one; bad categories keep the table
+    ci = cv.intrinsics_to_camera_info(INTR, "cam")
+    ci.k = [float("nan")] * 9
+    expect("bad_camera_info", lambda: info_pub.publish(ci))
+    assert node.intrinsics == INTR
+    expect("bad_categories", lambda: cat_pub.publish(String(data="{not json")))
+    expect("bad_categories", lambda: cat_pub.publish(String(data='{"x": "chair"}')))
+    assert node.categories == {1: "table", 2: "chair"}
+    # instance image with a wrong encoding
+    wrong = cv.numpy_to_image(np.zeros((60, 80), np.float32), "32FC1", "cam", 2 * SEC)
+    expect("bad_instances", lambda: inst_pub.publish(wrong))
+    assert _map_state(node) == state
+
+    # the node is alive and fuses the next good frame
+    T1 = T0 @ base_pose(0.1, 0.0, 0.05)
+    odom_pub.publish(_odom(2 * SEC, T1))
+    good, _ = _depth_msg(2 * SEC, T1)
+    assert slam.spin_until(lambda: node.frames == 2, resend=lambda: depth_pub.publish(good))
+    assert node.tsdf.blocks_used >= state[1] and len(node.objects) >= state[2]
+    pose_msgs = slam.got["/scanbot/pose"]
+    assert slam.spin_until(lambda: cv.time_to_ns(pose_msgs[-1].header.stamp) == 2 * SEC)
+    np.testing.assert_allclose(
+        cv.odometry_to_transform(pose_msgs[-1]).T[:2, 3], T1[:2, 3], atol=0.05
+    )
+
+    # diagnostics report the counts; the latched map cloud arrives
+    def diag_has_counts():
+        for arr in slam.got["/diagnostics"]:
+            for st in arr.status:
+                kv = {v.key: v.value for v in st.values}
+                if st.name.endswith("slam_fusion") and kv.get("frames") == "2":
+                    return int(kv["rejected_total"]) >= len(bad) + 7
+        return False
+
+    assert slam.spin_until(diag_has_counts), "diagnostics without the rejection counts"
+    assert slam.spin_until(lambda: len(slam.got["/scanbot/map_cloud"]) > 0)
+    assert slam.got["/scanbot/map_cloud"][-1].width > 500
+
+    # /scanbot/save writes the coloured meshes, the object summary and the trajectory
+    client = slam.driver.create_client(Trigger, "/scanbot/save")
+    assert slam.spin_until(lambda: client.service_is_ready())
+    fut = client.call_async(Trigger.Request())
+    assert slam.spin_until(fut.done, timeout_s=30)
+    res = fut.result()
+    assert res.success, res.message
+    assert "mesh_instances.ply" in res.message and "trajectory.csv" in res.message
+
+
+@pytest.fixture
+def qmap(rclpy_context, tmp_path):
+    node = QualityMapNode(
+        context=rclpy_context,
+        parameter_overrides=[
+            Parameter("map.map_size_m", value=9.0),
+            Parameter("publish_period_s", value=0.2),
+            Parameter("output_dir", value=str(tmp_path / "run")),
+        ],
+    )
+    h = Harness(rclpy_context, node)
+    yield h
+    h.close()
+
+
+def _cloud(stamp_ns, xyz, inst=None):
+    return cv.points_to_cloud(np.asarray(xyz, np.float32), "map", stamp_ns, inst)
+
+
+def test_quality_map_skips_bad_input_and_keeps_its_map(qmap):
+    node = qmap.node
+    cloud_pub = qmap.pub(PointCloud2, "/scanbot/frame_cloud", qos.SENSOR)
+    pose_pub = qmap.pub(Odometry, "/scanbot/pose", qos.COMMAND)
+    qmap.listen(UInt8MultiArray, "/scanbot/quality_map", qos.LATCHED)
+    qmap.listen(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
+    counts = node.rejects.counts
+
+    def expect(reason, send):
+        before = counts[reason]
+        ok = qmap.spin_until(lambda: counts[reason] > before, resend=send)
+        assert ok, f"the node never counted {reason!r}; counts: {dict(counts)}"
+
+    T = base_pose(0.0, 0.0, 0.0)
+    pose = cv.transform_to_odometry(T, "map", "base_link", 1 * SEC)
+    pts = [[1.5, 0.0, 0.5], [1.5, 0.02, 0.6], [1.0, 0.5, 0.0]]
+    good = _cloud(1 * SEC, pts, np.array([3, 3, 0]))
+    assert qmap.spin_until(lambda: node.map is not None, resend=lambda: pose_pub.publish(pose))
+    assert qmap.spin_until(lambda: node.frames == 1, resend=lambda: cloud_pub.publish(good))
+    assert qmap.spin_until(
+        lambda: qmap.got["/scanbot/quality_map"] and qmap.got["/scanbot/occupancy"]
+    )
+    arr, names = cv.multiarray_to_chw(qmap.got["/scanbot/quality_map"][-1])
+    assert arr.shape == (21, 180, 180) and names == node.map.names
+    assert arr[names.index("exploration"), 90, 120] == 255
+    assert arr[names.index("quality_4"), 90, 120] == 255
+    grid = cv.occupancy_to_grid(qmap.got["/scanbot/occupancy"][-1])
+    assert grid.data[90, 120] == 100 and grid.data[100, 110] == 0
+    before = node.map.raw().copy()
+
+    nan_cloud = _cloud(2 * SEC, [[np.nan, 0, 0.5], [1, 1, 0.5]])
+    expect("non_finite_cloud", lambda: cloud_pub.publish(nan_cloud))
+    inf_cloud = _cloud(2 * SEC, [[np.inf, 0, 0.5]])
+    expect("non_finite_cloud", lambda: cloud_pub.publish(inf_cloud))
+    expect("empty_frame", lambda: cloud_pub.publish(_cloud(2 * SEC, np.zeros((0, 3)))))
+    broken = _cloud(2 * SEC, [[1, 1, 0.5]])
+    broken.data = bytes(broken.data)[:-1]
+    expect("bad_cloud", lambda: cloud_pub.publish(broken))
+    nofield = _cloud(2 * SEC, [[1, 1, 0.5]])
+    nofield.fields = nofield.fields[1:]
+    expect("bad_cloud", lambda: cloud_pub.publish(nofield))
+    expect("cloud_stamp_not_newer", lambda: cloud_pub.publish(_cloud(1 * SEC, [[1, 1, 0.5]])))
+    expect("cloud_stamp_not_newer", lambda: cloud_pub.publish(_cloud(SEC // 2, [[1, 1, 0.5]])))
+    p = cv.transform_to_odometry(T, "map", "base_link", 3 * SEC)
+    p.pose.pose.orientation.z = float("inf")
+    expect("bad_pose", lambda: pose_pub.publish(p))
+    expect("pose_stamp_not_newer", lambda: pose_pub.publish(pose))
+    np.testing.assert_array_equal(node.map.raw(), before)
+
+    # a cloud whose pose never comes: dropped once a newer pose shows it never will
+    orphan = _cloud(5 * SEC, [[2.0, 2.0, 0.5]])
+    assert qmap.spin_until(
+        lambda: len(node.pending) == 1, resend=lambda: cloud_pub.publish(orphan)
+    )
+    expect(
+        "no_pose",
+        lambda: pose_pub.publish(cv.transform_to_odometry(T, "map", "base_link", 10 * SEC)),
+    )
+    np.testing.assert_array_equal(node.map.raw()[:-1], before[:-1])
+
+    # alive: the next good frame is fused
+    pose_pub.publish(cv.transform_to_odometry(T, "map", "base_link", 11 * SEC))
+    nxt = _cloud(11 * SEC, [[-1.5, 0.0, 0.5]], np.array([3]))
+    assert qmap.spin_until(lambda: node.frames == 2, resend=lambda: cloud_pub.publish(nxt))
+    assert node.map.raw()[2 + 0, 90, 60] == pytest.approx(1.0)
+
+    client = qmap.driver.create_client(Trigger, "/scanbot/quality_map/save")
+    assert qmap.spin_until(lambda: client.service_is_ready())
+    fut = client.call_async(Trigger.Request())
+    assert qmap.spin_until(fut.done, timeout_s=30)
+    assert fut.result().success and "quality_map.png" in fut.result().message
+
+
+def test_invalid_parameters_are_refused(rclpy_context):
+    with pytest.raises(ValueError, match="global_pool"):
+        QualityMapNode(
+            context=rclpy_context, parameter_overrides=[Parameter("map.global_pool", value=7)]
+        )
+    with pytest.raises(ValueError, match="mode"):
+        SlamFusionNode(
+            context=rclpy_context, parameter_overrides=[Parameter("pose.mode", value="magic")]
+        )
