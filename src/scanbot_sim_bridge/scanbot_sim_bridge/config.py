@@ -1,0 +1,257 @@
+"""Parameters of the simulated world and of the sim_bridge node (ROS parameter names = fields).
+
+Defaults follow the paper's agent (128×128 depth, 90° HFOV, camera 1.25 m) on a Fetch-like base
+(footprint radius 0.3 m, 1.0 m/s, 1.5 rad/s). Noise is off unless configured.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+
+from scanbot_common.core.camera import CameraIntrinsics
+
+#: Rotation base_link → optical frame: optical x = −base y, y = −base z, z = base x.
+R_BASE_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def _check(cond: bool, msg: str):
+    if not cond:
+        raise ValueError(msg)
+
+
+def _pos(name: str, v: float):
+    _check(
+        isinstance(v, int | float) and math.isfinite(v) and v > 0, f"{name}: must be > 0, got {v}"
+    )
+
+
+def _nonneg(name: str, v: float):
+    _check(
+        isinstance(v, int | float) and math.isfinite(v) and v >= 0, f"{name}: must be ≥ 0, got {v}"
+    )
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Head depth camera (pinhole, square pixels, principal point at the centre)."""
+
+    width_px: int = 128
+    height_px: int = 128
+    #: horizontal field of view; the vertical one follows from the aspect ratio
+    hfov_deg: float = 90.0
+    #: optical centre above the floor
+    height_m: float = 1.25
+    #: downward pitch of the optical axis (0 = level; level cameras use the fast column kernel)
+    tilt_deg: float = 0.0
+    #: forward offset of the optical centre from the base centre
+    x_offset_m: float = 0.0
+    #: depth outside [min, max] is NaN (REP-118 invalid)
+    min_range_m: float = 0.1
+    max_range_m: float = 10.0
+
+    def __post_init__(self):
+        for n in ("width_px", "height_px"):
+            v = getattr(self, n)
+            _check(
+                isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 4096,
+                f"{n}: must be an integer in 1..4096, got {v}",
+            )
+        _check(0.0 < self.hfov_deg < 170.0, f"hfov_deg: must be in (0, 170), got {self.hfov_deg}")
+        _pos("height_m", self.height_m)
+        _check(
+            -89.0 <= self.tilt_deg <= 89.0, f"tilt_deg: must be in [-89, 89], got {self.tilt_deg}"
+        )
+        _check(math.isfinite(self.x_offset_m), f"x_offset_m: not finite: {self.x_offset_m}")
+        _nonneg("min_range_m", self.min_range_m)
+        _check(
+            math.isfinite(self.max_range_m) and self.max_range_m > self.min_range_m,
+            f"max_range_m: must be finite and > min_range_m, got {self.max_range_m}",
+        )
+
+    def intrinsics(self) -> CameraIntrinsics:
+        return CameraIntrinsics.from_fov(self.width_px, self.height_px, self.hfov_deg)
+
+    def T_base_camera(self) -> np.ndarray:
+        """4×4 pose of the optical frame in base_link (pitch ``tilt_deg`` down)."""
+        a = math.radians(self.tilt_deg)
+        # rotation about base +y by +a tips the x axis down (REP-103)
+        Ry = np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+        T = np.eye(4)
+        T[:3, :3] = Ry @ R_BASE_OPTICAL
+        T[:3, 3] = [self.x_offset_m, 0.0, self.height_m]
+        return T
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Fetch-like differential-drive base: a disc footprint that collides with every box below
+    ``height_m``."""
+
+    radius_m: float = 0.3
+    height_m: float = 1.3
+    max_linear_mps: float = 1.0
+    max_angular_radps: float = 1.5
+    #: fixed integration rate of the base
+    sim_rate_hz: float = 50.0
+    #: longest straight move between collision checks (≪ wall thickness 0.1 m)
+    max_substep_m: float = 0.02
+
+    def __post_init__(self):
+        for n in ("radius_m", "height_m", "max_linear_mps", "max_angular_radps", "sim_rate_hz"):
+            _pos(n, getattr(self, n))
+        _check(
+            0 < self.max_substep_m <= 0.05,
+            f"max_substep_m: must be in (0, 0.05], got {self.max_substep_m}",
+        )
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.sim_rate_hz
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Seeded sensor and odometry noise; all zero = noise off."""
+
+    seed: int = 0
+    #: depth noise σ(d) = depth_sigma_base_m + depth_sigma_quadratic_per_m · d² (metres)
+    depth_sigma_base_m: float = 0.0
+    depth_sigma_quadratic_per_m: float = 0.0
+    #: share of valid pixels set to NaN at random
+    depth_dropout: float = 0.0
+    #: wheel odometry: σ of the relative error of each distance / rotation increment
+    odom_linear_sigma: float = 0.0
+    odom_angular_sigma: float = 0.0
+    #: constant gyro-free yaw drift of the wheel odometry (rad/s)
+    odom_yaw_drift_radps: float = 0.0
+
+    def __post_init__(self):
+        _check(
+            isinstance(self.seed, int) and self.seed >= 0,
+            f"seed: must be an integer ≥ 0, got {self.seed}",
+        )
+        for n in (
+            "depth_sigma_base_m",
+            "depth_sigma_quadratic_per_m",
+            "odom_linear_sigma",
+            "odom_angular_sigma",
+        ):
+            _nonneg(n, getattr(self, n))
+        _check(
+            0.0 <= self.depth_dropout < 1.0,
+            f"depth_dropout: must be in [0, 1), got {self.depth_dropout}",
+        )
+        _check(math.isfinite(self.odom_yaw_drift_radps), "odom_yaw_drift_radps: not finite")
+
+    @property
+    def enabled(self) -> bool:
+        return any(getattr(self, f.name) for f in fields(self) if f.name != "seed")
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    #: 'raycast' (numba, exact boxes) or 'pybullet' (tiny renderer)
+    renderer: str = "raycast"
+
+    def __post_init__(self):
+        _check(
+            self.renderer in ("raycast", "pybullet"),
+            f"renderer: 'raycast' or 'pybullet', got {self.renderer!r}",
+        )
+
+
+@dataclass(frozen=True)
+class SimBridgeConfig:
+    """The sim_bridge node: scene choice, rates, frames, QoS names, plus the world sections
+    (flattened into ROS parameters ``camera.width_px``, ``robot.radius_m``, ``noise.seed``)."""
+
+    #: scene: a JSON file (takes precedence) or a generated (split, seed)
+    scene_file: str = ""
+    split: str = "small"
+    seed: int = 0
+    #: sim seconds per wall second (1.0 = real time)
+    real_time_factor: float = 1.0
+    camera_rate_hz: float = 10.0
+    odom_rate_hz: float = 50.0
+    diagnostics_rate_hz: float = 1.0
+    #: stop the base if no command arrives for this long (sim time)
+    cmd_timeout_s: float = 0.5
+    #: subscribe geometry_msgs/TwistStamped instead of Twist (frame must be base_frame or empty)
+    cmd_vel_stamped: bool = False
+    map_frame: str = "map"
+    odom_frame: str = "odom"
+    base_frame: str = "base_link"
+    camera_frame: str = "camera_depth_optical_frame"
+    sensor_qos: str = "sensor"
+    latched_qos: str = "latched"
+    command_qos: str = "command"
+    world: WorldConfig = field(default_factory=WorldConfig)
+
+    def __post_init__(self):
+        if not self.scene_file:
+            from scanbot_sim_bridge.core.scene import canonical_split
+
+            canonical_split(self.split)
+        _check(
+            isinstance(self.seed, int) and self.seed >= 0,
+            f"seed: must be an integer ≥ 0, got {self.seed}",
+        )
+        _check(
+            isinstance(self.real_time_factor, int | float)
+            and 0.01 <= self.real_time_factor <= 100.0,
+            f"real_time_factor: must be in [0.01, 100], got {self.real_time_factor}",
+        )
+        for n in ("camera_rate_hz", "odom_rate_hz", "diagnostics_rate_hz", "cmd_timeout_s"):
+            _pos(n, getattr(self, n))
+        _check(
+            self.camera_rate_hz <= self.world.robot.sim_rate_hz
+            and self.odom_rate_hz <= self.world.robot.sim_rate_hz,
+            "camera_rate_hz, odom_rate_hz: must not exceed robot.sim_rate_hz",
+        )
+        for n in ("map_frame", "odom_frame", "base_frame", "camera_frame"):
+            _check(
+                isinstance(getattr(self, n), str) and getattr(self, n).strip() != "",
+                f"{n}: must be a non-empty frame id",
+            )
+
+    # ------------------------------------------------------------------ flat parameter view
+    def to_flat(self) -> dict:
+        """{'split': ..., 'camera.width_px': ..., ...}: the node's ROS parameter names."""
+        out = {k: v for k, v in asdict(self).items() if k != "world"}
+        out["renderer"] = self.world.renderer
+        for sec in ("camera", "robot", "noise"):
+            for k, v in asdict(getattr(self.world, sec)).items():
+                out[f"{sec}.{k}"] = v
+        return out
+
+    @classmethod
+    def from_flat(cls, values: dict) -> SimBridgeConfig:
+        """Inverse of :meth:`to_flat`; unknown keys raise ValueError."""
+        top, secs = {}, {"camera": {}, "robot": {}, "noise": {}}
+        renderer = WorldConfig().renderer
+        names = {f.name for f in fields(cls)} - {"world"}
+        for k, v in values.items():
+            if k == "renderer":
+                renderer = v
+            elif "." in k and k.split(".", 1)[0] in secs:
+                secs[k.split(".", 1)[0]][k.split(".", 1)[1]] = v
+            elif k in names:
+                top[k] = v
+            else:
+                raise ValueError(f"parameter {k!r}: unknown")
+        try:
+            world = WorldConfig(
+                CameraConfig(**secs["camera"]),
+                RobotConfig(**secs["robot"]),
+                NoiseConfig(**secs["noise"]),
+                renderer,
+            )
+        except TypeError as e:
+            raise ValueError(f"parameters: {e}") from None
+        return cls(**top, world=world)

@@ -1,0 +1,203 @@
+"""The simulated world without ROS: step the base with (v, ω), read odometry, render frames.
+
+Usage (training, in-process runs, tests)::
+
+    world = SimWorld(generate_scene("small", 0), WorldConfig())
+    step = world.step(0.5, 0.2)          # one fixed sim step (robot.sim_rate_hz), limits applied
+    step.T_map_base, step.T_odom_base    # ground truth and wheel odometry (noisy if configured)
+    frame = world.render()               # Frame: depth (H, W) float32 m NaN invalid, ids int32
+
+Frames: ``map`` = scene frame; ``odom`` coincides with the start pose of the base at reset, so
+``T_odom_base`` is the identity after :meth:`SimWorld.reset`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from scanbot_common.core.transforms import se2_to_matrix, wrap_angle
+from scanbot_sim_bridge.config import WorldConfig
+from scanbot_sim_bridge.core import ground_truth as gt
+from scanbot_sim_bridge.core.raycast import RayCaster
+from scanbot_sim_bridge.core.robot import DiffDriveBase, penetration_m
+from scanbot_sim_bridge.core.scene import Scene
+
+
+@dataclass(frozen=True)
+class Command:
+    """A validated, limited velocity command."""
+
+    v_mps: float
+    w_radps: float
+    clamped: bool
+
+
+def validate_command(v_mps, w_radps, max_linear_mps: float, max_angular_radps: float) -> Command:
+    """Reject NaN/inf/non-numbers with ValueError; clamp to the limits (``clamped`` says so)."""
+    for name, val in (("linear.x", v_mps), ("angular.z", w_radps)):
+        if isinstance(val, bool) or not isinstance(val, int | float | np.floating | np.integer):
+            raise ValueError(f"cmd_vel.{name}: expected a number, got {val!r}")
+        if not math.isfinite(float(val)):
+            raise ValueError(f"cmd_vel.{name}: not finite ({val}); command rejected")
+    v = min(max(float(v_mps), -max_linear_mps), max_linear_mps)
+    w = min(max(float(w_radps), -max_angular_radps), max_angular_radps)
+    return Command(v, w, v != float(v_mps) or w != float(w_radps))
+
+
+@dataclass(frozen=True)
+class StepResult:
+    time_s: float
+    #: (4, 4) ground-truth pose of base_link in map
+    T_map_base: np.ndarray
+    #: (4, 4) wheel-odometry pose of base_link in odom
+    T_odom_base: np.ndarray
+    #: velocities achieved this step (after limits and collisions), m/s and rad/s
+    v_mps: float
+    w_radps: float
+    collided: bool
+    clamped: bool
+
+
+@dataclass(frozen=True)
+class Frame:
+    time_s: float
+    #: (H, W) float32 metres along the optical axis, NaN invalid
+    depth_m: np.ndarray
+    #: (H, W) int32 instance ids, 0 = none
+    instance_ids: np.ndarray
+    #: (4, 4) ground-truth optical-frame pose in map
+    T_map_camera: np.ndarray
+
+
+class SimWorld:
+    """Scene + base + camera + noise, stepped at the fixed rate ``robot.sim_rate_hz``."""
+
+    def __init__(self, scene: Scene, config: WorldConfig | None = None):
+        self.config = config or WorldConfig()
+        self.intrinsics = self.config.camera.intrinsics()
+        self.T_base_camera = self.config.camera.T_base_camera()
+        self._pybullet = None
+        self.reset(scene)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, scene: Scene | None = None, seed: int | None = None) -> None:
+        """Back to the scene's start pose, time 0, odometry = identity; reseeds the noise."""
+        if scene is not None:
+            self.scene = scene
+            rc = self.config.robot
+            self.base = DiffDriveBase(
+                gt.collision_rects(scene, rc.height_m), rc.radius_m, rc.max_substep_m
+            )
+            self.caster = RayCaster(scene)
+            if self._pybullet is not None:
+                self._pybullet.close()
+                self._pybullet = None
+        s = self.scene.start
+        self.x, self.y, self.yaw = float(s.x_m), float(s.y_m), float(s.yaw_rad)
+        self.ox, self.oy, self.oyaw = 0.0, 0.0, 0.0
+        self.time_s = 0.0
+        self.steps = 0
+        self.collisions = 0
+        self.rng = np.random.default_rng(self.config.noise.seed if seed is None else seed)
+
+    @property
+    def dt_s(self) -> float:
+        return self.config.robot.dt_s
+
+    @property
+    def T_map_base(self) -> np.ndarray:
+        return se2_to_matrix(self.x, self.y, self.yaw)
+
+    @property
+    def T_odom_base(self) -> np.ndarray:
+        return se2_to_matrix(self.ox, self.oy, self.oyaw)
+
+    @property
+    def T_map_camera(self) -> np.ndarray:
+        return self.T_map_base @ self.T_base_camera
+
+    def penetration_m(self) -> float:
+        """Current overlap depth of the footprint with any obstacle (0 = clear)."""
+        return penetration_m(self.base.rects, self.x, self.y, self.config.robot.radius_m)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, v_mps: float, w_radps: float) -> StepResult:
+        """One fixed step. ValueError (and no motion) for a NaN/inf command."""
+        rc = self.config.robot
+        cmd = validate_command(v_mps, w_radps, rc.max_linear_mps, rc.max_angular_radps)
+        dt = rc.dt_s
+        m = self.base.move(self.x, self.y, self.yaw, cmd.v_mps, cmd.w_radps, dt)
+        # wheel odometry: the travelled increment in the base frame, with seeded noise
+        dx_b = math.cos(self.yaw) * (m.x_m - self.x) + math.sin(self.yaw) * (m.y_m - self.y)
+        dy_b = -math.sin(self.yaw) * (m.x_m - self.x) + math.cos(self.yaw) * (m.y_m - self.y)
+        dth = m.turn_rad
+        nz = self.config.noise
+        if nz.odom_linear_sigma > 0:
+            k = 1.0 + nz.odom_linear_sigma * self.rng.standard_normal()
+            dx_b, dy_b = dx_b * k, dy_b * k
+        if nz.odom_angular_sigma > 0:
+            dth = dth * (1.0 + nz.odom_angular_sigma * self.rng.standard_normal())
+        dth += nz.odom_yaw_drift_radps * dt
+        c, s = math.cos(self.oyaw), math.sin(self.oyaw)
+        self.ox += c * dx_b - s * dy_b
+        self.oy += s * dx_b + c * dy_b
+        self.oyaw = wrap_angle(self.oyaw + dth)
+        self.x, self.y, self.yaw = m.x_m, m.y_m, m.yaw_rad
+        self.time_s = (self.steps + 1) * dt
+        self.steps += 1
+        self.collisions += int(m.collided)
+        v_act = math.copysign(m.distance_m, cmd.v_mps) / dt if cmd.v_mps else 0.0
+        return StepResult(
+            self.time_s, self.T_map_base, self.T_odom_base, v_act, m.turn_rad / dt, m.collided,
+            cmd.clamped,
+        )  # fmt: skip
+
+    # ------------------------------------------------------------------ sensing
+    def render(self) -> Frame:
+        """Depth and instance frame from the current pose, noise applied when configured."""
+        cam = self.config.camera
+        T = self.T_map_camera
+        if self.config.renderer == "pybullet":
+            depth, ids = self.pybullet().render(
+                T, self.intrinsics, cam.min_range_m, cam.max_range_m
+            )
+        else:
+            d, i = self.caster.render(T, self.intrinsics, cam.min_range_m, cam.max_range_m)
+            depth, ids = d[0], i[0]
+        depth, ids = apply_depth_noise(depth, ids, self.config.noise, self.rng, cam.max_range_m)
+        return Frame(self.time_s, depth, ids, T)
+
+    def pybullet(self):
+        """The pybullet twin of this world (built on first use)."""
+        if self._pybullet is None:
+            from scanbot_sim_bridge.core.pybullet_world import PyBulletWorld
+
+            self._pybullet = PyBulletWorld(self.scene, self.config.robot)
+        self._pybullet.set_robot_pose(self.x, self.y, self.yaw)
+        return self._pybullet
+
+    def close(self) -> None:
+        if self._pybullet is not None:
+            self._pybullet.close()
+            self._pybullet = None
+
+
+def apply_depth_noise(depth, ids, noise, rng: np.random.Generator, max_range_m: float):
+    """Range-dependent Gaussian noise σ = a + b·d² and random dropout (NaN, id 0)."""
+    if not (noise.depth_sigma_base_m or noise.depth_sigma_quadratic_per_m or noise.depth_dropout):
+        return depth, ids
+    depth = depth.copy()
+    ids = ids.copy()
+    valid = np.isfinite(depth)
+    d = depth[valid].astype(np.float64)
+    sigma = noise.depth_sigma_base_m + noise.depth_sigma_quadratic_per_m * d * d
+    d = d + sigma * rng.standard_normal(d.shape)
+    depth[valid] = d.astype(np.float32)
+    drop = valid & (rng.random(depth.shape) < noise.depth_dropout)
+    drop |= valid & ((depth <= 0) | (depth > max_range_m))
+    depth[drop] = np.nan
+    ids[drop] = 0
+    return depth, ids
