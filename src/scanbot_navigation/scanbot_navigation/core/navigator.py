@@ -99,6 +99,17 @@ class Navigator:
         self.last_result: NavResult | None = None
         self.last_plan_expansions = 0
 
+    def reconfigure(self, cfg: NavigatorConfig) -> None:
+        """New parameters. Costmap or planner changes rebuild both from the last grid."""
+        old, self.cfg = self.cfg, cfg
+        self.follower.cfg = cfg.controller
+        if self.goal is not None:
+            self.goal.turns.cfg = cfg.turns
+        if self.costmap is not None and (cfg.costmap != old.costmap or cfg.planner != old.planner):
+            grid = self.costmap.grid
+            self.costmap = None
+            self.set_map(grid)
+
     # ---------------------------------------------------------------- inputs
     def set_map(self, grid: GridMap) -> int:
         """Take a new occupancy grid; returns the number of cells whose cost changed.

@@ -1,0 +1,228 @@
+"""The navigator node: occupancy + pose + goals in; /cmd_vel, path, per-goal results out.
+
+Thin wrapper of :class:`scanbot_navigation.core.navigator.Navigator`. Results are
+``std_msgs/String`` JSON (one object per goal: goal_id, source, status, reason, distance_m,
+turns_left, turns_right, replans, ...), and the latest one is repeated in ``/diagnostics``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from scanbot_common.conversions import (
+    make_header,
+    occupancy_to_grid,
+    odometry_to_transform,
+    pose_stamped_to_transform,
+    transform_to_pose_stamped,
+)
+from scanbot_common.core.transforms import check_finite, matrix_to_se2, se2_to_matrix
+from scanbot_common.qos import qos_from_name
+from scanbot_navigation.config import NavigatorConfig
+from scanbot_navigation.core.navigator import Navigator, NavResult
+
+
+class NavigatorNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("navigator", **kwargs)
+        defaults = NavigatorConfig().flat()
+        for name, value in defaults.items():
+            self.declare_parameter(name, value)
+        self.cfg = NavigatorConfig().with_flat(
+            {name: self.get_parameter(name).value for name in defaults}
+        )
+        self.nav = Navigator(self.cfg)
+        nc = self.cfg.node
+        self.create_subscription(
+            OccupancyGrid, nc.occupancy_topic, self._on_occupancy, qos_from_name(nc.occupancy_qos)
+        )
+        self.create_subscription(
+            Odometry, nc.pose_topic, self._on_pose, qos_from_name(nc.pose_qos)
+        )
+        goal_qos = qos_from_name(nc.goal_qos)
+        self.create_subscription(
+            PoseStamped, nc.roi_goal_topic, lambda m: self._on_goal(m, "roi"), goal_qos
+        )
+        self.create_subscription(
+            PoseStamped, nc.nbv_goal_topic, lambda m: self._on_goal(m, "nbv"), goal_qos
+        )
+        self.cmd_pub = self.create_publisher(
+            Twist, nc.cmd_vel_topic, qos_from_name(nc.cmd_vel_qos)
+        )
+        self.path_pub = self.create_publisher(Path, nc.path_topic, qos_from_name(nc.path_qos))
+        self.result_pub = self.create_publisher(
+            String, nc.result_topic, qos_from_name(nc.result_qos)
+        )
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._pose: tuple[float, float, float] | None = None
+        self._pose_time_s = -math.inf
+        self._stopped = True
+        self._last_level = DiagnosticStatus.OK
+        self.create_timer(1.0 / nc.control_rate_hz, self._on_control)
+        self.create_timer(1.0 / nc.diagnostics_rate_hz, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(
+            f"navigator: goals on {nc.roi_goal_topic}, {nc.nbv_goal_topic}; results on "
+            f"{nc.result_topic}"
+        )
+
+    # ---------------------------------------------------------------- helpers
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        try:
+            new = self.cfg.with_flat({p.name: p.value for p in params})
+        except ValueError as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        if new.node != self.cfg.node:
+            return SetParametersResult(
+                successful=False, reason="node.* parameters (topics, QoS, rates) need a restart"
+            )
+        self.cfg = new
+        self.nav.reconfigure(new)
+        return SetParametersResult(successful=True)
+
+    # ---------------------------------------------------------------- callbacks
+    def _on_occupancy(self, msg: OccupancyGrid) -> None:
+        try:
+            grid = occupancy_to_grid(msg)
+            self.nav.set_map(grid)
+        except ValueError as e:
+            self.get_logger().warning(f"occupancy grid ignored: {e}", throttle_duration_sec=5.0)
+
+    def _on_pose(self, msg: Odometry) -> None:
+        try:
+            st = odometry_to_transform(msg)
+        except ValueError as e:
+            self.get_logger().warning(f"pose ignored: {e}", throttle_duration_sec=5.0)
+            return
+        if st.frame_id != self.cfg.node.map_frame:
+            self.get_logger().warning(
+                f"pose ignored: frame {st.frame_id!r} is not {self.cfg.node.map_frame!r}",
+                throttle_duration_sec=5.0,
+            )
+            return
+        self._pose = matrix_to_se2(st.T)
+        self._pose_time_s = self._now_s()
+
+    def _on_goal(self, msg: PoseStamped, source: str) -> None:
+        now = self._now_s()
+        q = msg.pose.orientation
+        try:
+            if (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 0.0):  # "any heading" (a common idiom)
+                p = msg.pose.position
+                x, y, _ = check_finite([p.x, p.y, p.z], "PoseStamped.pose.position")
+                yaw = None
+            else:
+                x, y, yaw = matrix_to_se2(pose_stamped_to_transform(msg).T)
+        except ValueError as e:
+            self._reject(source, f"invalid goal: {e}")
+            return
+        decision = self.nav.set_goal(x, y, yaw, msg.header.frame_id, source, now)
+        if decision.preempted is not None:
+            self._publish_result(decision.preempted)
+        if not decision.accepted:
+            self._reject(source, decision.reason, decision.goal_id, (x, y))
+            return
+        self.get_logger().info(f"goal {decision.goal_id} from {source}: ({x:.2f}, {y:.2f})")
+
+    def _reject(self, source, reason, goal_id=None, xy=None) -> None:
+        self.get_logger().warning(f"goal from {source} rejected: {reason}")
+        out = {"goal_id": goal_id, "source": source, "status": "rejected", "reason": reason,
+               "goal_xy": None if xy is None else [float(v) for v in xy]}  # fmt: skip
+        self._last_level = DiagnosticStatus.WARN
+        self.result_pub.publish(String(data=json.dumps(out, allow_nan=False)))
+
+    def _on_control(self) -> None:
+        now = self._now_s()
+        if self.nav.goal is None:
+            if not self._stopped:
+                self.cmd_pub.publish(Twist())
+                self._stopped = True
+            return
+        if self._pose is None or now - self._pose_time_s > self.cfg.recovery.pose_timeout_s:
+            self.cmd_pub.publish(Twist())
+            if now - max(self._pose_time_s, self.nav.goal.t0) > self.cfg.recovery.pose_timeout_s:
+                res = self.nav.cancel(
+                    f"no pose on {self.cfg.node.pose_topic} for "
+                    f"{self.cfg.recovery.pose_timeout_s:.1f} s", now
+                )  # fmt: skip
+                self._publish_result(res)
+            return
+        out = self.nav.step(*self._pose, now)
+        cmd = Twist()
+        cmd.linear.x = out.command.linear_mps
+        cmd.angular.z = out.command.angular_radps
+        self.cmd_pub.publish(cmd)
+        self._stopped = False
+        if out.path_xy is not None:
+            self._publish_path(out.path_xy, now)
+        for res in out.results:
+            self._publish_result(res)
+
+    def _publish_path(self, path_xy, now_s: float) -> None:
+        stamp_ns = int(now_s * 1e9)
+        frame = self.cfg.node.map_frame
+        msg = Path(header=make_header(frame, stamp_ns))
+        msg.poses = [
+            transform_to_pose_stamped(se2_to_matrix(float(x), float(y), 0.0), frame, stamp_ns)
+            for x, y in path_xy
+        ]
+        self.path_pub.publish(msg)
+
+    def _publish_result(self, res: NavResult | None) -> None:
+        if res is None:
+            return
+        d = res.to_dict()
+        self.get_logger().info(
+            f"goal {res.goal_id} {res.status}: {res.reason} ({res.distance_m:.2f} m, "
+            f"turns L{res.turns_left}/R{res.turns_right}, {res.replans} replans)"
+        )
+        self._last_level = (
+            DiagnosticStatus.OK if res.status == "succeeded" else DiagnosticStatus.WARN
+        )
+        self.result_pub.publish(String(data=json.dumps(d, allow_nan=False)))
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        st = self.nav.status()
+        status = DiagnosticStatus(
+            level=self._last_level, name="scanbot/navigator", hardware_id="scanbot",
+            message=str(st["state"]),
+        )  # fmt: skip
+        status.values = [
+            KeyValue(key=k, value=json.dumps(v) if not isinstance(v, str) else v)
+            for k, v in st.items()
+        ]
+        msg = DiagnosticArray(header=make_header("", int(self._now_s() * 1e9)))
+        msg.status = [status]
+        self.diag_pub.publish(msg)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = NavigatorNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

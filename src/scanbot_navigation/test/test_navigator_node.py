@@ -1,0 +1,106 @@
+"""The navigator node with real rclpy, in-process, on a private ROS domain."""
+
+import json
+import math
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+from scanbot_common.conversions import grid_to_occupancy, transform_to_odometry
+from scanbot_common.core.grid import GridMap
+from scanbot_common.core.transforms import se2_to_matrix
+from scanbot_common.qos import COMMAND, LATCHED
+from scanbot_navigation.navigator_node import NavigatorNode
+
+
+def goal_msg(x, y, frame="map", yaw=0.0):
+    m = PoseStamped()
+    m.header.frame_id = frame
+    m.pose.position.x, m.pose.position.y = float(x), float(y)
+    m.pose.orientation.z, m.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    return m
+
+
+def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
+    node = NavigatorNode(context=rclpy_context)
+    probe = rclpy.create_node("probe", context=rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(probe)
+    results, paths, cmds = [], [], []
+    probe.create_subscription(String, "/scanbot/navigation_result",
+                              lambda m: results.append(json.loads(m.data)), COMMAND)  # fmt: skip
+    probe.create_subscription(Path, "/scanbot/path", paths.append, COMMAND)
+    probe.create_subscription(Twist, "/cmd_vel", cmds.append, COMMAND)
+    map_pub = probe.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
+    pose_pub = probe.create_publisher(Odometry, "/scanbot/pose", COMMAND)
+    roi_pub = probe.create_publisher(PoseStamped, "/scanbot/roi_goal", COMMAND)
+    nbv_pub = probe.create_publisher(PoseStamped, "/scanbot/nbv_goal", COMMAND)
+
+    def spin_until(cond, timeout=10.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            ex.spin_once(timeout_sec=0.05)
+        return cond()
+
+    try:
+        # Before any map: rejected with a reason.
+        assert spin_until(lambda: roi_pub.get_subscription_count() > 0)
+        roi_pub.publish(goal_msg(1.0, 1.0))
+        assert spin_until(lambda: len(results) == 1)
+        assert results[0]["status"] == "rejected" and "no occupancy grid" in results[0]["reason"]
+
+        data = np.zeros((60, 80), np.int8)
+        data[:, 40] = 100
+        data[25:35, 40] = 0  # a door
+        map_pub.publish(grid_to_occupancy(GridMap(data, 0.05)))
+        assert spin_until(lambda: node.nav.costmap is not None)
+        pose_pub.publish(transform_to_odometry(se2_to_matrix(0.5, 0.5, 0.0), "map", "base_link"))
+
+        bad = [goal_msg(float("nan"), 1.0), goal_msg(1.0, 1.0, frame="odom"),
+               goal_msg(10.0, 1.0), goal_msg(-1.0, 1.0)]  # fmt: skip
+        for m in bad:
+            roi_pub.publish(m)
+        assert spin_until(lambda: len(results) == 5)
+        reasons = [r["reason"] for r in results[1:]]
+        assert all(r["status"] == "rejected" for r in results[1:])
+        assert "NaN" in reasons[0] and "frame" in reasons[1]
+        assert "outside" in reasons[2] and "outside" in reasons[3]
+
+        # A good goal through the door: a path and motion commands come out.
+        nbv_pub.publish(goal_msg(3.5, 1.5, yaw=1.0))
+        assert spin_until(lambda: len(paths) > 0 and any(c.angular.z or c.linear.x for c in cmds))
+        path = np.array([[p.pose.position.x, p.pose.position.y] for p in paths[-1].poses])
+        assert paths[-1].header.frame_id == "map" and len(path) > 20
+        assert np.allclose(path[-1], [3.5, 1.5])
+        assert (np.abs(path[:, 0] - 2.025) > 0.2).all() or (
+            (path[np.abs(path[:, 0] - 2.025) < 0.2][:, 1] > 1.2).all()
+            and (path[np.abs(path[:, 0] - 2.025) < 0.2][:, 1] < 1.8).all()
+        ), "the path must pass through the door"
+
+        # A new goal preempts; the old one is reported aborted.
+        roi_pub.publish(goal_msg(0.5, 2.5))
+        assert spin_until(lambda: any(r["status"] == "aborted" for r in results))
+        pre = [r for r in results if r["status"] == "aborted"][0]
+        assert "preempted" in pre["reason"] and pre["source"] == "nbv"
+        # Without fresh poses the goal is aborted (pose timeout) and the robot stopped.
+        assert spin_until(lambda: any("no pose" in r["reason"] for r in results), timeout=5.0)
+        assert spin_until(lambda: cmds[-1].linear.x == 0.0 and cmds[-1].angular.z == 0.0)
+
+        # Parameters are validated with a reason; the node survives all of this.
+        res = node.set_parameters([Parameter("controller.arrival_radius_m", value=-1.0)])
+        assert not res[0].successful and "arrival_radius_m" in res[0].reason
+        res = node.set_parameters([Parameter("controller.arrival_radius_m", value=0.25)])
+        assert res[0].successful and node.nav.cfg.controller.arrival_radius_m == 0.25
+        res = node.set_parameters([Parameter("costmap.robot_radius_m", value=0.15)])
+        assert res[0].successful and node.nav.costmap.cfg.robot_radius_m == 0.15
+    finally:
+        ex.shutdown()
+        probe.destroy_node()
+        node.destroy_node()
