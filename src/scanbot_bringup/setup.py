@@ -24,6 +24,8 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest", "hypothesis"]},
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "scanbot = scanbot_bringup.cli:main",
+        ],
     },
 )

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>scanbot_common</exec_depend>
+  <exec_depend>scanbot_sim_bridge</exec_depend>
   <exec_depend>scanbot_perception</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>

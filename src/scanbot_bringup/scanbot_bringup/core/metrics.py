@@ -103,23 +103,33 @@ def object_scores(
         raise ValueError("obs_*: need equal lengths")
     if len(oq) and (oq.min() < 0 or oq.max() > 1 + 1e-6):
         raise ValueError("obs_quality: must lie in [0, 1]")
-    gt_rows = np.concatenate([gi[:, None], gk], axis=1)
-    obs_rows = np.concatenate([ok.astype(np.int64)[:, None], oc_keys], axis=1)
-    # match (instance, i, j, k) rows: a structured view makes each row one sortable scalar
-    dt = np.dtype([("a", np.int64), ("i", np.int64), ("j", np.int64), ("k", np.int64)])
-    g = np.ascontiguousarray(gt_rows).view(dt).reshape(-1)
-    o = np.ascontiguousarray(obs_rows).view(dt).reshape(-1)
-    order = np.argsort(o, kind="stable")
-    pos = np.searchsorted(o[order], g)
-    pos_c = np.minimum(pos, max(len(o) - 1, 0))
-    hit = (pos < len(o)) & (o[order][pos_c] == g) if len(o) else np.zeros(len(g), bool)
-    q = np.where(hit, oq[order][pos_c] if len(o) else 0.0, 0.0)
+    gpk, opk = _pack(gk), _pack(oc_keys)
+    order = np.argsort(opk, kind="stable")
+    opk, ok_s, oq_s = opk[order], ok[order].astype(np.int64), oq[order]
+    pos = np.minimum(np.searchsorted(opk, gpk), max(len(opk) - 1, 0))
+    if len(opk):
+        hit = (opk[pos] == gpk) & (ok_s[pos] == gi)
+        q = np.where(hit, oq_s[pos], 0.0)
+    else:
+        hit, q = np.zeros(len(gpk), bool), np.zeros(len(gpk))
     per_oc, per_oq = {}, {}
     for inst in np.unique(gi):
         m = gi == inst
         per_oc[int(inst)] = float(hit[m].mean())
         per_oq[int(inst)] = float(q[m].mean())
     return ObjectScores(float(hit.mean()), float(q.mean()), per_oc, per_oq)
+
+
+_BITS = 21
+_OFF = 1 << (_BITS - 1)
+
+
+def _pack(ijk: np.ndarray) -> np.ndarray:
+    """(N, 3) int voxel indices (|i| < 2²⁰) → (N,) unique int64 keys."""
+    if np.abs(ijk).max(initial=0) >= _OFF:
+        raise ValueError("voxel indices beyond ±2^20 voxels")
+    v = ijk.astype(np.int64) + _OFF
+    return (v[:, 0] << (2 * _BITS)) | (v[:, 1] << _BITS) | v[:, 2]
 
 
 def travel_time_s(distance_m: float, rotation_rad: float) -> float:
