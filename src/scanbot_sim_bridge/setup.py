@@ -24,6 +24,9 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest", "hypothesis"]},
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "sim_bridge = scanbot_sim_bridge.sim_bridge_node:main",
+            "sim_render = scanbot_sim_bridge.render_cli:main",
+        ],
     },
 )

@@ -293,7 +293,7 @@ class _RoomFurnisher:
                 else "SNWE"[int(self.rng.integers(4))]
             )
             length = self.wall_length(side)
-            if length < w + 2 * WALL_GAP_M:
+            if length < w + 2 * WALL_GAP_M + 0.01:
                 continue
             if corner:
                 along = WALL_GAP_M if self.rng.random() < 0.5 else length - w - WALL_GAP_M
@@ -312,7 +312,7 @@ class _RoomFurnisher:
         for _ in range(tries):
             facing = ("+x", "-x", "+y", "-y")[int(self.rng.integers(4))]
             fw, fd = _footprint_size(w, d, facing)
-            if x1 - x0 < fw + 2 * margin or y1 - y0 < fd + 2 * margin:
+            if x1 - x0 < fw + 2 * margin + 0.01 or y1 - y0 < fd + 2 * margin + 0.01:
                 return None
             ox = float(self.rng.uniform(x0 + margin, x1 - margin - fw))
             oy = float(self.rng.uniform(y0 + margin, y1 - margin - fd))
@@ -583,7 +583,7 @@ def _build(rng, target_m2, split) -> Scene | None:
         D = MIN_ROOM_SIDE_M + 0.3
         W = round(footprint / D, 2)
     H = round(float(rng.uniform(2.5, 3.0)), 2)
-    max_room = float(rng.uniform(14.0, 30.0))
+    max_room = float(rng.uniform(18.0, 40.0))
     leaves: list = []
     _partition((0.0, 0.0, W, D), rng, leaves, max_room)
     n = len(leaves)
@@ -595,7 +595,7 @@ def _build(rng, target_m2, split) -> Scene | None:
 
     # doors: minimum spanning tree over random weights (corridor edges preferred), plus loops
     door_w = [float(rng.uniform(0.9, 1.2)) for _ in edges]
-    usable = [k for k, e in enumerate(edges) if e[5] - e[4] >= door_w[k] + 0.5]
+    usable = [k for k, e in enumerate(edges) if e[5] - e[4] >= door_w[k] + 0.51]
     weights = {
         k: rng.random()
         - (0.6 if "corridor" in (leaves[edges[k][0]][0], leaves[edges[k][1]][0]) else 0)
@@ -682,14 +682,14 @@ def _build(rng, target_m2, split) -> Scene | None:
         [r for r in rooms if r[1] == "room"],
         key=lambda r: -(r[2][2] - r[2][0]) * (r[2][3] - r[2][1]),
     )
-    cycle = ["bedroom", "bathroom", "dining", "bedroom", "office", "bathroom"]
+    cycle = ["bedroom", "bathroom", "office", "dining", "bedroom", "office"]
     for m, r in enumerate(order):
         area = (r[2][2] - r[2][0]) * (r[2][3] - r[2][1])
         if m == 0:
             r[1] = "living"
         elif m == 1:
             r[1] = "kitchen"
-        elif area < 7.0:
+        elif area < 6.0:
             r[1] = "bathroom"
         else:
             r[1] = cycle[(m - 2) % len(cycle)]

@@ -238,7 +238,7 @@ class SurfaceMesh:
 KIND_FLOOR, KIND_WALL, KIND_OBJECT = 0, 1, 2
 
 
-def _visible_face_rects(boxes: np.ndarray, inside_fn, structural: np.ndarray):
+def _visible_face_rects(boxes: np.ndarray, inside_fn, structural: np.ndarray, ceiling_m: float):
     """Split each box face at the boundaries of boxes touching it; keep the pieces that are not
     covered by another box and (for structure) face the building interior.
 
@@ -254,6 +254,8 @@ def _visible_face_rects(boxes: np.ndarray, inside_fn, structural: np.ndarray):
                 c = hi[i, axis] if sign > 0 else lo[i, axis]
                 if axis == 2 and sign < 0 and c <= eps:
                     continue  # resting on the floor
+                if axis == 2 and sign > 0 and c >= ceiling_m - eps:
+                    continue  # against the ceiling
                 fp = (lo[i, p_ax], hi[i, p_ax])
                 fq = (lo[i, q_ax], hi[i, q_ax])
                 # boxes that occupy the space just outside this face and overlap it
@@ -341,7 +343,7 @@ def surface_mesh(scene: Scene, floor_resolution_m: float = GT_RESOLUTION_M) -> S
     """Triangles of the visible surface: interior wall faces, floor, object faces.
 
     Box faces are split where other boxes touch them and covered pieces dropped (exact for
-    axis-aligned boxes); exterior wall faces and faces resting on the floor are dropped; the
+    axis-aligned boxes); exterior wall faces and faces on the floor or the ceiling are dropped; the
     floor is quantised to ``floor_resolution_m``. The ceiling is not part of the GT surface.
     """
     if "surface_mesh" in scene._cache:
@@ -358,7 +360,9 @@ def surface_mesh(scene: Scene, floor_resolution_m: float = GT_RESOLUTION_M) -> S
         return 0 <= r < inside.shape[0] and 0 <= c < inside.shape[1] and bool(inside[r, c])
 
     tris, normals, inst, kind = [], [], [], []
-    for axis, sign, c, pr, qr, i in _visible_face_rects(boxes, inside_fn, structural):
+    for axis, sign, c, pr, qr, i in _visible_face_rects(
+        boxes, inside_fn, structural, scene.wall_height_m
+    ):
         t, nrm = _rect_triangles(axis, sign, c, pr, qr)
         tris += t
         normals += [nrm, nrm]

@@ -158,7 +158,8 @@ class Scene:
     split: str = "custom"
     seed: int = -1
     generator_version: str = "hand-authored"
-    navigable_area_m2: float = float("nan")
+    #: GT free area connected to the start (m²), set by the generator; None if not measured
+    navigable_area_m2: float | None = None
     _cache: dict = field(default_factory=dict, repr=False, compare=False, hash=False)
 
     # ------------------------------------------------------------------ geometry views
@@ -205,9 +206,7 @@ class Scene:
             "generator_version": self.generator_version,
             "split": self.split,
             "seed": self.seed,
-            "navigable_area_m2": None
-            if math.isnan(self.navigable_area_m2)
-            else self.navigable_area_m2,
+            "navigable_area_m2": self.navigable_area_m2,
             "wall_height_m": self.wall_height_m,
             "bounds_m": list(self.bounds_m),
             "start": {"x_m": self.start.x_m, "y_m": self.start.y_m, "yaw_rad": self.start.yaw_rad},
@@ -317,7 +316,7 @@ class Scene:
             raise ValueError(f"start: ({start.x_m}, {start.y_m}) lies outside bounds_m")
 
         area = d.get("navigable_area_m2")
-        area = float("nan") if area is None else _finite(area, "navigable_area_m2")
+        area = None if area is None else _finite(area, "navigable_area_m2")
         seed = d.get("seed", -1)
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ValueError(f"seed: expected an integer, got {seed!r}")

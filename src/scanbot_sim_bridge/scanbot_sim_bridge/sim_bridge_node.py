@@ -1,0 +1,266 @@
+"""sim_bridge: the simulated robot on ROS — /clock, depth + camera_info, instances, odometry,
+ground truth, /cmd_vel, a reset service and /diagnostics, around :class:`SimWorld`.
+
+The node is the clock source: it steps the world at ``robot.sim_rate_hz`` of sim time, paced by
+a steady wall-clock timer at ``real_time_factor``, publishes /clock every step, and stamps every
+message with that sim time (what a ``use_sim_time`` node clock reads). Parameter changes are
+validated at once and take effect on the next ``/sim/reset``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from scanbot_common import conversions as conv
+from scanbot_common.qos import qos_from_name
+from scanbot_sim_bridge.config import SimBridgeConfig
+from scanbot_sim_bridge.core.scene import Scene, generate_scene
+from scanbot_sim_bridge.core.world import SimWorld, validate_command
+
+#: Twist components a differential drive cannot execute are ignored above this magnitude.
+PLANAR_TOL = 1e-6
+
+
+def load_scene(cfg: SimBridgeConfig) -> Scene:
+    return Scene.load(cfg.scene_file) if cfg.scene_file else generate_scene(cfg.split, cfg.seed)
+
+
+class SimBridgeNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("sim_bridge", **kwargs)
+        for name, value in SimBridgeConfig().to_flat().items():
+            self.declare_parameter(name, value)
+        self.cfg = self._read_config()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        c = self.cfg
+        sensor, latched, command = (
+            qos_from_name(c.sensor_qos), qos_from_name(c.latched_qos), qos_from_name(c.command_qos),
+        )  # fmt: skip
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
+        self.pub_depth = self.create_publisher(Image, "/camera/depth/image_raw", sensor)
+        self.pub_info = self.create_publisher(CameraInfo, "/camera/depth/camera_info", sensor)
+        self.pub_inst = self.create_publisher(Image, "/camera/instances/image_raw", sensor)
+        self.pub_cats = self.create_publisher(String, "/camera/instances/categories", latched)
+        self.pub_scene = self.create_publisher(String, "/sim/scene", latched)
+        self.pub_odom = self.create_publisher(Odometry, "/odom", command)
+        self.pub_gt = self.create_publisher(Odometry, "/sim/ground_truth/odom", command)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", command)
+        if c.cmd_vel_stamped:
+            self.create_subscription(TwistStamped, "/cmd_vel", self._on_cmd_vel_stamped, command)
+        else:
+            self.create_subscription(Twist, "/cmd_vel", self._on_cmd_vel, command)
+        self.create_service(Trigger, "/sim/reset", self._on_reset)
+        self.rejected = 0
+        self._start(c)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._make_timer()
+
+    # ------------------------------------------------------------------ configuration
+    def _read_config(self, overrides: dict | None = None) -> SimBridgeConfig:
+        values = {n: self.get_parameter(n).value for n in SimBridgeConfig().to_flat()}
+        values.update(overrides or {})
+        return SimBridgeConfig.from_flat(values)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        try:
+            self._read_config({p.name: p.value for p in params})
+        except (ValueError, TypeError) as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        return SetParametersResult(successful=True)
+
+    def _start(self, cfg: SimBridgeConfig) -> None:
+        scene = load_scene(cfg)
+        self.cfg = cfg
+        self.world = SimWorld(scene, cfg.world)
+        self.cmd = (0.0, 0.0)
+        self.cmd_time_s = -math.inf
+        self.collisions_recent = 0
+        self.last_diag_steps = 0
+        self.wall_start = time.monotonic()  # only for the achieved real-time factor
+        r = cfg.world.robot.sim_rate_hz
+        self.cam_every = max(1, round(r / cfg.camera_rate_hz))
+        self.odom_every = max(1, round(r / cfg.odom_rate_hz))
+        self.diag_every = max(1, round(r / cfg.diagnostics_rate_hz))
+        self.pub_cats.publish(
+            String(data=json.dumps({str(k): v for k, v in scene.categories().items()}))
+        )
+        self.pub_scene.publish(String(data=scene.to_json()))
+        self.get_logger().info(
+            f"scene {scene.split}/{scene.seed} (generator {scene.generator_version}): "
+            f"{len(scene.rooms)} rooms, {len(scene.objects)} objects, "
+            f"{scene.navigable_area_m2 or 0.0:.1f} m² navigable; camera "
+            f"{cfg.world.camera.width_px}×{cfg.world.camera.height_px} at {cfg.camera_rate_hz} Hz"
+        )
+
+    def _make_timer(self) -> None:
+        period = self.cfg.world.robot.dt_s / self.cfg.real_time_factor
+        self.timer = self.create_timer(period, self._on_tick, clock=self._steady)
+
+    # ------------------------------------------------------------------ commands
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        lin, ang = msg.linear, msg.angular
+        try:
+            cmd = validate_command(
+                lin.x,
+                ang.z,
+                self.cfg.world.robot.max_linear_mps,
+                self.cfg.world.robot.max_angular_radps,
+            )
+            for name, v in (
+                ("linear.y", lin.y),
+                ("linear.z", lin.z),
+                ("angular.x", ang.x),
+                ("angular.y", ang.y),
+            ):
+                if not math.isfinite(v):
+                    raise ValueError(f"cmd_vel.{name}: not finite ({v}); command rejected")
+        except ValueError as e:
+            self.rejected += 1
+            self.cmd = (0.0, 0.0)  # a rejected command stops the base rather than keep going
+            self.get_logger().error(f"{e}; stopping the base", throttle_duration_sec=1.0)
+            return
+        if max(abs(lin.y), abs(lin.z), abs(ang.x), abs(ang.y)) > PLANAR_TOL:
+            self.get_logger().warning(
+                "cmd_vel: non-planar components ignored by the differential drive",
+                throttle_duration_sec=5.0,
+            )
+        if cmd.clamped:
+            self.get_logger().warning(
+                f"cmd_vel: ({lin.x}, {ang.z}) clamped to the limits ({cmd.v_mps}, {cmd.w_radps})",
+                throttle_duration_sec=5.0,
+            )
+        self.cmd = (cmd.v_mps, cmd.w_radps)
+        self.cmd_time_s = self.world.time_s
+
+    def _on_cmd_vel_stamped(self, msg: TwistStamped) -> None:
+        frame = msg.header.frame_id
+        if frame not in ("", self.cfg.base_frame):
+            self.rejected += 1
+            self.cmd = (0.0, 0.0)
+            self.get_logger().error(
+                f"cmd_vel.header.frame_id: {frame!r} is not {self.cfg.base_frame!r}; command "
+                "rejected, stopping the base",
+                throttle_duration_sec=1.0,
+            )
+            return
+        self._on_cmd_vel(msg.twist)
+
+    # ------------------------------------------------------------------ the loop
+    def _on_tick(self) -> None:
+        w = self.world
+        v, om = self.cmd
+        if w.time_s - self.cmd_time_s > self.cfg.cmd_timeout_s:
+            v, om = 0.0, 0.0
+        step = w.step(v, om)
+        self.collisions_recent += int(step.collided)
+        ns = round(step.time_s * 1e9)
+        self.pub_clock.publish(ClockMsg(clock=conv.ns_to_time(ns)))
+        c = self.cfg
+        if w.steps % self.odom_every == 0:
+            self.pub_odom.publish(
+                conv.transform_to_odometry(
+                    step.T_odom_base, c.odom_frame, c.base_frame, ns, step.v_mps, step.w_radps
+                )
+            )
+            self.pub_gt.publish(
+                conv.transform_to_odometry(
+                    step.T_map_base, c.map_frame, c.base_frame, ns, step.v_mps, step.w_radps
+                )
+            )
+        if w.steps % self.cam_every == 0:
+            frame = w.render()
+            self.pub_depth.publish(conv.metres_to_depth_image(frame.depth_m, c.camera_frame, ns))
+            self.pub_info.publish(conv.intrinsics_to_camera_info(w.intrinsics, c.camera_frame, ns))
+            self.pub_inst.publish(
+                conv.ids_to_instance_image(frame.instance_ids, c.camera_frame, ns)
+            )
+        if w.steps % self.diag_every == 0:
+            self._publish_diagnostics(ns)
+
+    def _publish_diagnostics(self, ns: int) -> None:
+        w = self.world
+        wall = max(1e-9, time.monotonic() - self.wall_start)
+        st = DiagnosticStatus(name="sim_bridge", hardware_id="sim")
+        if self.collisions_recent:
+            st.level = DiagnosticStatus.WARN
+            st.message = f"collision: {self.collisions_recent} of the last {w.steps - self.last_diag_steps} steps"
+        else:
+            st.level = DiagnosticStatus.OK
+            st.message = "running"
+        s = w.scene
+        st.values = [
+            KeyValue(key=k, value=str(v))
+            for k, v in (
+                ("sim_time_s", f"{w.time_s:.3f}"),
+                ("steps", w.steps),
+                ("collisions_total", w.collisions),
+                ("collisions_recent", self.collisions_recent),
+                ("rejected_commands", self.rejected),
+                ("real_time_factor_achieved", f"{w.time_s / wall:.3f}"),
+                ("scene", self.cfg.scene_file or f"{s.split}/{s.seed}"),
+                ("generator_version", s.generator_version),
+                ("navigable_area_m2", f"{s.navigable_area_m2 or 0.0:.2f}"),
+            )
+        ]
+        self.pub_diag.publish(DiagnosticArray(header=conv.make_header("", ns), status=[st]))
+        self.collisions_recent = 0
+        self.last_diag_steps = w.steps
+
+    # ------------------------------------------------------------------ reset
+    def _on_reset(self, request, response):
+        try:
+            cfg = self._read_config()
+            self.world.close()
+            self._start(cfg)
+        except (ValueError, RuntimeError, OSError) as e:
+            response.success = False
+            response.message = f"reset failed: {e}"
+            self.get_logger().error(response.message)
+            return response
+        self.timer.cancel()
+        self.destroy_timer(self.timer)
+        self._make_timer()
+        s = self.world.scene
+        response.success = True
+        response.message = (
+            f"scene {self.cfg.scene_file or f'{s.split}/{s.seed}'}: {len(s.rooms)} rooms, "
+            f"{len(s.objects)} objects, {s.navigable_area_m2 or 0.0:.1f} m²"
+        )
+        return response
+
+    def destroy_node(self):
+        self.world.close()
+        return super().destroy_node()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimBridgeNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
