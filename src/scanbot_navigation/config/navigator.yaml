@@ -3,7 +3,8 @@
 navigator:
   ros__parameters:
     costmap:
-      robot_radius_m: 0.2
+      robot_radius_m: 0.3
+      safety_margin_m: 0.05
       inflation_band_m: 0.3
       inflation_cost: 4.0
       unknown_cost: 1.0
@@ -12,6 +13,7 @@ navigator:
     planner:
       max_expansions_per_cell: 8.0
       escape_radius_m: 0.5
+      goal_tolerance_m: 0.2
     controller:
       heading_tolerance_rad: 0.5235987755982988
       arrival_radius_m: 0.3
@@ -31,6 +33,7 @@ navigator:
       stuck_yaw_rad: 0.2617993877991494
       stuck_patch_ahead_m: 0.3
       stuck_patch_width_m: 0.35
+      collisions_before_mark: 3
       max_stuck_events: 5
       goal_timeout_s: 300.0
       pose_timeout_s: 1.0

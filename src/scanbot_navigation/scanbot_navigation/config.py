@@ -25,9 +25,13 @@ def _finite_pos(name: str, value: float, allow_zero: bool = False) -> None:
 class CostmapConfig:
     """How occupancy becomes a per-cell traversal penalty (0 = free, inf = blocked)."""
 
-    #: Robot radius: cells whose centre lies within this of an occupied cell (taken as a
-    #: square, i.e. plus half a cell) are blocked (hard inflation).
-    robot_radius_m: float = 0.2
+    #: Robot radius (the simulated Fetch-like base: 0.3 m). Cells whose centre lies within
+    #: radius + margin of an occupied cell (taken as a square, i.e. plus half a cell) are
+    #: blocked (hard inflation).
+    robot_radius_m: float = 0.3
+    #: Extra hard clearance for rasterization (an obstacle may reach half a cell past its
+    #: cells), the robot being off its cell's centre, and tracking error.
+    safety_margin_m: float = 0.05
     #: Width of the soft band beyond the robot radius where the penalty decays to 0.
     inflation_band_m: float = 0.3
     #: Penalty just outside the hard-inflated zone; decays linearly to 0 across the band.
@@ -42,6 +46,7 @@ class CostmapConfig:
 
     def __post_init__(self):
         _finite_pos("robot_radius_m", self.robot_radius_m, allow_zero=True)
+        _finite_pos("safety_margin_m", self.safety_margin_m, allow_zero=True)
         _finite_pos("inflation_band_m", self.inflation_band_m, allow_zero=True)
         _finite_pos("inflation_cost", self.inflation_cost, allow_zero=True)
         _finite_pos("unknown_cost", self.unknown_cost, allow_zero=True)
@@ -60,10 +65,15 @@ class PlannerConfig:
     #: When the robot's cell is blocked (noise, inflation grew), plan from the nearest
     #: unblocked cell within this radius instead.
     escape_radius_m: float = 0.5
+    #: A goal in the hard-inflated zone (free, but too close to an obstacle for the robot's
+    #: centre) is planned to the nearest unblocked cell within this distance instead; it must
+    #: be below the arrival radius so reaching it still counts. Goals in obstacles are not moved.
+    goal_tolerance_m: float = 0.2
 
     def __post_init__(self):
         _finite_pos("max_expansions_per_cell", self.max_expansions_per_cell)
         _finite_pos("escape_radius_m", self.escape_radius_m, allow_zero=True)
+        _finite_pos("goal_tolerance_m", self.goal_tolerance_m, allow_zero=True)
 
 
 @dataclass(frozen=True)
@@ -130,7 +140,10 @@ class RecoveryConfig:
     #: wide) are marked as obstacles for the rest of the goal, and the path is replanned.
     stuck_patch_ahead_m: float = 0.3
     stuck_patch_width_m: float = 0.35
-    #: Abort the goal after this many stuck/collision events.
+    #: Every this many collision events (reported by the base or simulator), the cells ahead
+    #: are marked as above and the path replanned; every collision re-plans the path.
+    collisions_before_mark: int = 3
+    #: Abort the goal after this many stuck events (incl. marks after collisions).
     max_stuck_events: int = 5
     #: Abort the goal after this long (0 = no limit).
     goal_timeout_s: float = 300.0
@@ -143,6 +156,8 @@ class RecoveryConfig:
         _finite_pos("stuck_yaw_rad", self.stuck_yaw_rad)
         _finite_pos("stuck_patch_ahead_m", self.stuck_patch_ahead_m, allow_zero=True)
         _finite_pos("stuck_patch_width_m", self.stuck_patch_width_m)
+        _check(self.collisions_before_mark >= 1, "collisions_before_mark", "must be ≥ 1",
+               self.collisions_before_mark)  # fmt: skip
         _check(self.max_stuck_events >= 0, "max_stuck_events", "must be ≥ 0",
                self.max_stuck_events)  # fmt: skip
         _finite_pos("goal_timeout_s", self.goal_timeout_s, allow_zero=True)
@@ -194,6 +209,11 @@ class NavigatorConfig:
     turns: TurnCountConfig = field(default_factory=TurnCountConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     node: NodeConfig = field(default_factory=NodeConfig)
+
+    def __post_init__(self):
+        _check(self.planner.goal_tolerance_m < self.controller.arrival_radius_m,
+               "planner.goal_tolerance_m", "must be below controller.arrival_radius_m",
+               self.planner.goal_tolerance_m)  # fmt: skip
 
     def flat(self) -> dict[str, object]:
         """{"section.field": value} for every field (the ROS parameter names)."""

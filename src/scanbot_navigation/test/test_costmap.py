@@ -15,9 +15,11 @@ RES = 0.05
 def test_inflation_blocks_robot_radius_and_decays_over_the_band():
     data = np.zeros((61, 61), np.int8)
     data[30, 30] = 100
-    cfg = CostmapConfig(robot_radius_m=0.2, inflation_band_m=0.3, inflation_cost=4.0)
+    cfg = CostmapConfig(
+        robot_radius_m=0.2, safety_margin_m=0.05, inflation_band_m=0.3, inflation_cost=4.0
+    )
     pen = Costmap(cfg, GridMap(data, RES)).pen
-    blocked_m = 0.2 + RES / 2
+    blocked_m = 0.2 + 0.05 + RES / 2
     for dc in range(0, 20):
         d = dc * RES
         value = pen[30, 30 + dc]

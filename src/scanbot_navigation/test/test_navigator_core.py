@@ -116,17 +116,17 @@ def test_enclosed_goal_is_unreachable_with_the_nearest_reachable_cell():
 
 
 def test_hidden_obstacle_is_detected_by_collision_and_avoided():
-    gt = np.zeros((60, 100), np.int8)
+    gt = np.zeros((80, 100), np.int8)
     gt[:2, :] = gt[-2:, :] = gt[:, :2] = gt[:, -2:] = 100
     truth = gt.copy()
-    truth[20:40, 50:54] = 100  # a pillar the map does not know
+    truth[30:50, 50:54] = 100  # a pillar the map does not know
     cfg = NavigatorConfig(recovery=RecoveryConfig(stuck_window_s=1.0))
     nav = Navigator(cfg)
     nav.set_map(GridMap(gt, RES))
-    nav.set_goal(4.5, 1.5, None, "map", "roi", 0.0)
-    res, collisions = drive(nav, truth >= 50, 0.5, 1.5, 0.0)
+    nav.set_goal(4.5, 2.0, None, "map", "roi", 0.0)
+    res, collisions = drive(nav, truth >= 50, 0.5, 2.0, 0.0)
     assert res.status == "succeeded", res
-    assert res.stuck_events >= 1 and res.replans >= 1 and collisions >= 1
+    assert res.stuck_events >= 1 and res.replans >= 1 and res.collisions == collisions >= 1
 
 
 def test_robot_that_cannot_move_is_aborted_as_stuck():

@@ -37,6 +37,7 @@ def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
     probe.create_subscription(String, "/scanbot/navigation_result",
                               lambda m: results.append(json.loads(m.data)), COMMAND)  # fmt: skip
     probe.create_subscription(Path, "/scanbot/path", paths.append, COMMAND)
+    node.set_parameters([Parameter("costmap.robot_radius_m", value=0.2)])
     probe.create_subscription(Twist, "/cmd_vel", cmds.append, COMMAND)
     map_pub = probe.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
     pose_pub = probe.create_publisher(Odometry, "/scanbot/pose", COMMAND)
@@ -58,7 +59,7 @@ def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
 
         data = np.zeros((60, 80), np.int8)
         data[:, 40] = 100
-        data[25:35, 40] = 0  # a door
+        data[20:40, 40] = 0  # a 1 m door
         map_pub.publish(grid_to_occupancy(GridMap(data, 0.05)))
         assert spin_until(lambda: node.nav.costmap is not None)
         pose_pub.publish(transform_to_odometry(se2_to_matrix(0.5, 0.5, 0.0), "map", "base_link"))
@@ -80,8 +81,8 @@ def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
         assert paths[-1].header.frame_id == "map" and len(path) > 20
         assert np.allclose(path[-1], [3.5, 1.5])
         assert (np.abs(path[:, 0] - 2.025) > 0.2).all() or (
-            (path[np.abs(path[:, 0] - 2.025) < 0.2][:, 1] > 1.2).all()
-            and (path[np.abs(path[:, 0] - 2.025) < 0.2][:, 1] < 1.8).all()
+            (path[np.abs(path[:, 0] - 2.025) < 0.2][:, 1] > 1.0).all()
+            and (path[np.abs(path[:, 0] - 2.025) < 0.2][:, 1] < 2.0).all()
         ), "the path must pass through the door"
 
         # A new goal preempts; the old one is reported aborted.
@@ -98,8 +99,8 @@ def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
         assert not res[0].successful and "arrival_radius_m" in res[0].reason
         res = node.set_parameters([Parameter("controller.arrival_radius_m", value=0.25)])
         assert res[0].successful and node.nav.cfg.controller.arrival_radius_m == 0.25
-        res = node.set_parameters([Parameter("costmap.robot_radius_m", value=0.15)])
-        assert res[0].successful and node.nav.costmap.cfg.robot_radius_m == 0.15
+        res = node.set_parameters([Parameter("costmap.robot_radius_m", value=0.25)])
+        assert res[0].successful and node.nav.costmap.cfg.robot_radius_m == 0.25
     finally:
         ex.shutdown()
         probe.destroy_node()

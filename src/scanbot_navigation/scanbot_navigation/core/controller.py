@@ -68,13 +68,22 @@ class PathFollower:
             i += 1
         return p[-1]
 
-    def command(self, x: float, y: float, yaw: float, goal_yaw: float | None = None) -> Command:
-        """Velocity towards the path's end; ``goal_yaw`` (rad) to align to after arriving."""
+    def command(
+        self, x: float, y: float, yaw: float, goal_yaw: float | None = None, goal_xy=None
+    ) -> Command:
+        """Velocity towards the path's end; ``goal_yaw`` (rad) to align to after arriving.
+
+        Arrival: within ``arrival_radius_m`` of ``goal_xy`` (default: the path's end; the
+        navigator passes the true goal when the path ends at a nearby substitute cell), or at
+        the path's end itself.
+        """
         cfg = self.cfg
         if len(self.path) == 0:
             return Command(0.0, 0.0, "arrived")
-        gx, gy = self.path[-1]
-        if math.hypot(gx - x, gy - y) <= cfg.arrival_radius_m:
+        ex, ey = self.path[-1]
+        gx, gy = (ex, ey) if goal_xy is None else goal_xy
+        at_end = math.hypot(ex - x, ey - y) <= min(0.05, cfg.arrival_radius_m)
+        if at_end or math.hypot(gx - x, gy - y) <= cfg.arrival_radius_m:
             if goal_yaw is None or not cfg.align_goal_yaw:
                 return Command(0.0, 0.0, "arrived")
             err = wrap_angle(goal_yaw - yaw)

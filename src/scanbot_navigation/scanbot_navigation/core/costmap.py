@@ -2,8 +2,8 @@
 
 Penalty per cell (float64, the ``pen`` of :mod:`.grid_graph`):
   * ``inf`` — an obstacle (occupancy ≥ threshold, or marked by recovery), or a cell whose centre
-    is within ``robot_radius_m`` of an obstacle cell's edge (hard inflation: the robot's centre
-    may not go there);
+    is within ``robot_radius_m + safety_margin_m`` of an obstacle cell's edge (hard inflation:
+    the robot's centre may not go there);
   * ``inflation_cost · (1 − x)`` across the soft band beyond that, x = 0…1 over
     ``inflation_band_m`` (keeps paths off walls without forbidding narrow doors);
   * plus ``unknown_cost`` on unknown (−1) cells, so exploration can plan through unknown space
@@ -39,7 +39,7 @@ class Costmap:
         self.shape = grid.data.shape
         self.grid = grid
         self.extra_obstacles = np.zeros(self.shape, bool)
-        self._blocked_m = cfg.robot_radius_m + 0.5 * grid.resolution_m
+        self._blocked_m = cfg.robot_radius_m + cfg.safety_margin_m + 0.5 * grid.resolution_m
         #: Reach of an obstacle's influence, in cells (hard zone + soft band, rounded up).
         self.reach_cells = (
             int(math.ceil((self._blocked_m + cfg.inflation_band_m) / grid.resolution_m)) + 1
@@ -65,6 +65,10 @@ class Costmap:
     def cell_to_world(self, rc: np.ndarray) -> np.ndarray:
         """(N, 2) (row, col) → (N, 2) metres (cell centres)."""
         return self.grid.cell_to_world(rc)
+
+    def is_obstacle(self, rc) -> bool:
+        """The cell itself is an obstacle (not merely inflated)."""
+        return bool(self._cls[rc[0], rc[1]] == 2)
 
     def in_bounds(self, rc) -> bool:
         return 0 <= rc[0] < self.shape[0] and 0 <= rc[1] < self.shape[1]

@@ -41,6 +41,7 @@ class NavResult:
     turns_right: int
     replans: int
     stuck_events: int
+    collisions: int
     duration_s: float
     nearest_reachable_xy: tuple[float, float] | None = None
 
@@ -80,6 +81,8 @@ class _Goal:
     stuck_events: int = 0
     last_pose: tuple[float, float, float] | None = None
     planned: bool = False
+    plan_cell: tuple[int, int] | None = None
+    collisions: int = 0
     path_cells: np.ndarray | None = None
     history: deque = field(default_factory=deque)
     phase: str = "plan"
@@ -194,8 +197,14 @@ class Navigator:
             return StepOutput(
                 stop, results=[self._finish(ABORTED, "robot is outside the map", t_s, (x, y))]
             )
-        # Stuck or collided: mark what is ahead as an obstacle and plan around it.
-        if collided or self._stuck(g, x, y, yaw, t_s):
+        # A collision re-plans from where the robot is; every few collisions, or when stuck
+        # (motion commanded, no progress), what is ahead is marked as an obstacle.
+        mark = False
+        if collided:
+            g.collisions += 1
+            g.path_cells = None
+            mark = g.collisions % rcfg.collisions_before_mark == 0
+        if mark or self._stuck(g, x, y, yaw, t_s):
             g.stuck_events += 1
             g.history.clear()
             if g.stuck_events > rcfg.max_stuck_events:
@@ -208,10 +217,14 @@ class Navigator:
             return StepOutput(stop, results=[self._finish(
                 ABORTED, "robot is inside an obstacle with no free cell nearby", t_s, (x, y))])  # fmt: skip
         new_path = None
-        if not g.planned:
-            self.planner.set_goal(cm.world_to_cell(g.x, g.y), start)
-            g.planned = True
-            self._costs_changed = True
+        if not g.planned or self._costs_changed:
+            # The planned cell is the goal's, or a free one within the goal tolerance when the
+            # goal is too close to an obstacle; re-chosen as the map changes.
+            cell = self._goal_cell(g)
+            if not g.planned or cell != g.plan_cell:
+                self.planner.set_goal(cell, start)
+                g.planned, g.plan_cell = True, cell
+                self._costs_changed = True
         self.planner.set_start(start)
         if self._costs_changed or g.path_cells is None or tuple(g.path_cells[0]) != start:
             res = self.planner.plan()
@@ -232,12 +245,13 @@ class Navigator:
             g.path_cells = res.path
             if changed:
                 path_xy = cm.cell_to_world(res.path)
-                path_xy[-1] = (g.x, g.y)  # the goal itself lies in the last (free) cell
+                if g.plan_cell == cm.world_to_cell(g.x, g.y):
+                    path_xy[-1] = (g.x, g.y)  # the goal itself lies in the last (free) cell
                 if start != robot:
                     path_xy = np.vstack([[x, y], path_xy])
                 self.follower.set_path(path_xy)
                 new_path = path_xy
-        cmd = self.follower.command(x, y, yaw, g.yaw)
+        cmd = self.follower.command(x, y, yaw, g.yaw, (g.x, g.y))
         g.phase = cmd.phase
         g.history.append((t_s, x, y, yaw, cmd.linear_mps != 0.0 or cmd.angular_radps != 0.0))
         if cmd.phase == "arrived":
@@ -285,13 +299,24 @@ class Navigator:
             self.planner.update_cells(rows, cols, cm.pen[rows, cols])
             self._costs_changed = True
 
+    def _goal_cell(self, g: _Goal) -> tuple[int, int]:
+        cell = self.costmap.world_to_cell(g.x, g.y)
+        if self.costmap.is_obstacle(cell):
+            return cell  # an obstacle is never "nearly" a goal: plan it, report unreachable
+        near = self._nearest_unblocked(cell, self.cfg.planner.goal_tolerance_m)
+        return cell if near is None else near
+
     def _start_cell(self, robot: tuple[int, int]) -> tuple[int, int] | None:
         """The robot's cell, or the nearest unblocked cell within the escape radius."""
+        return self._nearest_unblocked(robot, self.cfg.planner.escape_radius_m)
+
+    def _nearest_unblocked(self, cell, radius_m: float) -> tuple[int, int] | None:
         pen = self.costmap.pen
-        if np.isfinite(pen[robot]):
-            return robot
+        if np.isfinite(pen[cell]):
+            return cell
+        robot = cell
         res = self.costmap.resolution_m
-        rad = int(math.ceil(self.cfg.planner.escape_radius_m / res))
+        rad = int(math.floor(radius_m / res))
         r0, c0 = max(0, robot[0] - rad), max(0, robot[1] - rad)
         win = pen[r0 : robot[0] + rad + 1, c0 : robot[1] + rad + 1]
         rr, cc = np.nonzero(np.isfinite(win))
@@ -311,7 +336,8 @@ class Navigator:
             goal_id=g.goal_id, source=g.source, status=status, reason=reason,
             goal_xy=(g.x, g.y), final_xy=final_xy, distance_m=round(g.distance_m, 4),
             turns_left=g.turns.left, turns_right=g.turns.right, replans=g.replans,
-            stuck_events=g.stuck_events, duration_s=round(t_s - g.t0, 4),
+            stuck_events=g.stuck_events, collisions=g.collisions,
+            duration_s=round(t_s - g.t0, 4),
             nearest_reachable_xy=nearest,
         )  # fmt: skip
         self.last_result = r
