@@ -1,0 +1,169 @@
+"""sim_bridge node on a private ROS domain, real rclpy in-process."""
+
+import json
+import math
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from scanbot_common import conversions as conv
+from scanbot_common.qos import COMMAND, LATCHED, SENSOR
+from scanbot_sim_bridge.sim_bridge_node import SimBridgeNode
+
+PARAMS = {
+    "split": "small", "seed": 2, "real_time_factor": 4.0, "camera_rate_hz": 10.0,
+    "odom_rate_hz": 25.0, "camera.width_px": 40, "camera.height_px": 30,
+}  # fmt: skip
+
+
+def make_node(ctx, **extra):
+    values = {**PARAMS, **extra}
+    return SimBridgeNode(
+        context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]
+    )
+
+
+class Probe:
+    def __init__(self, ctx):
+        self.node = Node("probe", context=ctx)
+        self.got = {
+            k: [] for k in ("depth", "info", "inst", "cats", "odom", "gt", "clock", "diag")
+        }
+        sub = self.node.create_subscription
+        sub(Image, "/camera/depth/image_raw", lambda m: self.got["depth"].append(m), SENSOR)
+        sub(CameraInfo, "/camera/depth/camera_info", lambda m: self.got["info"].append(m), SENSOR)
+        sub(Image, "/camera/instances/image_raw", lambda m: self.got["inst"].append(m), SENSOR)
+        sub(String, "/camera/instances/categories", lambda m: self.got["cats"].append(m), LATCHED)
+        sub(Odometry, "/odom", lambda m: self.got["odom"].append(m), COMMAND)
+        sub(Odometry, "/sim/ground_truth/odom", lambda m: self.got["gt"].append(m), COMMAND)
+        sub(Clock, "/clock", lambda m: self.got["clock"].append(m), 10)
+        sub(DiagnosticArray, "/diagnostics", lambda m: self.got["diag"].append(m), COMMAND)
+        self.cmd = self.node.create_publisher(Twist, "/cmd_vel", COMMAND)
+
+
+def spin_until(executor, pred, wall_limit_s=30.0):
+    end = time.monotonic() + wall_limit_s
+    while time.monotonic() < end and not pred():
+        executor.spin_once(timeout_sec=0.05)
+    return pred()
+
+
+@pytest.fixture
+def graph(rclpy_context):
+    sim = make_node(rclpy_context)
+    probe = Probe(rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(sim)
+    ex.add_node(probe.node)
+    yield sim, probe, ex
+    ex.shutdown()
+    probe.node.destroy_node()
+    sim.destroy_node()
+
+
+def stamps_s(msgs):
+    return np.array([conv.time_to_ns(m.header.stamp) for m in msgs]) / 1e9
+
+
+def test_publishes_every_stream_at_its_configured_sim_rate(graph):
+    sim, probe, ex = graph
+    assert spin_until(ex, lambda: len(probe.got["depth"]) >= 12 and len(probe.got["odom"]) >= 30)
+    # rates are checked on the sim-time stamps: exact, whatever the machine's speed
+    d = np.diff(stamps_s(probe.got["depth"]))
+    assert np.allclose(d / 0.1, np.round(d / 0.1), atol=1e-6) and (np.round(d / 0.1) >= 1).all()
+    assert np.median(d) == pytest.approx(0.1, abs=1e-6), "camera at 10 Hz of sim time"
+    o = np.diff(stamps_s(probe.got["odom"]))
+    assert np.median(o) == pytest.approx(0.04, abs=1e-6), "odometry at 25 Hz"
+    c = np.array([conv.time_to_ns(m.clock) for m in probe.got["clock"]]) / 1e9
+    assert np.median(np.diff(c)) == pytest.approx(0.02, abs=1e-6), "/clock every 50 Hz step"
+    img = probe.got["depth"][-1]
+    assert (img.encoding, img.width, img.height) == ("32FC1", 40, 30)
+    assert img.header.frame_id == "camera_depth_optical_frame"
+    depth = conv.depth_image_to_metres(img)
+    assert np.isfinite(depth).mean() > 0.9
+    assert probe.got["inst"][-1].encoding == "16UC1"
+    intr = conv.camera_info_to_intrinsics(probe.got["info"][-1])
+    assert intr == sim.world.intrinsics
+    assert spin_until(ex, lambda: probe.got["cats"])
+    cats = json.loads(probe.got["cats"][-1].data)
+    assert cats == {str(k): v for k, v in sim.world.scene.categories().items()}
+    gt = probe.got["gt"][-1]
+    assert (gt.header.frame_id, gt.child_frame_id) == ("map", "base_link")
+    assert probe.got["odom"][-1].header.frame_id == "odom"
+    assert spin_until(ex, lambda: probe.got["diag"])
+    status = probe.got["diag"][-1].status[0]
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.name == "sim_bridge" and "collisions_total" in values
+    assert values["scene"] == "small/2"
+
+
+def test_bad_commands_are_rejected_and_good_ones_drive(graph):
+    sim, probe, ex = graph
+    assert spin_until(ex, lambda: len(probe.got["gt"]) >= 2)
+    probe.cmd.publish(Twist())
+    spin_until(ex, lambda: False, 0.3)
+    bad = Twist()
+    bad.linear.x = math.nan
+    probe.cmd.publish(bad)
+    assert spin_until(ex, lambda: sim.rejected >= 1), "the NaN command must be counted as rejected"
+    assert sim.cmd == (0.0, 0.0)
+    x0 = sim.world.x, sim.world.y
+    good = Twist()
+    good.angular.z = 1.0
+    good.linear.x = 0.3
+    moved = lambda: math.hypot(sim.world.x - x0[0], sim.world.y - x0[1]) > 0.02  # noqa: E731
+    # keep commanding (the base stops after cmd_timeout_s without commands)
+    end = time.monotonic() + 20
+    while time.monotonic() < end and not moved():
+        probe.cmd.publish(good)
+        spin_until(ex, moved, 0.1)
+    assert moved(), "a valid command after a rejected one must drive the base"
+    assert sim.rejected == 1
+
+
+def test_reset_service_switches_scene(graph):
+    sim, probe, ex = graph
+    cli = probe.node.create_client(Trigger, "/sim/reset")
+    assert spin_until(ex, lambda: cli.service_is_ready())
+    sim.set_parameters([Parameter("seed", value=5), Parameter("split", value="medium")])
+    fut = cli.call_async(Trigger.Request())
+    assert spin_until(ex, fut.done)
+    assert fut.result().success, fut.result().message
+    assert (sim.world.scene.split, sim.world.scene.seed) == ("medium", 5)
+    bad = sim.set_parameters([Parameter("split", value="huge")])[0]
+    assert not bad.successful and "split" in bad.reason
+
+
+def test_stamped_commands_in_the_wrong_frame_are_rejected(rclpy_context):
+    sim = make_node(rclpy_context, cmd_vel_stamped=True)
+    pub_node = Node("pub", context=rclpy_context)
+    pub = pub_node.create_publisher(TwistStamped, "/cmd_vel", COMMAND)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(sim)
+    ex.add_node(pub_node)
+    try:
+        msg = TwistStamped()
+        msg.header.frame_id = "map"
+        msg.twist.linear.x = 0.5
+
+        def sent_and_rejected():
+            pub.publish(msg)
+            return sim.rejected >= 1
+
+        assert spin_until(ex, sent_and_rejected)
+        assert sim.cmd == (0.0, 0.0)
+    finally:
+        ex.shutdown()
+        pub_node.destroy_node()
+        sim.destroy_node()
