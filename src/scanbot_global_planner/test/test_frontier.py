@@ -108,3 +108,17 @@ def test_configs_reject_nonsense():
         FrontierConfig(potential_scale=-1)
     with pytest.raises(ValueError):
         RandomRoiConfig(half_window_m=0)
+
+
+def test_a_frontier_that_survives_a_visit_is_not_chosen_again():
+    occ = np.zeros((20, 40), np.int8)
+    occ[:, :2] = -1
+    occ[:, 38:] = -1
+    obs = GlobalObservation(_grid(occ), (1.0, 1.0, 0.0))
+    p = FrontierPolicy()
+    first = p.select(obs)
+    second = p.select(obs)  # same map: the left frontier was visited, so the right one is next
+    assert first.xy_m[0] < 1.0 and second.xy_m[0] > 3.0
+    assert p.select(obs) is None
+    p.reset(0)
+    assert p.select(obs).xy_m == first.xy_m

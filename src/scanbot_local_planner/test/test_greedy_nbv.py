@@ -106,3 +106,14 @@ def test_unknown_space_views_are_not_feasible():
     obs = LocalObservation(_map_seen_from_front(), grid, (0.0, 0.0, 0.0), (2.3, 0.0))
     d = GreedyNbvPolicy().select(obs)
     assert d.stop and all(not c.feasible for c in d.candidates)
+
+
+def test_a_view_is_not_taken_twice():
+    policy = GreedyNbvPolicy()
+    obs = LocalObservation(_map_seen_from_front(), _free_grid(), (0.0, 0.0, 0.0), (2.3, 0.0))
+    first = policy.select(obs).view
+    second = policy.select(obs)  # nothing was observed in between
+    assert second.view != first
+    assert any(c.why_infeasible == "taken before" for c in second.candidates)
+    policy.reset(0)
+    assert policy.select(obs).view == first

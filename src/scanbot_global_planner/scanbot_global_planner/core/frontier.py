@@ -5,7 +5,9 @@ of at least ``min_frontier_size_m`` gets the explore_lite cost
 ``potential_scale · distance − gain_scale · size`` (both in metres; distance from the robot to
 the frontier's nearest cell), and the cheapest one wins. The goal is the frontier cell nearest
 its centroid, so it is always a known free cell. Frontiers near goals that already failed are
-blacklisted, as in explore_lite.
+blacklisted, as in explore_lite; so are frontiers near goals this policy already chose: a
+frontier that survives a visit is one the camera cannot resolve from there (unknown cells in
+the blind zone at the robot's feet, under furniture), and choosing it again would loop.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ class FrontierConfig:
     """A frontier whose goal is this close to a failed goal is skipped."""
     min_goal_distance_m: float = 0.3
     """Frontier goals closer than this to the robot are skipped (already there)."""
+    revisit_radius_m: float = 0.75
+    """Frontier goals this close to a goal chosen before are skipped (0 = no memory)."""
 
     def __post_init__(self):
         for name in ("potential_scale", "gain_scale", "min_frontier_size_m", "blacklist_radius_m"):
@@ -64,8 +68,10 @@ def frontier_cells(occ: np.ndarray) -> np.ndarray:
     return free & ndimage.binary_dilation(unknown, structure=_EIGHT)
 
 
-def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig) -> list[Frontier]:
-    """Every frontier of the observation's grid with its explore_lite cost, cheapest first."""
+def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig, visited_xy=()) -> list[Frontier]:
+    """Every frontier of the observation's grid with its explore_lite cost, cheapest first.
+
+    Frontiers whose goal lies near a failed goal or near ``visited_xy`` are left out."""
     grid = obs.occupancy
     res = grid.resolution_m
     mask = frontier_cells(grid.data) & free_mask(grid)
@@ -90,6 +96,8 @@ def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig) -> list[Frontier
         goal_xy = grid.cell_to_world(np.array([goal]))[0]
         if near_failed(goal_xy, obs.failed_goals_xy, cfg.blacklist_radius_m):
             continue
+        if cfg.revisit_radius_m > 0 and near_failed(goal_xy, visited_xy, cfg.revisit_radius_m):
+            continue
         dist = float(d.min())
         if math.hypot(goal_xy[0] - obs.pose_xy_yaw[0], goal_xy[1] - obs.pose_xy_yaw[1]) < (
             cfg.min_goal_distance_m
@@ -108,16 +116,19 @@ class FrontierPolicy:
 
     def __init__(self, cfg: FrontierConfig | None = None):
         self.cfg = cfg or FrontierConfig()
+        self.visited: list[tuple[float, float]] = []
 
-    def reset(self, seed: int) -> None:  # deterministic: nothing to reseed
+    def reset(self, seed: int) -> None:  # deterministic: only the memory is cleared
         del seed
+        self.visited = []
 
     def select(self, obs: GlobalObservation) -> RoiGoal | None:
-        frontiers = find_frontiers(obs, self.cfg)
+        frontiers = find_frontiers(obs, self.cfg, tuple(self.visited))
         if not frontiers:
             return None
         best = frontiers[0]
         xy = obs.occupancy.cell_to_world(np.array([best.goal_cell]))[0]
+        self.visited.append((float(xy[0]), float(xy[1])))
         return RoiGoal(
             (float(xy[0]), float(xy[1])),
             self.name,

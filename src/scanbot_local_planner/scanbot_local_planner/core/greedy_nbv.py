@@ -16,7 +16,9 @@ The rule-based local policy the learned one must beat (evaluation.md "frontier +
    ``match_radius_m``; a candidate that sees the point (facing it, inside the FOV and range)
    would give q(d, ψ) (evaluation.md). Gain = Σ max(0, q_new − q_now) × point area (m²).
 5. Score = gain / (distance + ``distance_offset_m``); STOP when the best feasible gain is below
-   ``min_gain_m2``.
+   ``min_gain_m2``. A view within ``revisit_m`` and ``revisit_rad`` of one already taken is not
+   taken again: its predicted gain was not realised (the proxy surface overestimates), and
+   repeating it would loop.
 """
 
 from __future__ import annotations
@@ -65,6 +67,8 @@ class GreedyNbvConfig:
     """STOP when no feasible candidate gains at least this much quality-weighted area."""
     distance_offset_m: float = 0.5
     """Added to the travel distance in gain per metre, so a view at the robot is not ∞."""
+    revisit_m: float = 0.4
+    revisit_rad: float = math.radians(45.0)
 
     def __post_init__(self):
         if self.k_objects < 1 or self.n_views < 1 or self.min_voxels < 1:
@@ -123,9 +127,19 @@ class GreedyNbvPolicy:
     ):
         self.cfg = cfg or GreedyNbvConfig()
         self.qcfg = object_cfg or ObjectMapConfig()
+        self.taken: list[tuple[float, float, float]] = []
 
-    def reset(self, seed: int) -> None:  # deterministic
+    def reset(self, seed: int) -> None:  # deterministic: only the memory is cleared
         del seed
+        self.taken = []
+
+    def _taken_before(self, x: float, y: float, yaw: float) -> bool:
+        c = self.cfg
+        return any(
+            math.hypot(x - tx, y - ty) < c.revisit_m
+            and abs((yaw - tyaw + math.pi) % (2 * math.pi) - math.pi) < c.revisit_rad
+            for tx, ty, tyaw in self.taken
+        )
 
     # -------------------------------------------------------------- steps
 
@@ -204,6 +218,8 @@ class GreedyNbvPolicy:
                     why = "not known free with clearance"
                 elif robot_label == 0 or labels[rc[0], rc[1]] != robot_label:
                     why = "not connected to the robot"
+                elif self._taken_before(x, y, yaw):
+                    why = "taken before"
                 else:
                     obj_rc = grid.world_to_cell(centre[None, :2])[0]
                     if not line_of_sight(blocked & ~self._footprint(grid, bounds), rc, obj_rc):
@@ -222,6 +238,7 @@ class GreedyNbvPolicy:
         if not feasible:
             return NbvDecision(None, tuple(cands), objs, {"why": "no feasible view gains enough"})
         best = max(feasible, key=lambda c: c.score)
+        self.taken.append(best.xy_yaw)
         return NbvDecision(best.xy_yaw, tuple(cands), objs, {"gain_m2": best.gain})
 
     # -------------------------------------------------------------- helpers
