@@ -69,9 +69,6 @@ def _episode_config(split, seed, method, pose, max_distance_m):
 
 def run_one(job: dict) -> dict:
     """Worker: run one episode, write its JSON and trajectory plot; returns a summary."""
-    import torch
-
-    torch.set_num_threads(1)
     from scanbot_bringup.core.episode import run_episode
     from scanbot_bringup.report import plot_trajectory
 
@@ -151,11 +148,15 @@ def main(argv=None) -> int:
                         continue
                     jobs.append({"id": eid, "split": split, "seed": seed, "method": method,
                                  "pose": pose, "budget": budget, "out": str(out)})  # fmt: skip
-    run_meta = {
-        "command": "scanbot evaluate " + " ".join(argv if argv is not None else sys.argv[1:]),
-        "methods": methods, "splits": splits, "seeds": seeds, "pose_modes": poses,
-    }  # fmt: skip
-    (out / "run.json").write_text(json.dumps(run_meta, indent=2))
+    # cheapest and most-used first: GT before SLAM, small before medium, then by seed
+    jobs.sort(key=lambda j: (poses.index(j["pose"]), splits.index(j["split"]), j["seed"],
+                             methods.index(j["method"])))  # fmt: skip
+    meta_path = out / "run.json"
+    run_meta = json.loads(meta_path.read_text()) if meta_path.exists() else {"commands": []}
+    run_meta["commands"].append(
+        "scanbot evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
+    )
+    meta_path.write_text(json.dumps(run_meta, indent=2))
     if not args.report_only and jobs:
         _run_jobs(jobs, args.workers)
     from scanbot_bringup.report import write_report
@@ -163,6 +164,12 @@ def main(argv=None) -> int:
     path = write_report(out)
     print(f"report: {path}")
     return 0
+
+
+def _one_thread() -> None:
+    """Worker processes share the cores: one thread each for numba and OpenMP (Open3D)."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["NUMBA_NUM_THREADS"] = "1"
 
 
 def _run_jobs(jobs: list[dict], workers: int) -> None:
@@ -180,7 +187,7 @@ def _run_jobs(jobs: list[dict], workers: int) -> None:
                 failures.append((job["id"], repr(exc)))
             bar.update()
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread) as pool:
             futs = {pool.submit(run_one, j): j for j in jobs}
             for f in as_completed(futs):
                 try:

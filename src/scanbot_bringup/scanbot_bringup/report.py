@@ -44,8 +44,8 @@ def write_report(run_dir) -> Path:
         json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
     )
     lines = ["# Evaluation results", ""]
-    if meta.get("command"):
-        lines += [f"Command: `{meta['command']}`", ""]
+    for c in meta.get("commands", []):
+        lines += [f"Command: `{c}`", ""]
     if eps:
         e0 = eps[0]
         cam = e0["config"]["world"]["camera"]
@@ -72,10 +72,10 @@ def write_report(run_dir) -> Path:
             f"| {split} | {method} | {pose} | {len(g)} | {_ms(x['mc'] for x in f)} "
             f"| {_ms(x['sc']['0.025'] for x in f)} | {_ms(x['sc']['0.05'] for x in f)} "
             f"| {_ms(x['sc']['0.1'] for x in f)} | {_ms(x['oc'] for x in f)} "
-            f"| {_ms(x['oq'] for x in f)} | {_ms(x['distance_m'] for x in f)} "
-            f"| {_ms(x['time_s'] for x in f)} | {_ms(x['rois'] for x in s)} "
-            f"| {_ms(x['nbvs'] for x in s)} | {_ms(x['replans'] for x in s)} "
-            f"| {_ms(reached)} ({n_reached}/{len(g)}) "
+            f"| {_ms(x['oq'] for x in f)} | {_ms((x['distance_m'] for x in f), 1)} "
+            f"| {_ms((x['time_s'] for x in f), 0)} | {_ms((x['rois'] for x in s), 1)} "
+            f"| {_ms((x['nbvs'] for x in s), 1)} | {_ms((x['replans'] for x in s), 0)} "
+            f"| {_ms(reached, 1)} ({n_reached}/{len(g)}) "
             f"| {', '.join(f'{k} {v}' for k, v in sorted(ends.items()))} |"
         )
     lines += ["", "Curves: " + ", ".join(f"`curves_{s}.png`" for s in _splits(eps)), ""]

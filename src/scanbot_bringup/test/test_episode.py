@@ -1,0 +1,43 @@
+"""The in-process episode runner: determinism, bookkeeping, and a full small-house scan."""
+
+import math
+
+import numpy as np
+import pytest
+
+from scanbot_bringup.core.episode import EpisodeConfig, run_episode
+
+SEED = 100_000  # an evaluation-split scene
+
+
+def test_short_episodes_are_deterministic_for_their_seed():
+    cfg = EpisodeConfig(split="small", seed=SEED, max_distance_m=4.0)
+    a, b = run_episode(cfg), run_episode(cfg)
+    np.testing.assert_array_equal(a.trajectory_gt, b.trajectory_gt)
+    assert a.final == b.final and a.stats == b.stats
+    assert a.termination == "budget_spent" and a.final["distance_m"] >= 4.0
+    assert a.stats["collisions"] == 0
+    # the metrics curve is sampled in distance order and ends with the final metrics
+    d = [c["distance_m"] for c in a.curve]
+    assert d == sorted(d) and a.curve[-1] == a.final
+    assert 0.0 < a.final["mc"] <= 1.0 and 0.0 < a.final["sc"]["0.05"] <= 1.0
+    json_ready = a.to_json()
+    assert len(json_ready["trajectory_gt"]) == len(a.trajectory_gt)
+
+
+def test_config_rejects_unknown_methods():
+    with pytest.raises(ValueError, match="global_policy"):
+        EpisodeConfig(global_policy="magic")
+    with pytest.raises(ValueError, match="pose_mode"):
+        EpisodeConfig(pose_mode="lidar")
+
+
+def test_full_small_house_scan_with_frontier_and_greedy_nbv():
+    res = run_episode(EpisodeConfig(split="small", seed=SEED, global_policy="frontier",
+                                    local_policy="greedy", max_distance_m=120.0))  # fmt: skip
+    sc = res.final["sc"]["0.05"]
+    assert res.termination in ("no_reachable_goal", "budget_spent"), res.detail
+    assert res.final["mc"] >= 0.9, res.final
+    assert sc >= 0.8, f"SC@5cm {sc:.3f} < 0.8 after {res.final['distance_m']:.1f} m ({res.detail})"
+    assert res.stats["collisions"] == 0
+    assert not math.isnan(res.stats["distance_to_threshold_m"])
