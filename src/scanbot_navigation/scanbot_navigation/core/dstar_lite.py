@@ -66,10 +66,13 @@ def compute_shortest_path(pen, g, rhs, K, node, pos, size, Wp, ROW, COL, start, 
         a1 = K[0]
         a2 = K[1]
         ms = min(g[start], rhs[start])
-        # Keys are float sums; one ulp must not end the search early (it did, in the oracle
-        # test), so keys within a relative 1e-9 of the start's count as "not greater".
+        # Keys are float sums: one ulp must not end the search early (it did, twice, in the
+        # oracle test). Go on while the top is below the start's key exactly as the heap orders
+        # keys, or when first components agree to a relative 1e-9 and the second is below.
         s1 = ms + km
-        if not (a1 <= s1 + 1e-9 * (1.0 + abs(s1)) or rhs[start] > g[start]):
+        tol = 1e-9 * (1.0 + abs(s1))
+        top_is_less = key_less(a1, a2, s1, ms) or (a1 <= s1 + tol and a2 < ms + tol)
+        if not (top_is_less or rhs[start] > g[start]):
             break
         if expansions >= max_exp:
             return expansions, False
