@@ -84,8 +84,10 @@ class ControllerConfig:
     heading_tolerance_rad: float = math.radians(30.0)
     #: The goal is reached when the robot is within this distance of it.
     arrival_radius_m: float = 0.3
-    #: The look-ahead point is the first path point beyond this distance from the robot.
+    #: The controller steers to the point this far along the path past the robot's
+    #: projection onto it.
     lookahead_m: float = 0.4
+    #: Speed limits (the paper's robot drives 0.25 m/s).
     max_linear_mps: float = 0.25
     max_angular_radps: float = 1.0
     #: Proportional gain on the heading error (rad/s per rad).
