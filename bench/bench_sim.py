@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import sys
 import time
@@ -145,6 +146,7 @@ def main(argv=None) -> int:
     q = args.quick
     cam = CameraConfig()  # the default camera: 128×128, 90°, level, 1.25 m
     medium = generate_scene("medium", 0)
+    load_start = os.getloadavg()[0]
     data = {
         "generator_version": GENERATOR_VERSION,
         "numba_threads": numba.config.NUMBA_NUM_THREADS,
@@ -166,6 +168,7 @@ def main(argv=None) -> int:
     data["agreement_vs_pybullet_128x128"] = agreement(medium, cam, 20 if q else 50)
     data["agreement_vs_pybullet_tilt20"] = agreement(medium, CameraConfig(tilt_deg=20.0), 20)
     data["sim_steps"] = bench_steps(medium, 2000 if q else 5000)
+    data["load_average_1min"] = {"start": load_start, "end": os.getloadavg()[0]}
 
     g = data["generation"]
     rows = "\n".join(
@@ -208,6 +211,10 @@ matching instance ids {a["instance_id_match"]:.4f}, valid-mask agreement
 
 Sim steps (50 Hz base with collision resolution, no ROS): {st["steps_per_s"]:.0f} steps/s;
 with the default camera rendered at 10 Hz: {st["steps_per_s_with_camera_10hz"]:.0f} steps/s.
+
+Machine load (1-min load average) {data["load_average_1min"]["start"]:.1f} at the start,
+{data["load_average_1min"]["end"]:.1f} at the end: other jobs shared the 2 cores, so the
+throughput figures are lower bounds (best of several repeats).
 """
     write("sim", data, md, "python bench/bench_sim.py" + (" --quick" if q else ""))
     print(md)

@@ -155,3 +155,13 @@ def test_flat_parameters_round_trip():
         split="medium", seed=4, world=WorldConfig(camera=CameraConfig(tilt_deg=10))
     )
     assert SimBridgeConfig.from_flat(cfg.to_flat()) == cfg
+
+
+def test_camera_poses_match_the_world_camera():
+    world = SimWorld(generate_scene("small", 0), WorldConfig(camera=CameraConfig(tilt_deg=15)))
+    from scanbot_sim_bridge.core.world import camera_poses
+
+    T = camera_poses([[world.x, world.y, world.yaw]], world.config.camera)
+    np.testing.assert_allclose(T[0], world.T_map_camera, atol=1e-12)
+    with pytest.raises(ValueError, match="base_poses"):
+        camera_poses([[0.0, math.nan, 0.0]], world.config.camera)

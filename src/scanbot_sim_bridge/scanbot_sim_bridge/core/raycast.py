@@ -55,7 +55,6 @@ def _slab2(px, py, hx, hy, x0, y0, x1, y1):
     return ta, tb
 
 
-@nb.njit(cache=True, parallel=True)
 def _render_level(
     boxes, ids, cell_start, cell_items, ox, oy, cell, nx, ny, ceil_h,
     poses, fx, fy, cx, cy, W, H, max_t, out_t, out_id,
@@ -159,7 +158,6 @@ def _render_level(
                 break
 
 
-@nb.njit(cache=True, parallel=True)
 def _render_general(
     boxes, ids, cell_start, cell_items, ox, oy, cell, nx, ny, ceil_h,
     poses, fx, fy, cx, cy, W, H, max_t, out_t, out_id,
@@ -233,6 +231,16 @@ def _render_general(
                         break
             out_t[b, v, u] = best
             out_id[b, v, u] = bid
+
+
+# Parallel kernels for batches; serial twins for single frames, where a thread-pool launch costs
+# more than it saves (and far more on a loaded machine).
+_level_par = nb.njit(cache=True, parallel=True)(_render_level)
+_level_ser = nb.njit(cache=True)(_render_level)
+_general_par = nb.njit(cache=True, parallel=True)(_render_general)
+_general_ser = nb.njit(cache=True)(_render_general)
+#: Batches at least this large run on all numba threads.
+PARALLEL_MIN_BATCH = 4
 
 
 class RayCaster:
@@ -315,13 +323,15 @@ class RayCaster:
             n = int(level.sum())
             tt = np.empty((n, W, H))
             ii = np.empty((n, W, H), np.int32)
-            _render_level(*args, np.ascontiguousarray(poses[level]), *cam, tt, ii)
+            kernel = _level_par if n >= PARALLEL_MIN_BATCH else _level_ser
+            kernel(*args, np.ascontiguousarray(poses[level]), *cam, tt, ii)
             t[level], out_id[level] = tt.transpose(0, 2, 1), ii.transpose(0, 2, 1)
         if not level.all():
             n = int((~level).sum())
             tt = np.empty((n, H, W))
             ii = np.empty((n, H, W), np.int32)
-            _render_general(*args, np.ascontiguousarray(poses[~level]), *cam, tt, ii)
+            kernel = _general_par if n >= PARALLEL_MIN_BATCH else _general_ser
+            kernel(*args, np.ascontiguousarray(poses[~level]), *cam, tt, ii)
             t[~level], out_id[~level] = tt, ii
         bad = ~np.isfinite(t) | (t < min_range_m) | (t > max_range_m)
         depth = t.astype(np.float32)

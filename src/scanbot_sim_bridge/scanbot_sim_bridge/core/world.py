@@ -6,6 +6,7 @@ Usage (training, in-process runs, tests)::
     step = world.step(0.5, 0.2)          # one fixed sim step (robot.sim_rate_hz), limits applied
     step.T_map_base, step.T_odom_base    # ground truth and wheel odometry (noisy if configured)
     frame = world.render()               # Frame: depth (H, W) float32 m NaN invalid, ids int32
+    RayCaster(scene).render(camera_poses(xy_yaw, camera), camera.intrinsics())  # batched views
 
 Frames: ``map`` = scene frame; ``odom`` coincides with the start pose of the base at reset, so
 ``T_odom_base`` is the identity after :meth:`SimWorld.reset`.
@@ -19,11 +20,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from scanbot_common.core.transforms import se2_to_matrix, wrap_angle
-from scanbot_sim_bridge.config import WorldConfig
+from scanbot_sim_bridge.config import CameraConfig, WorldConfig
 from scanbot_sim_bridge.core import ground_truth as gt
 from scanbot_sim_bridge.core.raycast import RayCaster
 from scanbot_sim_bridge.core.robot import DiffDriveBase, penetration_m
 from scanbot_sim_bridge.core.scene import Scene
+
+
+def camera_poses(base_poses: np.ndarray, camera: CameraConfig) -> np.ndarray:
+    """(N, 3) base poses (x, y, yaw) in map → (N, 4, 4) ``T_map_camera`` for the ray caster."""
+    p = np.asarray(base_poses, dtype=np.float64).reshape(-1, 3)
+    if not np.isfinite(p).all():
+        raise ValueError("base_poses: contains NaN or inf")
+    c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
+    T = np.zeros((len(p), 4, 4))
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+    T[:, 2, 2] = T[:, 3, 3] = 1.0
+    T[:, 0, 3], T[:, 1, 3] = p[:, 0], p[:, 1]
+    return T @ camera.T_base_camera()
 
 
 @dataclass(frozen=True)
