@@ -26,6 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             "scanbot = scanbot_bringup.cli:main",
+            "recorder = scanbot_bringup.recorder_node:main",
         ],
     },
 )

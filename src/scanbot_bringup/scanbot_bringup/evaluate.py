@@ -26,7 +26,7 @@ from pathlib import Path
 #: Seeds ≥ this are the evaluation split; training uses seeds below it (never evaluated on).
 EVAL_SEED_BASE = 100_000
 #: Distance budget per split (m): the curves and the area under them are taken up to it.
-BUDGET_M = {"small": 80.0, "medium": 150.0, "large": 250.0, "xlarge": 400.0}
+BUDGET_M = {"small": 60.0, "medium": 120.0, "large": 200.0, "xlarge": 400.0}
 METHODS = ("frontier+greedy", "frontier", "random", "random+greedy", "oracle")
 
 

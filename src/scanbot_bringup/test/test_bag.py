@@ -96,7 +96,7 @@ CHILD = textwrap.dedent(
     sys.path.insert(0, {testdir!r})
     from test_bag import _odom
     from scanbot_bringup.core.bag import BagRecorder
-    rec = BagRecorder({bag!r}, segment_s=0.5)
+    rec = BagRecorder({bag!r}, segment_s=0.25)
     rec.add_topic("/odom", "nav_msgs/msg/Odometry")
     i = 0
     while True:
@@ -120,9 +120,9 @@ def test_sigkill_leaves_a_bag_with_everything_but_the_last_second(tmp_path):
             break
         i, t = line.split()
         written.append((int(i), float(t)))
+    kill_t = time.monotonic()
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(10)
-    kill_t = time.monotonic()
     assert len(written) > 50, "the child did not write"
     with Reader(bag) as r:
         got = [TYPESTORE.deserialize_cdr(raw, c.msgtype).pose.pose.position.x

@@ -67,14 +67,14 @@ class EpisodeConfig:
     """'gt': perception trusts the ground-truth pose; 'slam': KISS-ICP on noisy odometry."""
     global_policy: str = "frontier"
     local_policy: str = "greedy"
-    camera_rate_hz: float = 5.0
+    camera_rate_hz: float = 4.0
     control_rate_hz: float = 10.0
     look_around_radps: float = 0.75
     max_distance_m: float = 150.0
     max_time_s: float = 1800.0
     max_rois: int = 100
     max_nbvs_per_roi: int = 4
-    metrics_every_m: float = 3.0
+    metrics_every_m: float = 4.0
     look_around_at_roi: bool | None = None
     """360° turn on arriving at each ROI; None = only for the oracle tour (its viewpoints are
     panoramas)."""

@@ -1,0 +1,78 @@
+"""The recorder node with real rclpy, in-process: raw messages into the bag, plus /tf."""
+
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosbags.rosbag2 import Reader
+
+from scanbot_bringup.core.bag import TYPESTORE
+from scanbot_bringup.recorder_node import RecorderNode, parse_topic
+from scanbot_common import conversions as cv
+from scanbot_common import qos
+from scanbot_common.core.transforms import se2_to_matrix
+
+
+def test_records_topics_and_builds_tf(rclpy_context, tmp_path):
+    bag = tmp_path / "bag"
+    topics = ["/odom:nav_msgs/msg/Odometry", "/scanbot/pose:nav_msgs/msg/Odometry"]
+    rec = RecorderNode(
+        context=rclpy_context,
+        parameter_overrides=[
+            Parameter("bag_path", value=str(bag)),
+            Parameter("topics", value=topics),
+            Parameter("segment_s", value=0.2),
+        ],
+    )
+    from nav_msgs.msg import Odometry
+
+    pub_node = rclpy.create_node("pub", context=rclpy_context)
+    odom_pub = pub_node.create_publisher(Odometry, "/odom", qos.COMMAND)
+    pose_pub = pub_node.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(rec)
+    ex.add_node(pub_node)
+    deadline = time.monotonic() + 10
+    while (odom_pub.get_subscription_count() == 0 or pose_pub.get_subscription_count() == 0) and (
+        time.monotonic() < deadline
+    ):
+        ex.spin_once(timeout_sec=0.05)
+    T_odom = se2_to_matrix(1.0, 0.0, 0.0)
+    T_map = se2_to_matrix(3.0, 2.0, 0.5)
+    for i in range(20):
+        odom_pub.publish(cv.transform_to_odometry(T_odom, "odom", "base_link", i))
+        pose_pub.publish(cv.transform_to_odometry(T_map, "map", "base_link", i))
+        for _ in range(3):
+            ex.spin_once(timeout_sec=0.02)
+    end = time.monotonic() + 2
+    while sum(rec.counts.values()) < 40 and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    rec.close()
+    ex.shutdown()
+    rec.destroy_node()
+    pub_node.destroy_node()
+
+    with Reader(bag) as r:
+        counts = {c.topic: 0 for c in r.connections}
+        tf = []
+        for c, _, raw in r.messages():
+            counts[c.topic] += 1
+            if c.topic == "/tf":
+                tf.append(TYPESTORE.deserialize_cdr(raw, c.msgtype).transforms[0])
+    assert counts["/odom"] == 20 and counts["/scanbot/pose"] == 20
+    assert counts["/tf_static"] == 1
+    frames = {(t.header.frame_id, t.child_frame_id) for t in tf}
+    assert frames == {("odom", "base_link"), ("map", "odom")}
+    # map→odom ∘ odom→base_link must give the published map→base_link
+    m2o = next(t for t in tf if t.header.frame_id == "map").transform.translation
+    assert abs(m2o.x + 1.0 * 0.8775825618903728 - 3.0) < 1e-6  # x_map = x_mo + cos(0.5)·1
+
+
+def test_parse_topic_rejects_bad_specs():
+    import pytest
+
+    assert parse_topic("/odom:nav_msgs/msg/Odometry") == ("/odom", "nav_msgs/msg/Odometry")
+    for bad in ("odom:nav_msgs/msg/Odometry", "/odom", "/x:nope/msg/Nope"):
+        with pytest.raises(ValueError, match="topics"):
+            parse_topic(bad)
