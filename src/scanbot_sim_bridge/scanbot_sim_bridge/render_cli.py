@@ -93,6 +93,8 @@ def top_down(scene: Scene, path: Path, px_per_m: float = 40.0) -> Path:
 
 def camera_frames(scene: Scene, out: Path, n: int, camera: CameraConfig, seed: int = 0):
     """``n`` frames from random reachable poses: depth (viridis) | instances (by id)."""
+    if n <= 0:
+        return []
     import matplotlib
 
     matplotlib.use("Agg")
