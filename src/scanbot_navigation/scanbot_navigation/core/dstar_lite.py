@@ -28,7 +28,17 @@ from scanbot_navigation.core.grid_graph import (
     octile,
     offsets,
 )
-from scanbot_navigation.core.heap import heap_clear, heap_push, heap_remove, key_less, new_heap
+from scanbot_navigation.core.heap import (
+    heap_clear,
+    heap_pop_top,
+    heap_push,
+    heap_remove,
+    heap_remove_unordered,
+    heap_set_unordered,
+    heapify,
+    key_less,
+    new_heap,
+)
 
 OK, UNREACHABLE, BUDGET = "ok", "unreachable", "budget"
 
@@ -83,7 +93,7 @@ def compute_shortest_path(pen, g, rhs, K, node, pos, size, Wp, ROW, COL, start, 
             heap_push(K, node, pos, size, u, n1, m)
         elif g[u] > rhs[u]:
             g[u] = rhs[u]
-            heap_remove(K, node, pos, size, u)
+            heap_pop_top(K, node, pos, size)  # u is the top
             gu = g[u]
             c = edge_costs(pen, u, Wp)  # symmetric graph: c(s, u) = c(u, s)
             for k in range(8):
@@ -129,12 +139,22 @@ def update_cells(pen, g, rhs, K, node, pos, size, Wp, ROW, COL, start, goal, km,
                 mark[v] = True
                 touched[n] = v
                 n += 1
+    # A big batch re-keys the heap unordered and heapifies once (O(heap)), a small one sifts.
+    batch = n > size[0] // 4
     for i in range(n):
         v = touched[i]
         mark[v] = False
         if v != goal:
             rhs[v] = _best_rhs(pen, g, v, Wp)
-        _update_vertex(g, rhs, K, node, pos, size, v, start, km, ROW, COL)
+        if not batch:
+            _update_vertex(g, rhs, K, node, pos, size, v, start, km, ROW, COL)
+        elif g[v] != rhs[v]:
+            m = min(g[v], rhs[v])
+            heap_set_unordered(K, node, pos, size, v, m + octile(v, start, ROW, COL) + km, m)
+        else:
+            heap_remove_unordered(K, node, pos, size, v)
+    if batch:
+        heapify(K, node, pos, size)
     return n
 
 

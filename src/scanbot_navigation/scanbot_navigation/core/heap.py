@@ -148,3 +148,77 @@ def heap_clear(pos, node, size):
     for i in range(size[0]):
         pos[node[i]] = -1
     size[0] = 0
+
+
+@njit(cache=True)
+def heap_pop_top(K, node, pos, size):
+    """Remove the top entry with a bottom-up sift: the hole goes down along the smaller
+    children (one comparison per level), then the last entry rises from there. Cheaper than
+    :func:`heap_remove` on the top, since the last entry usually belongs near the bottom."""
+    if size[0] == 0:
+        return -1
+    v = node[0]
+    pos[v] = -1
+    n = size[0] - 1
+    size[0] = n
+    if n == 0:
+        return v
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= n:
+            break
+        if c + 1 < n and key_less(K[2 * c + 2], K[2 * c + 3], K[2 * c], K[2 * c + 1]):
+            c += 1
+        K[2 * i] = K[2 * c]
+        K[2 * i + 1] = K[2 * c + 1]
+        w = node[c]
+        node[i] = w
+        pos[w] = i
+        i = c
+    w = node[n]
+    K[2 * i] = K[2 * n]
+    K[2 * i + 1] = K[2 * n + 1]
+    node[i] = w
+    pos[w] = i
+    _sift_up(K, node, pos, i)
+    return v
+
+
+@njit(cache=True)
+def heap_set_unordered(K, node, pos, size, v, a1, a2):
+    """Insert or re-key ``v`` without restoring the heap order; call :func:`heapify` after a
+    batch. Batches of many updates are O(n) this way instead of O(n log n)."""
+    i = pos[v]
+    if i < 0:
+        i = size[0]
+        size[0] += 1
+        node[i] = v
+        pos[v] = i
+    K[2 * i] = a1
+    K[2 * i + 1] = a2
+
+
+@njit(cache=True)
+def heap_remove_unordered(K, node, pos, size, v):
+    """Remove ``v`` without restoring the heap order (see :func:`heap_set_unordered`)."""
+    i = pos[v]
+    if i < 0:
+        return
+    pos[v] = -1
+    last = size[0] - 1
+    size[0] = last
+    if i != last:
+        w = node[last]
+        K[2 * i] = K[2 * last]
+        K[2 * i + 1] = K[2 * last + 1]
+        node[i] = w
+        pos[w] = i
+
+
+@njit(cache=True)
+def heapify(K, node, pos, size):
+    """Restore the heap order of all entries (Floyd, O(n))."""
+    n = size[0]
+    for i in range(n // 2 - 1, -1, -1):
+        _sift_down(K, node, pos, n, i)
