@@ -241,7 +241,14 @@ class Navigator:
             if res.status == BUDGET:
                 return StepOutput(stop, results=[self._finish(
                     ABORTED, "planner expansion cap reached", t_s, (x, y))])  # fmt: skip
-            changed = g.path_cells is None or not np.array_equal(res.path, g.path_cells)
+            # Progress along the same route (the new path is a suffix of the old) is no change:
+            # the follower keeps its path and nothing is republished.
+            old = g.path_cells
+            changed = (
+                old is None
+                or len(res.path) > len(old)
+                or not np.array_equal(old[len(old) - len(res.path) :], res.path)
+            )
             g.path_cells = res.path
             if changed:
                 path_xy = cm.cell_to_world(res.path)
