@@ -24,6 +24,8 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest", "hypothesis"]},
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "global_policy = scanbot_global_planner.global_policy_node:main",
+        ],
     },
 )

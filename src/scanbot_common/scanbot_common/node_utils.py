@@ -1,0 +1,83 @@
+"""What every ScanBot node shares: config dataclasses as ROS parameters, and the Jazzy-safe main.
+
+``declare_config(node, Config)`` declares one parameter per dataclass field (the field name,
+optionally prefixed) and builds the validated config, so the YAML keys, the ROS parameters and
+the core's config fields are the same names. ``run_node(NodeClass)`` is the ``main()`` of every
+executable (ros2/demos style: spin, exit quietly on Ctrl-C or external shutdown, always clean up).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+def _to_param(value):
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _from_param(value, default, name: str):
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"parameter {name}: expected true/false, got {value!r}")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"parameter {name}: expected an integer, got {value!r}")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"parameter {name}: expected a number, got {value!r}")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ValueError(f"parameter {name}: expected a string, got {value!r}")
+        return value
+    if isinstance(default, tuple):
+        items = tuple(value)
+        if default and isinstance(default[0], float):
+            return tuple(float(v) for v in items)
+        return items
+    return value
+
+
+def declare_config(node: Node, cls, prefix: str = ""):
+    """Declare every init field of dataclass ``cls`` as parameter ``<prefix><field>`` and return
+    the config built from their values. ValueError (from the dataclass's validation or a type
+    mismatch) names the parameter."""
+    values = {}
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if dataclasses.is_dataclass(default):
+            raise TypeError(f"{cls.__name__}.{f.name}: nested configs need their own prefix")
+        name = prefix + f.name
+        value = node.declare_parameter(
+            name, _to_param(default), ParameterDescriptor(dynamic_typing=True)
+        ).value
+        values[f.name] = _from_param(value, default, name)
+    return cls(**values)
+
+
+def run_node(factory: Callable[[], Node], args=None) -> None:
+    """Init, build the node, spin until Ctrl-C / shutdown, then always destroy and shut down."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,18 @@
+global_policy:
+  ros__parameters:
+    policy: frontier
+    seed: 0
+    map_frame: map
+    occupancy_topic: /scanbot/occupancy
+    pose_topic: /scanbot/pose
+    quality_map_topic: /scanbot/quality_map
+    navigation_result_topic: /scanbot/navigation_result
+    roi_goal_topic: /scanbot/roi_goal
+    markers_topic: /scanbot/markers
+    pose_timeout_s: 2.0
+    frontier.potential_scale: 3.0
+    frontier.gain_scale: 1.0
+    frontier.min_frontier_size_m: 0.5
+    frontier.blacklist_radius_m: 0.5
+    frontier.min_goal_distance_m: 0.3
+    frontier.revisit_radius_m: 0.75

@@ -1,0 +1,30 @@
+"""Parameters of the global_policy node (the policy cores have their own config dataclasses)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+POLICIES = ("frontier", "random")
+
+
+@dataclass(frozen=True)
+class GlobalPolicyNodeConfig:
+    policy: str = "frontier"
+    """Which policy answers ``~/select``: 'frontier' or 'random' (learned policies later)."""
+    seed: int = 0
+    """Seed of the random policy."""
+    map_frame: str = "map"
+    occupancy_topic: str = "/scanbot/occupancy"
+    pose_topic: str = "/scanbot/pose"
+    quality_map_topic: str = "/scanbot/quality_map"
+    navigation_result_topic: str = "/scanbot/navigation_result"
+    roi_goal_topic: str = "/scanbot/roi_goal"
+    markers_topic: str = "/scanbot/markers"
+    pose_timeout_s: float = 2.0
+    """A pose older than this (node clock) is stale: selection is refused."""
+
+    def __post_init__(self):
+        if self.policy not in POLICIES:
+            raise ValueError(f"policy: one of {POLICIES}, got {self.policy!r}")
+        if not self.pose_timeout_s > 0:
+            raise ValueError(f"pose_timeout_s: must be > 0, got {self.pose_timeout_s}")

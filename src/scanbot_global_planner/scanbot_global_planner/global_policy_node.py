@@ -1,0 +1,151 @@
+"""The global_policy node: answers ``~/select`` with a region of interest and publishes it.
+
+Thin wrapper of the global policy cores (:mod:`scanbot_global_planner.core`). It keeps the
+latest occupancy grid, quality map and pose; a ``std_srvs/Trigger`` call on
+``/global_policy/select`` runs the policy and, when it finds a ROI, publishes it on
+``/scanbot/roi_goal`` (PoseStamped, zero quaternion = any heading) and as a marker; the response
+carries the goal as JSON, or ``success: false`` with the reason (no map or pose yet, stale pose,
+no goal left). Failed ROI goals (from ``/scanbot/navigation_result``) are blacklisted.
+"""
+
+from __future__ import annotations
+
+import json
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.node import Node
+from std_msgs.msg import String, UInt8MultiArray
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from scanbot_common import conversions as cv
+from scanbot_common import qos
+from scanbot_common.core.transforms import matrix_to_se2
+from scanbot_common.node_utils import declare_config, run_node
+from scanbot_global_planner.config import GlobalPolicyNodeConfig
+from scanbot_global_planner.core.frontier import FrontierConfig, FrontierPolicy
+from scanbot_global_planner.core.interface import GlobalObservation
+from scanbot_global_planner.core.random_roi import RandomRoiConfig, RandomRoiPolicy
+
+
+class GlobalPolicyNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("global_policy", **kwargs)
+        self.cfg = declare_config(self, GlobalPolicyNodeConfig)
+        if self.cfg.policy == "frontier":
+            self.policy = FrontierPolicy(declare_config(self, FrontierConfig, "frontier."))
+        else:
+            self.policy = RandomRoiPolicy(declare_config(self, RandomRoiConfig, "random."))
+        self.policy.reset(self.cfg.seed)
+        c = self.cfg
+        self.grid = None
+        self.quality = None
+        self.channel_names: tuple[str, ...] = ()
+        self.pose = None
+        self.pose_time_s = None
+        self.failed: list[tuple[float, float]] = []
+        self.selected = 0
+        self.rejected = 0
+        self.last = "idle"
+        self.create_subscription(OccupancyGrid, c.occupancy_topic, self._on_occupancy, qos.LATCHED)
+        self.create_subscription(
+            UInt8MultiArray, c.quality_map_topic, self._on_quality, qos.LATCHED
+        )
+        self.create_subscription(Odometry, c.pose_topic, self._on_pose, qos.COMMAND)
+        self.create_subscription(String, c.navigation_result_topic, self._on_result, qos.COMMAND)
+        self.goal_pub = self.create_publisher(PoseStamped, c.roi_goal_topic, qos.COMMAND)
+        self.marker_pub = self.create_publisher(MarkerArray, c.markers_topic, qos.COMMAND)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
+        self.create_service(Trigger, "~/select", self._on_select)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(f"global policy '{c.policy}' ready on {self.get_name()}/select")
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_occupancy(self, msg: OccupancyGrid) -> None:
+        try:
+            self.grid = cv.occupancy_to_grid(msg)
+        except ValueError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"occupancy rejected: {exc}", throttle_duration_sec=5.0)
+
+    def _on_quality(self, msg: UInt8MultiArray) -> None:
+        try:
+            self.quality, self.channel_names = cv.multiarray_to_chw(msg)
+        except ValueError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"quality map rejected: {exc}", throttle_duration_sec=5.0)
+
+    def _on_pose(self, msg: Odometry) -> None:
+        try:
+            self.pose = matrix_to_se2(cv.odometry_to_transform(msg).T)
+            self.pose_time_s = self._now_s()
+        except ValueError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"pose rejected: {exc}", throttle_duration_sec=5.0)
+
+    def _on_result(self, msg: String) -> None:
+        try:
+            res = json.loads(msg.data)
+            if res.get("source") == "roi" and res.get("status") != "succeeded":
+                self.failed.append(tuple(float(v) for v in res["goal_xy"]))
+        except (ValueError, KeyError, TypeError) as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"navigation result rejected: {exc}")
+
+    def _on_select(self, request, response):
+        del request
+        if self.grid is None or self.pose is None:
+            response.success, response.message = False, "no occupancy grid or pose yet"
+        elif self._now_s() - self.pose_time_s > self.cfg.pose_timeout_s:
+            response.success, response.message = False, "pose is stale"
+        else:
+            obs = GlobalObservation(self.grid, self.pose, self.quality, self.channel_names,
+                                    tuple(self.failed))  # fmt: skip
+            goal = self.policy.select(obs)
+            if goal is None:
+                response.success, response.message = False, "no goal left"
+            else:
+                self._publish_goal(goal.xy_m)
+                self.selected += 1
+                response.success = True
+                response.message = json.dumps(
+                    {"x": goal.xy_m[0], "y": goal.xy_m[1], "source": goal.source, **goal.info}
+                )
+        self.last = response.message
+        return response
+
+    def _publish_goal(self, xy) -> None:
+        stamp = self.get_clock().now().nanoseconds
+        msg = PoseStamped(header=cv.make_header(self.cfg.map_frame, stamp))
+        msg.pose.position.x, msg.pose.position.y = float(xy[0]), float(xy[1])
+        msg.pose.orientation.w = 0.0  # all-zero quaternion: "any heading" (navigator idiom)
+        self.goal_pub.publish(msg)
+        m = Marker(header=msg.header, ns="roi", id=0, type=Marker.SPHERE, action=Marker.ADD)
+        m.pose.position = msg.pose.position
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = 0.4
+        m.color.r, m.color.g, m.color.b, m.color.a = 1.0, 0.5, 0.0, 0.9
+        self.marker_pub.publish(MarkerArray(markers=[m]))
+
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus(level=DiagnosticStatus.OK, name=self.get_fully_qualified_name(),
+                              message=self.last[:200], hardware_id="scanbot")  # fmt: skip
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in {
+            "policy": self.cfg.policy, "selected": self.selected, "failed_goals": len(self.failed),
+            "rejected_inputs": self.rejected, "have_map": self.grid is not None,
+        }.items()]  # fmt: skip
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+
+def main(args=None) -> None:
+    run_node(GlobalPolicyNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""global_policy node with real rclpy, in-process: select → ROI goal published."""
+
+import json
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.executors import SingleThreadedExecutor
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from scanbot_common import conversions as cv
+from scanbot_common import qos
+from scanbot_common.core.grid import GridMap
+from scanbot_common.core.transforms import se2_to_matrix
+from scanbot_global_planner.global_policy_node import GlobalPolicyNode
+
+
+def _call(ex, client, timeout=10.0):
+    fut = client.call_async(Trigger.Request())
+    end = time.monotonic() + timeout
+    while not fut.done() and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    assert fut.done(), "service call timed out"
+    return fut.result()
+
+
+def test_select_publishes_a_frontier_goal_and_blacklists_failures(rclpy_context):
+    node = GlobalPolicyNode(context=rclpy_context)
+    peer = rclpy.create_node("peer", context=rclpy_context)
+    goals = []
+    peer.create_subscription(PoseStamped, "/scanbot/roi_goal", goals.append, qos.COMMAND)
+    grid_pub = peer.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
+    pose_pub = peer.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
+    res_pub = peer.create_publisher(String, "/scanbot/navigation_result", qos.COMMAND)
+    client = peer.create_client(Trigger, "/global_policy/select")
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(peer)
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    first = _call(ex, client)
+    assert not first.success and "no occupancy grid" in first.message
+
+    occ = np.zeros((40, 40), np.int8)
+    occ[:, :2] = -1  # one frontier along the left edge
+    grid_pub.publish(cv.grid_to_occupancy(GridMap(occ, 0.1, (0.0, 0.0))))
+    end = time.monotonic() + 10
+    while (node.grid is None or node.pose is None) and time.monotonic() < end:
+        pose_pub.publish(
+            cv.transform_to_odometry(se2_to_matrix(2.0, 2.0, 0.0), "map", "base_link")
+        )
+        ex.spin_once(timeout_sec=0.05)
+    resp = _call(ex, client)
+    assert resp.success, resp.message
+    goal = json.loads(resp.message)
+    assert goal["x"] < 0.5 and goal["source"] == "frontier"
+    end = time.monotonic() + 5
+    while not goals and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    assert goals and goals[0].header.frame_id == "map"
+    q = goals[0].pose.orientation
+    assert (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 0.0)  # any heading
+
+    # the navigator reports it unreachable → blacklisted; the only frontier is gone
+    res_pub.publish(String(data=json.dumps(
+        {"source": "roi", "status": "unreachable", "goal_xy": [goal["x"], goal["y"]]})))  # fmt: skip
+    end = time.monotonic() + 5
+    while not node.failed and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    pose_pub.publish(cv.transform_to_odometry(se2_to_matrix(2.0, 2.0, 0.0), "map", "base_link"))
+    ex.spin_once(timeout_sec=0.1)
+    again = _call(ex, client)
+    assert not again.success and again.message == "no goal left"
+    ex.shutdown()
+    node.destroy_node()
+    peer.destroy_node()
