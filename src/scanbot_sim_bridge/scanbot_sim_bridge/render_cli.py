@@ -78,8 +78,10 @@ def top_down(scene: Scene, path: Path, px_per_m: float = 40.0) -> Path:
     ax.set_xlim(x0 - 0.3, x1 + 0.3)
     ax.set_ylim(y0 - 0.3, y1 + 0.3)
     ax.set_aspect("equal")
+    area = scene.navigable_area_m2
+    area = gt.navigable_area_m2(scene) if area is None else area
     ax.set_title(
-        f"{scene.split} seed {scene.seed} · {scene.navigable_area_m2 or 0.0:.1f} m² navigable · "
+        f"{scene.split} seed {scene.seed} · {area:.1f} m² navigable · "
         f"{len(scene.rooms)} rooms · {len(scene.objects)} objects",
         fontsize=8,
     )

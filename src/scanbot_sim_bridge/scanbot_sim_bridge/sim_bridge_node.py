@@ -29,6 +29,7 @@ from std_srvs.srv import Trigger
 from scanbot_common import conversions as conv
 from scanbot_common.qos import qos_from_name
 from scanbot_sim_bridge.config import SimBridgeConfig
+from scanbot_sim_bridge.core import ground_truth as gt
 from scanbot_sim_bridge.core.scene import Scene, generate_scene
 from scanbot_sim_bridge.core.world import SimWorld, validate_command
 
@@ -37,7 +38,15 @@ PLANAR_TOL = 1e-6
 
 
 def load_scene(cfg: SimBridgeConfig) -> Scene:
-    return Scene.load(cfg.scene_file) if cfg.scene_file else generate_scene(cfg.split, cfg.seed)
+    """The configured scene; a file without ``navigable_area_m2`` gets it measured."""
+    if not cfg.scene_file:
+        return generate_scene(cfg.split, cfg.seed)
+    scene = Scene.load(cfg.scene_file)
+    if scene.navigable_area_m2 is None:
+        d = scene.to_dict()
+        d["navigable_area_m2"] = gt.navigable_area_m2(scene)
+        scene = Scene.from_dict(d)
+    return scene
 
 
 class SimBridgeNode(Node):

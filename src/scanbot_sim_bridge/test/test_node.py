@@ -167,3 +167,15 @@ def test_stamped_commands_in_the_wrong_frame_are_rejected(rclpy_context):
         ex.shutdown()
         pub_node.destroy_node()
         sim.destroy_node()
+
+
+def test_scene_file_parameter(rclpy_context):
+    from importlib.resources import files
+
+    path = str(files("scanbot_sim_bridge") / "example_scene.json")
+    sim = make_node(rclpy_context, scene_file=path)
+    try:
+        assert sim.world.scene.rooms[1].type == "bedroom"
+        assert sim.world.scene.navigable_area_m2 == pytest.approx(14.7)
+    finally:
+        sim.destroy_node()

@@ -157,3 +157,13 @@ def test_corrupted_files_raise_value_error_or_parse(d, corruption):
 def test_arbitrary_text_raises_value_error(text):
     with pytest.raises(ValueError):
         Scene.from_json(text)
+
+
+def test_shipped_example_scene_loads_and_is_reachable():
+    from importlib.resources import files
+
+    from scanbot_sim_bridge.core import ground_truth as gt
+
+    s = Scene.load(files("scanbot_sim_bridge") / "example_scene.json")
+    assert {o.category for o in s.objects} == {"bed", "table", "shelf"}
+    assert gt.unreachable_rooms(s, 0.3) == []
