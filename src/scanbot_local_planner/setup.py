@@ -24,6 +24,8 @@ setup(
     license="Apache-2.0",
     extras_require={"test": ["pytest", "hypothesis"]},
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "local_policy = scanbot_local_planner.local_policy_node:main",
+        ],
     },
 )

@@ -34,7 +34,7 @@ def test_config_rejects_unknown_methods():
 
 def test_full_small_house_scan_with_frontier_and_greedy_nbv():
     res = run_episode(EpisodeConfig(split="small", seed=SEED, global_policy="frontier",
-                                    local_policy="greedy", max_distance_m=120.0))  # fmt: skip
+                                    local_policy="greedy", max_distance_m=60.0))  # fmt: skip
     sc = res.final["sc"]["0.05"]
     assert res.termination in ("no_reachable_goal", "budget_spent"), res.detail
     assert res.final["mc"] >= 0.9, res.final

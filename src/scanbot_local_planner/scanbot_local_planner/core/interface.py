@@ -51,6 +51,29 @@ class LocalObservation:
     roi_xy: tuple[float, float]
 
 
+@dataclass(frozen=True)
+class ObjectMapView:
+    """The object map as received over ROS (``/scanbot/object_map``): voxel ``centres_m``
+    (N, 3) metres, ``instance`` (N,) ids and best ``quality`` (N,) in [0, 1]. It offers the
+    read-only interface of ``scanbot_perception.core.object_map.ObjectMap`` the policies use."""
+
+    centres_m: np.ndarray
+    instance: np.ndarray
+    quality: np.ndarray
+
+    def __post_init__(self):
+        n = len(self.centres_m)
+        if np.shape(self.centres_m) != (n, 3) or len(self.instance) != n or len(self.quality) != n:
+            raise ValueError("ObjectMapView: centres (N, 3), instance (N,), quality (N,) needed")
+
+    @property
+    def size(self) -> int:
+        return len(self.centres_m)
+
+    def centres(self) -> np.ndarray:
+        return np.asarray(self.centres_m, dtype=np.float64)
+
+
 class LocalPolicy(Protocol):
     name: str
 

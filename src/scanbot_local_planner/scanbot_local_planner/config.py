@@ -1,0 +1,27 @@
+"""Parameters of the local_policy node (the greedy core has its own config dataclass)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+POLICIES = ("greedy",)
+
+
+@dataclass(frozen=True)
+class LocalPolicyNodeConfig:
+    policy: str = "greedy"
+    """Which policy answers ``~/select`` ('greedy'; learned policies later)."""
+    map_frame: str = "map"
+    occupancy_topic: str = "/scanbot/occupancy"
+    pose_topic: str = "/scanbot/pose"
+    object_map_topic: str = "/scanbot/object_map"
+    roi_goal_topic: str = "/scanbot/roi_goal"
+    nbv_goal_topic: str = "/scanbot/nbv_goal"
+    markers_topic: str = "/scanbot/markers"
+    pose_timeout_s: float = 2.0
+
+    def __post_init__(self):
+        if self.policy not in POLICIES:
+            raise ValueError(f"policy: one of {POLICIES}, got {self.policy!r}")
+        if not self.pose_timeout_s > 0:
+            raise ValueError(f"pose_timeout_s: must be > 0, got {self.pose_timeout_s}")

@@ -1,0 +1,91 @@
+"""local_policy node with real rclpy, in-process: object map + ROI in, NBV goal out."""
+
+import json
+import math
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import PointCloud2
+from std_srvs.srv import Trigger
+
+from scanbot_common import conversions as cv
+from scanbot_common import qos
+from scanbot_common.core.cloud_codec import FLOAT32, UINT32, fields_to_dtype
+from scanbot_common.core.grid import GridMap
+from scanbot_common.core.transforms import se2_to_matrix
+from scanbot_local_planner.local_policy_node import LocalPolicyNode, object_map_from_cloud
+
+FIELDS = (("x", 0, FLOAT32, 1), ("y", 4, FLOAT32, 1), ("z", 8, FLOAT32, 1),
+          ("instance", 12, UINT32, 1), ("quality", 16, FLOAT32, 1))  # fmt: skip
+
+
+def _object_cloud():
+    ys, zs = np.meshgrid(np.arange(-0.29, 0.3, 0.02), np.arange(0.01, 0.8, 0.02))
+    arr = np.zeros(ys.size, fields_to_dtype(FIELDS, 20, False))
+    arr["x"], arr["y"], arr["z"] = 2.01, ys.ravel(), zs.ravel()
+    arr["instance"], arr["quality"] = 5, 0.9
+    return cv.structured_to_cloud(arr, "map")
+
+
+def _call(ex, client):
+    fut = client.call_async(Trigger.Request())
+    end = time.monotonic() + 10
+    while not fut.done() and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    return fut.result()
+
+
+def test_select_returns_a_view_of_the_unseen_side(rclpy_context):
+    node = LocalPolicyNode(context=rclpy_context)
+    peer = rclpy.create_node("peer", context=rclpy_context)
+    got = []
+    peer.create_subscription(PoseStamped, "/scanbot/nbv_goal", got.append, qos.COMMAND)
+    grid_pub = peer.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
+    obj_pub = peer.create_publisher(PointCloud2, "/scanbot/object_map", qos.LATCHED)
+    pose_pub = peer.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
+    roi_pub = peer.create_publisher(PoseStamped, "/scanbot/roi_goal", qos.COMMAND)
+    client = peer.create_client(Trigger, "/local_policy/select")
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(peer)
+    assert client.wait_for_service(timeout_sec=10.0)
+    assert _call(ex, client).message.startswith("STOP: no occupancy")
+
+    occ = np.zeros((200, 200), np.int8)
+    grid = GridMap(occ, 0.05, (-5.0, -5.0))
+    rc = grid.world_to_cell(np.array([[2.0, -0.3], [2.6, 0.3]]))
+    occ[rc[0, 0] : rc[1, 0] + 1, rc[0, 1] : rc[1, 1] + 1] = 100
+    grid_pub.publish(cv.grid_to_occupancy(GridMap(occ, 0.05, (-5.0, -5.0))))
+    obj_pub.publish(_object_cloud())
+    end = time.monotonic() + 10
+    while (
+        node.grid is None or node.objects.size == 0 or node.roi is None
+    ) and time.monotonic() < end:
+        pose_pub.publish(
+            cv.transform_to_odometry(se2_to_matrix(0.0, 0.0, 0.0), "map", "base_link")
+        )
+        roi_pub.publish(cv.transform_to_pose_stamped(se2_to_matrix(2.3, 0.0, 0.0), "map"))
+        ex.spin_once(timeout_sec=0.05)
+    resp = _call(ex, client)
+    assert resp.success, resp.message
+    view = json.loads(resp.message)
+    assert view["objects"] == [5] and view["x"] > 1.5
+    end = time.monotonic() + 5
+    while not got and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    yaw = cv.pose_stamped_to_transform(got[0]).T
+    assert math.isclose(math.atan2(yaw[1, 0], yaw[0, 0]), view["yaw"], abs_tol=1e-6)
+    ex.shutdown()
+    node.destroy_node()
+    peer.destroy_node()
+
+
+def test_object_cloud_parser_rejects_missing_fields():
+    import pytest
+
+    with pytest.raises(ValueError, match="quality"):
+        object_map_from_cloud(cv.points_to_cloud(np.zeros((3, 3), np.float32), "map"))
