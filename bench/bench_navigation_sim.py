@@ -14,6 +14,7 @@ each goal where the previous one left it.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from dataclasses import replace
@@ -31,6 +32,7 @@ from scanbot_sim_bridge.core.scene import SPLITS
 from scanbot_sim_bridge.core.world import SimWorld
 
 SPLIT_NAMES = tuple(SPLITS)
+FOV_RAD = math.radians(90.0)
 
 
 def nav_config_for(world_cfg: WorldConfig) -> NavigatorConfig:
@@ -39,7 +41,57 @@ def nav_config_for(world_cfg: WorldConfig) -> NavigatorConfig:
     return replace(cfg, costmap=replace(cfg.costmap, robot_radius_m=world_cfg.robot.radius_m))
 
 
-def drive_goal(world: SimWorld, nav: Navigator, gx, gy, source, max_time_s=600.0) -> dict:
+class FovReveal:
+    """Map mode 'reveal': furniture starts missing from the map (its cells free) and appears as
+    the robot sees it — ground-truth cells within ``range_m`` and ``fov_rad`` of the heading
+    are copied into the map every ``every`` control steps (no occlusion: a crude sensor)."""
+
+    def __init__(self, scene, range_m=2.5, fov_rad=FOV_RAD, every=5):
+        self.truth = gt.free_space_grid(scene)
+        walls = gt.obstacle_mask(scene) & ~self._objects(scene)
+        data = self.truth.data.copy()
+        data[(data == 100) & ~walls] = 0
+        self.map = type(self.truth)(data, self.truth.resolution_m, self.truth.origin_xy_m)
+        H, W = data.shape
+        self.xy = self.truth.cell_to_world(np.argwhere(np.ones((H, W), bool))).reshape(H, W, 2)
+        self.range_m, self.fov_rad, self.every, self.k = range_m, fov_rad, every, 0
+
+    @staticmethod
+    def _objects(scene):
+        from scanbot_sim_bridge.core.ground_truth import _fill, grid_geometry
+
+        origin, h, w = grid_geometry(scene)
+        mask = np.zeros((h, w), bool)
+        for o in scene.objects:
+            b = o.bounds()
+            _fill(mask, [(b[0], b[1], b[3], b[4])], origin, gt.GT_RESOLUTION_M)
+        return mask
+
+    def snapshot(self):
+        return type(self.map)(self.map.data.copy(), self.map.resolution_m, self.map.origin_xy_m)
+
+    def update(self, nav, x, y, yaw) -> None:
+        self.k += 1
+        if self.k % self.every:
+            return
+        res = self.truth.resolution_m
+        r, c = self.truth.world_to_cell(np.array([[x, y]]))[0]
+        k = int(self.range_m / res) + 2
+        win = (slice(max(0, r - k), r + k + 1), slice(max(0, c - k), c + k + 1))
+        xy = self.xy[win]
+        dx, dy = xy[..., 0] - x, xy[..., 1] - y
+        ang = np.abs((np.arctan2(dy, dx) - yaw + math.pi) % (2 * math.pi) - math.pi)
+        seen = (np.hypot(dx, dy) <= self.range_m) & (ang <= self.fov_rad / 2)
+        mdata, tdata = self.map.data[win], self.truth.data[win]
+        new = seen & (mdata != tdata)
+        if new.any():
+            mdata[new] = tdata[new]
+            nav.set_map(self.snapshot())
+
+
+def drive_goal(
+    world: SimWorld, nav: Navigator, gx, gy, source, max_time_s=600.0, sensor=None
+) -> dict:
     """Drive one goal to its end; returns the result dict plus collisions and sim time."""
     period = 1.0 / nav.cfg.node.control_rate_hz
     substeps = max(1, round(period / world.dt_s))
@@ -51,6 +103,8 @@ def drive_goal(world: SimWorld, nav: Navigator, gx, gy, source, max_time_s=600.0
     collided = False
     while world.time_s - t0 < max_time_s:
         x, y, yaw = matrix_to_se2(world.T_map_base)
+        if sensor is not None:
+            sensor.update(nav, x, y, yaw)
         out = nav.step(x, y, yaw, world.time_s, collided=collided)
         if out.results:
             r = out.results[-1].to_dict()
@@ -81,19 +135,23 @@ def sample_goals(scene, radius_m, rng, n_reachable, n_unreachable):
     return [goals[i] for i in order]
 
 
-def evaluate(split: str, seeds, goals_per_house: int, unreachable_per_house: int, rng) -> list:
+def evaluate(
+    split: str, seeds, goals_per_house: int, unreachable_per_house: int, rng, map_mode="known"
+) -> list:
+    """``map_mode``: 'known' (the ground-truth grid) or 'reveal' (furniture appears when seen)."""
     world_cfg = WorldConfig()
     rows = []
     for seed in seeds:
         scene = generate(split, seed)
         world = SimWorld(scene, world_cfg)
         nav = Navigator(nav_config_for(world_cfg))
-        nav.set_map(gt.free_space_grid(scene))
+        sensor = FovReveal(scene) if map_mode == "reveal" else None
+        nav.set_map(gt.free_space_grid(scene) if sensor is None else sensor.snapshot())
         goals = sample_goals(scene, world_cfg.robot.radius_m, rng, goals_per_house,
                              unreachable_per_house)  # fmt: skip
         for (gx, gy), reachable in goals:
             t = time.perf_counter()
-            r = drive_goal(world, nav, float(gx), float(gy), "bench")
+            r = drive_goal(world, nav, float(gx), float(gy), "bench", sensor=sensor)
             r.update(split=split, seed=seed, reachable=reachable,
                      wall_s=round(time.perf_counter() - t, 3))  # fmt: skip
             r["ok"] = (r["status"] == "succeeded" and r["sim_collisions"] == 0) if reachable else (
@@ -134,23 +192,25 @@ def main():
     ap.add_argument("--goals", type=int, default=10, help="reachable goals per house")
     ap.add_argument("--unreachable", type=int, default=2, help="unreachable goals per house")
     ap.add_argument("--splits", default=",".join(SPLIT_NAMES))
+    ap.add_argument("--maps", default="known,reveal", help="map modes: known, reveal")
     ap.add_argument("--no-report", action="store_true")
     args = ap.parse_args()
-    rng = np.random.default_rng(2026)
     t = time.perf_counter()
-    rows = []
-    for split in args.splits.split(","):
-        rows += evaluate(split, range(args.houses), args.goals, args.unreachable, rng)
-        print(split, {k: v for k, v in summarize(rows)[split].items() if k != "failures"},
-              flush=True)  # fmt: skip
-    summary = summarize(rows)
+    summaries, all_rows = {}, {}
+    for mode in args.maps.split(","):
+        rng = np.random.default_rng(2026)
+        rows = []
+        for split in args.splits.split(","):
+            rows += evaluate(split, range(args.houses), args.goals, args.unreachable, rng, mode)
+        summaries[mode], all_rows[mode] = summarize(rows), rows
+        for split, s in summaries[mode].items():
+            print(f"{mode:6s} {split:8s} reached {s['reached']}/{s['reachable_goals']} "
+                  f"({100 * s['success_rate']:.1f} %), collisions in {s['goals_with_collision']}, "
+                  f"unreachable reported {s['reported_unreachable']}/{s['unreachable_goals']}, "
+                  f"mean replans {s['mean_replans']:.2f}")  # fmt: skip
+            for f in s["failures"][:10]:
+                print("   ", f)
     wall = time.perf_counter() - t
-    for split, s in summary.items():
-        print(f"{split:8s} reached {s['reached']}/{s['reachable_goals']} "
-              f"({100 * s['success_rate']:.1f} %), collisions in {s['goals_with_collision']}, "
-              f"unreachable reported {s['reported_unreachable']}/{s['unreachable_goals']}")  # fmt: skip
-        for f in s["failures"][:10]:
-            print("   ", f)
     if args.no_report:
         return
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -160,21 +220,31 @@ def main():
         "## Navigation in the simulator (in-process)",
         "",
         f"`bench/bench_navigation_sim.py`: per split {args.houses} generated houses × "
-        f"{args.goals} random reachable goals (plus {args.unreachable} unreachable ones per "
-        "house), ground-truth map and pose, SimWorld diff-drive base with footprint "
-        f"collisions, navigator at 10 Hz. {wall:.0f} s wall time.",
+        f"{args.goals} random reachable goals (cells of `ground_truth.reachable_grid` for the "
+        f"base's 0.3 m radius) plus {args.unreachable} unreachable ones per house (inside walls "
+        "or object footprints); ground-truth pose, SimWorld diff-drive base with footprint "
+        "collisions, navigator at 10 Hz, the robot starting each goal where the last one ended. "
+        "A reachable goal counts only if it ends `succeeded` with no collision; an unreachable "
+        f"one only if it ends `unreachable`. {wall:.0f} s wall time for all modes.",
         "",
-        "| split | reached without collision | goals with a collision | unreachable reported "
-        "as unreachable | mean distance | mean replans |",
-        "|---|---|---|---|---|---|",
+        "- **known**: the navigator's map is the ground-truth free-space grid.",
+        "- **reveal**: furniture is missing from the map until seen (ground truth within 2.5 m "
+        "and ±45° of the heading copied in every 0.5 s, no occlusion), so paths are repaired "
+        "incrementally as it appears.",
+        "",
+        "| map | split | reached without collision | goals with a collision | unreachable "
+        "reported as unreachable | mean distance | mean replans |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for split, s in summary.items():
-        lines.append(
-            f"| {split} | {s['reached']}/{s['reachable_goals']} ({100 * s['success_rate']:.1f} %)"
-            f" | {s['goals_with_collision']} | {s['reported_unreachable']}/"
-            f"{s['unreachable_goals']} | {s['mean_distance_m']:.1f} m | {s['mean_replans']:.2f} |"
-        )
-    write("navigation_sim", dict(summary=summary, goals=rows), "\n".join(lines),
+    for mode, summary in summaries.items():
+        for split, s in summary.items():
+            lines.append(
+                f"| {mode} | {split} | {s['reached']}/{s['reachable_goals']} "
+                f"({100 * s['success_rate']:.1f} %) | {s['goals_with_collision']} | "
+                f"{s['reported_unreachable']}/{s['unreachable_goals']} | "
+                f"{s['mean_distance_m']:.1f} m | {s['mean_replans']:.2f} |"
+            )
+    write("navigation_sim", dict(summary=summaries, goals=all_rows), "\n".join(lines),
           "python bench/bench_navigation_sim.py")  # fmt: skip
 
 
