@@ -90,7 +90,9 @@ def bench_render(scene, cam: CameraConfig, n: int) -> dict:
     return {"raycast_ms": 1e3 * t_rc, "pybullet_ms": 1e3 * t_pb}
 
 
-def bench_batched(scene, cam: CameraConfig, batch: int, threads: int) -> float:
+def bench_batched(scene, cam: CameraConfig, batch: int, threads: int, cpu_time: bool = False):
+    """Frames per second of wall time (or, with ``cpu_time``, per CPU-second of this process,
+    which other jobs on a shared machine hardly disturb)."""
     intr = cam.intrinsics()
     poses = random_poses(scene, cam, batch, seed=2)
     rc = RayCaster(scene)
@@ -98,7 +100,15 @@ def bench_batched(scene, cam: CameraConfig, batch: int, threads: int) -> float:
     rc.render(poses[:4], intr)
     for _ in range(3):  # warm the thread pool and caches
         rc.render(poses, intr)
-    dt = best_of(lambda: rc.render(poses, intr), 5)
+    if cpu_time:
+        times = []
+        for _ in range(5):
+            t = time.process_time()
+            rc.render(poses, intr)
+            times.append(time.process_time() - t)
+        dt = min(times)
+    else:
+        dt = best_of(lambda: rc.render(poses, intr), 5)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     return batch / dt
 
@@ -160,6 +170,7 @@ def main(argv=None) -> int:
         "batch": batch,
         "frames_per_s_2_threads": bench_batched(medium, cam, batch, 2),
         "frames_per_s_1_thread": bench_batched(medium, cam, batch, 1),
+        "frames_per_cpu_s_1_thread": bench_batched(medium, cam, batch, 1, cpu_time=True),
         "frames_per_s_2_threads_xlarge": bench_batched(generate_scene("xlarge", 0), cam, batch, 2),
         "frames_per_s_2_threads_tilt20_per_pixel": bench_batched(
             medium, CameraConfig(tilt_deg=20.0), batch, 2
@@ -199,7 +210,8 @@ Single-frame render on `medium` seed 0 (ms/frame):
 | 640×480 | {r6["raycast_ms"]:.2f} | {r6["pybullet_ms"]:.2f} |
 
 Batched ray caster, 128×128, batch {b["batch"]} (target ≥ 2,000 frames/s on 2 cores):
-**{b["frames_per_s_2_threads"]:.0f} frames/s on 2 threads**, {b["frames_per_s_1_thread"]:.0f} on 1;
+**{b["frames_per_s_2_threads"]:.0f} frames/s on 2 threads**, {b["frames_per_s_1_thread"]:.0f} on 1
+(wall time); {b["frames_per_cpu_s_1_thread"]:.0f} frames per CPU-second on 1 thread;
 {b["frames_per_s_2_threads_xlarge"]:.0f} on an extra-large house; tilted camera (20°, per-pixel
 kernel) {b["frames_per_s_2_threads_tilt20_per_pixel"]:.0f}.
 

@@ -30,6 +30,8 @@ from scanbot_common.core.camera import CameraIntrinsics
 from scanbot_sim_bridge.core.scene import Scene
 
 LEVEL_TOL = 1e-6
+#: Ring size of recently tested boxes in the column kernel (skips re-testing long walls).
+RECENT = 16
 
 
 @nb.njit(cache=True, inline="always")
@@ -57,7 +59,7 @@ def _slab2(px, py, hx, hy, x0, y0, x1, y1):
 
 def _render_level(
     boxes, ids, cell_start, cell_items, ox, oy, cell, nx, ny, ceil_h,
-    poses, fx, fy, cx, cy, W, H, max_t, out_t, out_id,
+    poses, fx, fy, cx, cy, W, H, max_t, out_t, out_id, scratch,
 ):  # fmt: skip
     """Column kernel; ``out_t``/``out_id`` are (B, W, H) so each column is contiguous."""
     B = poses.shape[0]
@@ -100,11 +102,24 @@ def _render_level(
             tdy = cell / abs(hy)
         else:
             tmy, tdy = np.inf, np.inf
+        # boxes spanning several cells are tested once per column: a small ring of recent ids
+        recent = scratch[k]
+        recent[:] = -1
+        r_at = 0
         while True:
             c = iy * nx + ix
             changed = False
             for q in range(cell_start[c], cell_start[c + 1]):
                 j = cell_items[q]
+                dup = False
+                for m in range(RECENT):
+                    if recent[m] == j:
+                        dup = True
+                        break
+                if dup:
+                    continue
+                recent[r_at] = j
+                r_at = (r_at + 1) % RECENT
                 ta, tb = _slab2(
                     pxw, pyw, hx, hy, boxes[j, 0], boxes[j, 1], boxes[j, 3], boxes[j, 4]
                 )
@@ -324,7 +339,8 @@ class RayCaster:
             tt = np.empty((n, W, H))
             ii = np.empty((n, W, H), np.int32)
             kernel = _level_par if n >= PARALLEL_MIN_BATCH else _level_ser
-            kernel(*args, np.ascontiguousarray(poses[level]), *cam, tt, ii)
+            scratch = np.empty((n * W, RECENT), np.int64)
+            kernel(*args, np.ascontiguousarray(poses[level]), *cam, tt, ii, scratch)
             t[level], out_id[level] = tt.transpose(0, 2, 1), ii.transpose(0, 2, 1)
         if not level.all():
             n = int((~level).sum())
