@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _report  # noqa: E402
 
 from scanbot_common import dds  # noqa: E402
-from scanbot_common.testing import allocate_domain_id  # noqa: E402
+from scanbot_common.dds import allocate_domain_id  # noqa: E402
 
 KINDS = {"image320": "Image 320×240 32FC1 (300 KB)", "image640": "Image 640×480 32FC1 (1.2 MB)",
          "cloud50k": "PointCloud2 50k points (800 KB)"}  # fmt: skip

@@ -5,6 +5,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 set +u; source .venv/bin/activate; source install/setup.bash; set -u
 OUT=${OUT:-runs/baselines}
-M=frontier+greedy,frontier,random,oracle
-python -m scanbot_bringup.cli evaluate --out "$OUT" --methods $M --splits small,medium --seeds 100000-100009 --pose-modes gt,slam
-python -m scanbot_bringup.cli evaluate --out "$OUT" --methods frontier+greedy,frontier,oracle --splits large --seeds 100000-100002 --pose-modes gt
+EVAL="python -m scanbot_bringup.cli evaluate --out $OUT"
+# all four methods with ground-truth poses on 10 small and 10 medium houses
+$EVAL --methods frontier+greedy,frontier,random,oracle --splits small,medium --seeds 100000-100009 --pose-modes gt
+# the two online classical methods with SLAM poses (KISS-ICP on noisy odometry)
+$EVAL --methods frontier+greedy,frontier --splits small,medium --seeds 100000-100009 --pose-modes slam
+# a few large houses
+$EVAL --methods frontier+greedy,frontier,oracle --splits large --seeds 100000-100002 --pose-modes gt

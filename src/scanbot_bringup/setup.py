@@ -14,6 +14,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.yaml")),
     ],
     package_data={package_name: ["*.xml", "*.yaml", "*.json"]},
     install_requires=["setuptools"],
@@ -27,6 +28,7 @@ setup(
         "console_scripts": [
             "scanbot = scanbot_bringup.cli:main",
             "recorder = scanbot_bringup.recorder_node:main",
+            "mission = scanbot_bringup.mission_node:main",
         ],
     },
 )

@@ -40,6 +40,7 @@ DEFAULT_TOPICS = [
     "/sim/scene:std_msgs/msg/String",
     "/scanbot/pose:nav_msgs/msg/Odometry",
     "/scanbot/occupancy:nav_msgs/msg/OccupancyGrid",
+    "/scanbot/map_cloud:sensor_msgs/msg/PointCloud2",
     "/scanbot/roi_goal:geometry_msgs/msg/PoseStamped",
     "/scanbot/nbv_goal:geometry_msgs/msg/PoseStamped",
     "/scanbot/path:nav_msgs/msg/Path",

@@ -74,6 +74,11 @@ def run_node(factory: Callable[[], Node], args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy can fail to take a message while SIGINT tears the context down; that is the
+        # shutdown we asked for, anything while the context is still valid is a real error
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             close = getattr(node, "close", None)

@@ -8,51 +8,17 @@ Import the fixtures in a package's ``test/conftest.py``::
 from __future__ import annotations
 
 import ast
-import contextlib
-import fcntl
 import importlib.util
 import os
 import pkgutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import pytest
 
 from scanbot_common import dds
-
-LOCK_DIR = Path(tempfile.gettempdir()) / "scanbot_domain_locks"
-#: Domain 0 is everybody's default; tests stay away from it.
-TEST_DOMAINS = range(1, dds.MAX_DOMAIN_ID + 1)
-
-
-@contextlib.contextmanager
-def allocate_domain_id(start: int | None = None):
-    """Hold an exclusive lock on a free ROS_DOMAIN_ID for the duration of the block.
-
-    Locks are files under the temp dir locked with ``flock``: they are released when the
-    process dies, so a crashed test never leaks a domain. Parallel pytest processes (colcon
-    tests packages in parallel) therefore never share a domain.
-    """
-    LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    ids = list(TEST_DOMAINS)
-    first = (os.getpid() if start is None else start) % len(ids)
-    for k in range(len(ids)):
-        domain = ids[(first + k) % len(ids)]
-        fh = open(LOCK_DIR / f"{domain}.lock", "w")  # noqa: SIM115 - held for the block
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.close()
-            continue
-        try:
-            yield domain
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-            fh.close()
-        return
-    raise RuntimeError(f"no free ROS domain id in {TEST_DOMAINS}")
+from scanbot_common.dds import allocate_domain_id  # noqa: F401 - re-exported for tests
 
 
 @pytest.fixture

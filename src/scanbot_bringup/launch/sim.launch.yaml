@@ -1,0 +1,71 @@
+# The ScanBot graph in simulation. A ROS 2 YAML launch file: `ros2 launch scanbot_bringup
+# sim.launch.yaml` on a full ROS install; here `python -m scanbot_bringup.cli launch` or
+# `make scan` (which also sets run_dir and collects the outputs).
+launch:
+- arg: {name: split, default: small}
+- arg: {name: seed, default: "100000"}
+- arg: {name: run_dir, default: runs/latest}
+- arg: {name: pose_mode, default: external}   # external (ground truth) | odometry_icp (SLAM)
+- arg: {name: real_time_factor, default: "1.0"}
+- arg: {name: max_distance_m, default: "60.0"}
+- arg: {name: use_local_policy, default: "true"}
+- node:
+    pkg: scanbot_sim_bridge
+    exec: sim_bridge
+    name: sim_bridge
+    param:
+    - {from: "$(find-pkg-share scanbot_sim_bridge)/config/sim_bridge.yaml"}
+    - {name: split, value: $(var split)}
+    - {name: seed, value: $(var seed)}
+    - {name: real_time_factor, value: $(var real_time_factor)}
+    - {name: camera_rate_hz, value: 4.0}
+- node:
+    pkg: scanbot_perception
+    exec: slam_fusion
+    name: slam_fusion
+    param:
+    - {from: "$(find-pkg-share scanbot_perception)/config/slam_fusion.yaml"}
+    - {name: pose.mode, value: $(var pose_mode)}
+    - {name: output_dir, value: $(var run_dir)}
+    - {name: tsdf.voxel_size_m, value: 0.03}   # as the in-process runner
+    - {name: tsdf.block_count, value: 30000}
+- node:
+    pkg: scanbot_perception
+    exec: quality_map
+    name: quality_map
+    param:
+    - {from: "$(find-pkg-share scanbot_perception)/config/quality_map.yaml"}
+    - {name: output_dir, value: $(var run_dir)}
+- node:
+    pkg: scanbot_navigation
+    exec: navigator
+    name: navigator
+    param:
+    - {from: "$(find-pkg-share scanbot_navigation)/config/navigator.yaml"}
+- node:
+    pkg: scanbot_global_planner
+    exec: global_policy
+    name: global_policy
+    param:
+    - {from: "$(find-pkg-share scanbot_global_planner)/config/global_policy.yaml"}
+- node:
+    pkg: scanbot_local_planner
+    exec: local_policy
+    name: local_policy
+    param:
+    - {from: "$(find-pkg-share scanbot_local_planner)/config/local_policy.yaml"}
+- node:
+    pkg: scanbot_bringup
+    exec: recorder
+    name: recorder
+    param:
+    - {name: bag_path, value: $(var run_dir)/bag}
+- node:
+    pkg: scanbot_bringup
+    exec: mission
+    name: mission
+    on_exit: shutdown
+    param:
+    - {from: "$(find-pkg-share scanbot_bringup)/config/mission.yaml"}
+    - {name: mission.max_distance_m, value: $(var max_distance_m)}
+    - {name: use_local_policy, value: $(var use_local_policy)}

@@ -1,0 +1,34 @@
+"""Parameters of the mission node (the mission core's own limits come from MissionConfig)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class MissionNodeConfig:
+    map_frame: str = "map"
+    pose_topic: str = "/scanbot/pose"
+    occupancy_topic: str = "/scanbot/occupancy"
+    navigation_result_topic: str = "/scanbot/navigation_result"
+    nbv_goal_topic: str = "/scanbot/nbv_goal"
+    mission_topic: str = "/scanbot/mission"
+    global_select_service: str = "/global_policy/select"
+    local_select_service: str = "/local_policy/select"
+    save_services: tuple[str, ...] = ("/scanbot/save", "/scanbot/quality_map/save")
+    """Trigger services called when the mission ends (mesh, quality-map PNG, ...)."""
+    use_local_policy: bool = True
+    look_around_steps: int = 3
+    """The start look-around as this many in-place heading goals (3 × 120°)."""
+    startup_timeout_s: float = 120.0
+    """Wall time to wait for the planners' services, a pose and a map."""
+    goal_timeout_s: float = 300.0
+    """A navigation goal without a result after this long (node clock) is abandoned."""
+    progress_period_s: float = 2.0
+
+    def __post_init__(self):
+        if self.look_around_steps < 0:
+            raise ValueError("look_around_steps: must be ≥ 0")
+        for n in ("startup_timeout_s", "goal_timeout_s", "progress_period_s"):
+            if not getattr(self, n) > 0:
+                raise ValueError(f"{n}: must be > 0")

@@ -1,0 +1,248 @@
+"""The mission node: runs the mission state machine over the ROS graph, then exits.
+
+It asks the planners through their ``std_srvs/Trigger`` services (``/global_policy/select``,
+``/local_policy/select``), which publish the goals the navigator drives to, and follows the
+navigator's ``/scanbot/navigation_result``. The start look-around is a few in-place heading
+goals. It publishes its state as JSON on ``/scanbot/mission`` and in ``/diagnostics``, logs
+progress (state, distance, explored area), calls the save services when the mission ends, and
+exits with code 0 — the graph file marks it ``on_exit: shutdown``, so the launcher then stops
+every node.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from scanbot_bringup.config import MissionNodeConfig
+from scanbot_bringup.core.mission import CommandKind, Mission, MissionConfig
+from scanbot_common import conversions as cv
+from scanbot_common import qos
+from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix, wrap_angle
+from scanbot_common.node_utils import declare_config
+
+
+class MissionNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("mission", **kwargs)
+        self.cfg = declare_config(self, MissionNodeConfig)
+        self.mission = Mission(declare_config(self, MissionConfig, "mission."))
+        c = self.cfg
+        self.pose = None
+        self.explored_m2 = 0.0
+        self.distance_m = 0.0
+        self.results: list[dict] = []
+        self.create_subscription(Odometry, c.pose_topic, self._on_pose, qos.COMMAND)
+        self.create_subscription(OccupancyGrid, c.occupancy_topic, self._on_grid, qos.LATCHED)
+        self.create_subscription(String, c.navigation_result_topic, self._on_result, qos.COMMAND)
+        self.goal_pub = self.create_publisher(PoseStamped, c.nbv_goal_topic, qos.COMMAND)
+        self.state_pub = self.create_publisher(String, c.mission_topic, qos.LATCHED)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
+        self.global_cli = self.create_client(Trigger, c.global_select_service)
+        self.local_cli = self.create_client(Trigger, c.local_select_service)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_pose(self, msg: Odometry) -> None:
+        try:
+            x, y, yaw = matrix_to_se2(cv.odometry_to_transform(msg).T)
+        except ValueError as exc:
+            self.get_logger().warning(f"pose rejected: {exc}", throttle_duration_sec=5.0)
+            return
+        if self.pose is not None:
+            self.distance_m += math.hypot(x - self.pose[0], y - self.pose[1])
+        self.pose = (x, y, yaw)
+
+    def _on_grid(self, msg: OccupancyGrid) -> None:
+        try:
+            g = cv.occupancy_to_grid(msg)
+        except ValueError as exc:
+            self.get_logger().warning(f"occupancy rejected: {exc}", throttle_duration_sec=5.0)
+            return
+        self.explored_m2 = float(np.count_nonzero(g.data >= 0)) * g.resolution_m**2
+
+    def _on_result(self, msg: String) -> None:
+        try:
+            self.results.append(json.loads(msg.data))
+        except ValueError as exc:
+            self.get_logger().warning(f"navigation result rejected: {exc}")
+
+    # ------------------------------------------------------------------ helpers
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def state(self) -> dict:
+        s = self.mission.stats
+        return {
+            "state": self.mission.state.value,
+            "termination": self.mission.termination.value if self.mission.termination else None,
+            "detail": self.mission.detail,
+            "rois": s.rois, "nbvs": s.nbvs, "failed_goals": s.failed_goals,
+            "distance_m": round(self.distance_m, 3), "explored_m2": round(self.explored_m2, 2),
+            "time_s": round(self.now_s(), 2),
+        }  # fmt: skip
+
+    def publish_state(self) -> None:
+        st = self.state()
+        self.state_pub.publish(String(data=json.dumps(st)))
+        d = DiagnosticStatus(level=DiagnosticStatus.OK, name=self.get_fully_qualified_name(),
+                             message=st["state"], hardware_id="scanbot")  # fmt: skip
+        d.values = [KeyValue(key=k, value=str(v)) for k, v in st.items()]
+        msg = DiagnosticArray(status=[d])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+
+class MissionRunner:
+    """Drives a :class:`MissionNode` synchronously with its own executor (no callbacks race)."""
+
+    def __init__(self, node: MissionNode, executor):
+        self.node, self.ex = node, executor
+        self._last_progress = -math.inf
+
+    def spin(self, seconds: float = 0.05) -> None:
+        self.ex.spin_once(timeout_sec=seconds)
+        n = self.node
+        if time.monotonic() - self._last_progress >= n.cfg.progress_period_s:
+            self._last_progress = time.monotonic()
+            st = n.state()
+            n.get_logger().info(
+                f"[progress] state {st['state']}, distance {st['distance_m']:.1f} m, explored "
+                f"{st['explored_m2']:.1f} m², ROIs {st['rois']}, NBVs {st['nbvs']}"
+            )
+            n.publish_state()
+
+    def wait_ready(self) -> bool:
+        n = self.node
+        end = time.monotonic() + n.cfg.startup_timeout_s
+        while time.monotonic() < end:
+            services = n.global_cli.service_is_ready() and (
+                not n.cfg.use_local_policy or n.local_cli.service_is_ready()
+            )
+            if services and n.pose is not None and n.explored_m2 > 0:
+                return True
+            self.spin(0.1)
+        return False
+
+    def call(self, client) -> Trigger.Response | None:
+        fut = client.call_async(Trigger.Request())
+        end = time.monotonic() + 30.0
+        while not fut.done() and time.monotonic() < end:
+            self.spin()
+        return fut.result() if fut.done() else None
+
+    def wait_result(self, source: str) -> tuple[bool, str, tuple | None]:
+        """The next navigation result for ``source`` goals: (succeeded, reason, goal_xy)."""
+        n = self.node
+        start = n.now_s()
+        seen = len(n.results)
+        while n.now_s() - start < n.cfg.goal_timeout_s and rclpy.ok(context=n.context):
+            for r in n.results[seen:]:
+                if r.get("source") == source:
+                    return r.get("status") == "succeeded", r.get("reason", ""), r.get("goal_xy")
+            seen = len(n.results)
+            self.spin()
+            self._report_progress()
+            if n.mission.finished:
+                return False, "mission finished", None
+        return False, "no navigation result in time", None
+
+    def _report_progress(self) -> None:
+        n = self.node
+        n.mission.on_progress(n.distance_m, n.now_s())
+
+    def look_around(self) -> None:
+        n = self.node
+        k = n.cfg.look_around_steps
+        for i in range(1, k + 1):
+            x, y, yaw = n.pose
+            goal = cv.transform_to_pose_stamped(
+                se2_to_matrix(x, y, wrap_angle(yaw + 2 * math.pi / k)), n.cfg.map_frame,
+                n.get_clock().now().nanoseconds,
+            )  # fmt: skip
+            n.goal_pub.publish(goal)
+            ok, reason, _ = self.wait_result("nbv")
+            if not ok:
+                n.get_logger().warning(f"look-around step {i}/{k}: {reason}")
+
+    def run(self) -> int:
+        n = self.node
+        if not self.wait_ready():
+            n.get_logger().error("planners, pose or map not available: mission aborted")
+            n.mission.abort("startup timeout")
+            n.publish_state()
+            return 1
+        cmd = n.mission.start()
+        while cmd.kind is not CommandKind.FINISH and rclpy.ok(context=n.context):
+            if cmd.kind is CommandKind.LOOK_AROUND:
+                self.look_around()
+                cmd = n.mission.on_look_around_done()
+            elif cmd.kind is CommandKind.REQUEST_ROI:
+                resp = self.call(n.global_cli)
+                goal = None
+                if resp is not None and resp.success:
+                    g = json.loads(resp.message)
+                    goal = (g["x"], g["y"])
+                elif resp is not None:
+                    n.get_logger().info(f"global policy: {resp.message}")
+                cmd = n.mission.on_roi(goal)
+            elif cmd.kind is CommandKind.REQUEST_NBV:
+                view = None
+                if n.cfg.use_local_policy:
+                    resp = self.call(n.local_cli)
+                    if resp is not None and resp.success:
+                        v = json.loads(resp.message)
+                        view = (v["x"], v["y"], v["yaw"])
+                cmd = n.mission.on_nbv(view)
+            elif cmd.kind is CommandKind.NAVIGATE:
+                # the planner already published this goal; wait for the navigator's verdict
+                ok, reason, goal_xy = self.wait_result(cmd.goal_kind)
+                if n.mission.finished:
+                    break
+                cmd = n.mission.on_navigation_result(ok, goal_xy or cmd.goal[:2], reason)
+        n.publish_state()
+        st = n.state()
+        n.get_logger().info(f"[mission] finished: {st['termination']} ({st['detail']}); {st}")
+        for name in n.cfg.save_services:
+            cli = n.create_client(Trigger, name)
+            if cli.wait_for_service(timeout_sec=5.0):
+                resp = self.call(cli)
+                n.get_logger().info(f"[mission] {name}: {resp.message if resp else 'no answer'}")
+            else:
+                n.get_logger().warning(f"[mission] {name}: service not available")
+        for _ in range(10):  # let the latched final state go out
+            self.spin(0.05)
+        return 0
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    code = 1
+    try:
+        node = MissionNode()
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        code = MissionRunner(node, ex).run()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 130
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    main()

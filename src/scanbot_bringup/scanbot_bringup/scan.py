@@ -1,0 +1,143 @@
+"""``scanbot scan``: an autonomous scan of a simulated house as the real multi-process ROS graph.
+
+Starts ``launch/sim.launch.yaml`` with the launcher on a private DDS domain (simulator,
+SLAM/fusion, quality map, navigator, global and local policy, recorder, mission), shows the
+mission's progress, ends when the mission does, then evaluates the run against the scene's
+ground truth and leaves in the run directory:
+
+    mesh_instances.ply, mesh_categories.ply   TSDF mesh coloured by instance / category
+    quality_map.png (+ .npz)                  the 2D quality map's channels
+    trajectory.png                            top-down ground-truth and estimated trajectory
+    metrics.json                              MC, SC@2.5/5/10 cm, distance, time, termination
+    bag/                                      the rosbag2 (MCAP) recording of the run
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
+    """Metrics of a finished graph run from its bag and saved mesh, against the scene's GT."""
+    import open3d as o3d
+    from rclpy.serialization import deserialize_message
+
+    from scanbot_bringup.core import metrics
+    from scanbot_bringup.core.bag import read_bag
+    from scanbot_common import conversions as cv
+    from scanbot_common.core.transforms import matrix_to_se2, wrap_angle
+    from scanbot_sim_bridge.core import ground_truth as gt
+    from scanbot_sim_bridge.core.scene import generate_scene
+
+    scene = generate_scene(split, seed)
+    out: dict = {"split": split, "seed": seed, "pose_source": "graph"}
+    grid = cloud = None
+    gt_poses, est_poses, mission = [], [], None
+    from nav_msgs.msg import OccupancyGrid, Odometry
+    from sensor_msgs.msg import PointCloud2
+    from std_msgs.msg import String
+
+    for topic, _, _, raw in read_bag(run_dir / "bag"):
+        if topic == "/scanbot/occupancy":
+            grid = raw
+        elif topic == "/scanbot/map_cloud":
+            cloud = raw
+        elif topic == "/sim/ground_truth/odom":
+            gt_poses.append(matrix_to_se2(cv.odometry_to_transform(
+                deserialize_message(bytes(raw), Odometry)).T))  # fmt: skip
+        elif topic == "/scanbot/pose":
+            est_poses.append(matrix_to_se2(cv.odometry_to_transform(
+                deserialize_message(bytes(raw), Odometry)).T))  # fmt: skip
+        elif topic == "/scanbot/mission":
+            mission = json.loads(deserialize_message(bytes(raw), String).data)
+    if grid is not None:
+        occ = cv.occupancy_to_grid(deserialize_message(bytes(grid), OccupancyGrid))
+        out["mc"] = metrics.map_completeness(occ, gt.free_space_grid(scene))
+    # SC as in the in-process runner: the TSDF surface points (the last /scanbot/map_cloud);
+    # the saved mesh's vertices when the bag has no map cloud
+    mesh_path = run_dir / "mesh_instances.ply"
+    recon = None
+    if cloud is not None:
+        recon, _ = cv.cloud_to_points(deserialize_message(bytes(cloud), PointCloud2))
+        out["sc_reconstruction"] = "TSDF surface points (/scanbot/map_cloud)"
+    elif mesh_path.exists():
+        recon = np.asarray(o3d.io.read_triangle_mesh(str(mesh_path)).vertices)
+        out["sc_reconstruction"] = "TSDF mesh vertices"
+    if recon is not None:
+        s = gt.surface_samples(scene, 100.0, seed=0)
+        out["sc"] = {str(k): v for k, v in metrics.scene_completeness(
+            s.points, s.weights_m2, recon).items()}  # fmt: skip
+    tg = np.asarray(gt_poses)
+    if len(tg) > 1:
+        dist = float(np.sum(np.hypot(np.diff(tg[:, 0]), np.diff(tg[:, 1]))))
+        rot = float(np.sum(np.abs([wrap_angle(a) for a in np.diff(tg[:, 2])])))
+        out.update(distance_m=dist, rotation_rad=rot, time_s=metrics.travel_time_s(dist, rot))
+    if mission is not None:
+        out["mission"] = mission
+    out["omitted"] = ["oc", "oq"]  # the object map is not recorded in the bag yet
+    out["_trajectories"] = (tg, np.asarray(est_poses))
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="scanbot scan", description=__doc__.splitlines()[0])
+    p.add_argument("--split", default="small")
+    p.add_argument("--seed", type=int, default=100_000)
+    p.add_argument("--out", default="", help="run directory (default runs/<time>)")
+    p.add_argument("--pose-mode", default="external", choices=["external", "odometry_icp"],
+                   help="external = ground-truth pose; odometry_icp = KISS-ICP on odometry")  # fmt: skip
+    p.add_argument("--real-time-factor", type=float, default=1.0)
+    p.add_argument("--max-distance-m", type=float, default=60.0)
+    p.add_argument("--timeout-s", type=float, default=3600.0, help="wall-clock limit")
+    p.add_argument("--domain-id", type=int, default=None, help="default: a free private one")
+    a = p.parse_args(argv)
+    from scanbot_bringup.graph import find_pkg_share, load_graph
+    from scanbot_bringup.launcher import Launcher
+    from scanbot_bringup.report import plot_trajectory
+    from scanbot_common.dds import allocate_domain_id
+
+    run_dir = Path(a.out or f"runs/{time.strftime('%Y%m%d_%H%M%S')}").resolve()
+    if (run_dir / "bag").exists():
+        p.error(f"{run_dir} already holds a run; choose another --out")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    graph = load_graph(
+        find_pkg_share("scanbot_bringup") / "launch" / "sim.launch.yaml",
+        {"split": a.split, "seed": str(a.seed), "run_dir": str(run_dir),
+         "pose_mode": a.pose_mode, "real_time_factor": str(a.real_time_factor),
+         "max_distance_m": str(a.max_distance_m)},
+    )  # fmt: skip
+    print(f"scan: {a.split} house, seed {a.seed}, run directory {run_dir}", flush=True)
+    if a.domain_id is None:
+        with allocate_domain_id() as domain:
+            res = Launcher(graph, domain, use_sim_time=True).run(a.timeout_s)
+    else:
+        res = Launcher(graph, a.domain_id, use_sim_time=True).run(a.timeout_s)
+    if not res.ok:
+        print(f"scan FAILED: {res.reason}", file=sys.stderr)
+        return 1
+    m = run_metrics(run_dir, a.split, a.seed)
+    tg, te = m.pop("_trajectories")
+    ep = {"episode": run_dir.name, "scene": {"split": a.split, "seed": a.seed},
+          "config": {"pose_mode": "gt" if a.pose_mode == "external" else "slam"},
+          "trajectory_gt": tg.tolist(), "trajectory_est": te.tolist(),
+          "final": {"sc": m.get("sc", {"0.05": float("nan")}), "mc": m.get("mc", float("nan")),
+                    "distance_m": m.get("distance_m", 0.0)},
+          "termination": (m.get("mission") or {}).get("termination")}  # fmt: skip
+    plot_trajectory(ep, run_dir / "trajectory.png")
+    (run_dir / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
+    sc = m.get("sc", {}).get("0.05", float("nan"))
+    print(f"scan done: MC {m.get('mc', float('nan')):.3f}, SC@5cm {sc:.3f}, "
+          f"{m.get('distance_m', 0.0):.1f} m; outputs in {run_dir}:")  # fmt: skip
+    for f in sorted(run_dir.iterdir()):
+        print(f"  {f.name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
