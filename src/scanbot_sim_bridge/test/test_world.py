@@ -165,3 +165,14 @@ def test_camera_poses_match_the_world_camera():
     np.testing.assert_allclose(T[0], world.T_map_camera, atol=1e-12)
     with pytest.raises(ValueError, match="base_poses"):
         camera_poses([[0.0, math.nan, 0.0]], world.config.camera)
+
+
+def test_set_pose_checks_the_footprint():
+    world = SimWorld(box_room(), WorldConfig(camera=SMALL_CAM))
+    world.set_pose(3.5, 2.5, 1.0)
+    assert (world.x, world.y) == (3.5, 2.5)
+    np.testing.assert_array_equal(world.T_odom_base, np.eye(4))
+    for bad in ((2.0, 1.5, 0.0), (0.1, 1.5, 0.0), (math.nan, 1.0, 0.0)):
+        with pytest.raises(ValueError, match="set_pose"):
+            world.set_pose(*bad)
+    assert (world.x, world.y) == (3.5, 2.5)

@@ -117,6 +117,22 @@ class SimWorld:
         self.collisions = 0
         self.rng = np.random.default_rng(self.config.noise.seed if seed is None else seed)
 
+    def set_pose(
+        self, x_m: float, y_m: float, yaw_rad: float, reset_odometry: bool = True
+    ) -> None:
+        """Teleport the base (e.g. a training episode's start). ValueError if the footprint
+        would overlap an obstacle or the values are not finite; odometry restarts at identity."""
+        if not all(math.isfinite(v) for v in (x_m, y_m, yaw_rad)):
+            raise ValueError(f"set_pose: not finite: ({x_m}, {y_m}, {yaw_rad})")
+        r = self.config.robot.radius_m
+        if penetration_m(self.base.rects, x_m, y_m, r) > 0.0:
+            raise ValueError(
+                f"set_pose: a {r} m footprint at ({x_m:.3f}, {y_m:.3f}) hits an obstacle"
+            )
+        self.x, self.y, self.yaw = float(x_m), float(y_m), wrap_angle(float(yaw_rad))
+        if reset_odometry:
+            self.ox, self.oy, self.oyaw = 0.0, 0.0, 0.0
+
     @property
     def dt_s(self) -> float:
         return self.config.robot.dt_s
