@@ -16,3 +16,4 @@ global_policy:
     frontier.blacklist_radius_m: 0.5
     frontier.min_goal_distance_m: 0.3
     frontier.revisit_radius_m: 0.75
+    frontier.goal_clearance_m: 0.35

@@ -122,3 +122,15 @@ def test_a_frontier_that_survives_a_visit_is_not_chosen_again():
     assert p.select(obs) is None
     p.reset(0)
     assert p.select(obs).xy_m == first.xy_m
+
+
+def test_goal_keeps_clear_of_walls_and_wall_hugging_frontiers_are_skipped():
+    occ = np.zeros((40, 40), np.int8)
+    occ[:, :1] = -1  # frontier along column 1 ...
+    occ[:20, 3] = 100  # ... with a wall 2 cells (0.2 m) away along its lower half
+    obs = GlobalObservation(_grid(occ), (2.0, 2.0, 0.0))
+    goal = FrontierPolicy(FrontierConfig(goal_clearance_m=0.25)).select(obs)
+    rc = obs.occupancy.world_to_cell(np.array(goal.xy_m))[0]
+    assert rc[0] >= 21, "the goal must lie where the wall leaves 0.25 m"
+    occ[:, 3] = 100  # the wall along the whole frontier: no cell has 0.35 m clearance
+    assert FrontierPolicy().select(GlobalObservation(_grid(occ), (2.0, 2.0, 0.0))) is None

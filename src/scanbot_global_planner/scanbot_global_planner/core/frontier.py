@@ -4,7 +4,10 @@ Frontiers are free cells 8-adjacent to unknown cells, grouped by 8-connectivity.
 of at least ``min_frontier_size_m`` gets the explore_lite cost
 ``potential_scale · distance − gain_scale · size`` (both in metres; distance from the robot to
 the frontier's nearest cell), and the cheapest one wins. The goal is the frontier cell nearest
-its centroid, so it is always a known free cell. Frontiers near goals that already failed are
+its centroid among those at least ``goal_clearance_m`` from any known obstacle, so it is always
+a known free cell the robot's footprint fits on (a frontier hugging a wall whose every cell is
+inside the inflation would send the navigator to an unreachable goal); frontiers without such a
+cell are skipped. Frontiers near goals that already failed are
 blacklisted, as in explore_lite; so are frontiers near goals this policy already chose: a
 frontier that survives a visit is one the camera cannot resolve from there (unknown cells in
 the blind zone at the robot's feet, under furniture), and choosing it again would loop.
@@ -44,6 +47,8 @@ class FrontierConfig:
     """Frontier goals closer than this to the robot are skipped (already there)."""
     revisit_radius_m: float = 0.75
     """Frontier goals this close to a goal chosen before are skipped (0 = no memory)."""
+    goal_clearance_m: float = 0.35
+    """The goal cell must be this far from known obstacles (robot radius plus a margin)."""
 
     def __post_init__(self):
         for name in ("potential_scale", "gain_scale", "min_frontier_size_m", "blacklist_radius_m"):
@@ -75,6 +80,7 @@ def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig, visited_xy=()) -
     grid = obs.occupancy
     res = grid.resolution_m
     mask = frontier_cells(grid.data) & free_mask(grid)
+    clearance_m = ndimage.distance_transform_edt(grid.data < 50) * res
     labels, n = ndimage.label(mask, structure=_EIGHT)
     if n == 0:
         return []
@@ -91,7 +97,10 @@ def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig, visited_xy=()) -
             continue
         d = np.hypot(r - robot_rc[0], c - robot_rc[1]) * res
         cr, cc = r.mean(), c.mean()
-        k = int(np.argmin((r - cr) ** 2 + (c - cc) ** 2))
+        ok = clearance_m[r, c] >= cfg.goal_clearance_m
+        if not ok.any():
+            continue
+        k = int(np.argmin(np.where(ok, (r - cr) ** 2 + (c - cc) ** 2, np.inf)))
         goal = (int(r[k]), int(c[k]))
         goal_xy = grid.cell_to_world(np.array([goal]))[0]
         if near_failed(goal_xy, obs.failed_goals_xy, cfg.blacklist_radius_m):
