@@ -74,6 +74,8 @@ def find_executable(pkg: str, exe: str, prefixes: list[str] | None = None) -> Pa
 
 
 def _substitute(value, variables: dict[str, str], where: str):
+    if isinstance(value, list):
+        return [_substitute(v, variables, where) for v in value]
     if not isinstance(value, str):
         return value
 

@@ -165,3 +165,15 @@ def test_environment_has_the_dds_profile(prefix):
 def test_load_graph_missing_file(tmp_path):
     with pytest.raises(ValueError, match="not found"):
         load_graph(tmp_path / "none.yaml")
+
+
+def test_shipped_graph_files_parse_and_resolve():
+    from scanbot_bringup.graph import find_executable, find_pkg_share
+
+    share = find_pkg_share("scanbot_bringup")
+    for name in ("sim.launch.yaml", "robot.launch.yaml"):
+        g = load_graph(share / "launch" / name, {"run_dir": "/tmp/x"})
+        assert sum(n.on_exit_shutdown for n in g.nodes) == 1
+        for n in g.nodes:
+            exe = find_executable(n.pkg, n.exec)
+            node_command(n, exe)  # every params file exists

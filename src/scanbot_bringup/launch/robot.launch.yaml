@@ -1,0 +1,69 @@
+# The ScanBot graph on a Fetch (or any base with a depth camera and wheel odometry).
+# `ros2 launch scanbot_bringup robot.launch.yaml` on a full ROS 2 Jazzy install, or
+# `python -m scanbot_bringup.cli launch $(ros2 pkg prefix scanbot_bringup)/share/scanbot_bringup/launch/robot.launch.yaml`.
+# Topic names are the Fetch's own: the head camera's registered depth and camera_info, /odom,
+# /cmd_vel. An instance segmentation node may publish /camera/instances/* (16UC1 ids + JSON
+# categories); without one the object channels stay empty and ScanBot still explores and
+# reconstructs. No ground truth exists on a robot: poses come from KISS-ICP on the odometry.
+launch:
+- arg: {name: run_dir, default: runs/robot}
+- arg: {name: depth_topic, default: /head_camera/depth_registered/image_raw}
+- arg: {name: camera_info_topic, default: /head_camera/depth_registered/camera_info}
+- arg: {name: odom_topic, default: /odom}
+- arg: {name: cmd_vel_topic, default: /cmd_vel}
+- arg: {name: max_distance_m, default: "100.0"}
+- node:
+    pkg: scanbot_perception
+    exec: slam_fusion
+    name: slam_fusion
+    param:
+    - {from: "$(find-pkg-share scanbot_perception)/config/slam_fusion.yaml"}
+    - {name: pose.mode, value: odometry_icp}
+    - {name: output_dir, value: $(var run_dir)}
+    - {name: depth_topic, value: $(var depth_topic)}
+    - {name: camera_info_topic, value: $(var camera_info_topic)}
+    - {name: odom_topic, value: $(var odom_topic)}
+- node:
+    pkg: scanbot_perception
+    exec: quality_map
+    name: quality_map
+    param:
+    - {from: "$(find-pkg-share scanbot_perception)/config/quality_map.yaml"}
+    - {name: output_dir, value: $(var run_dir)}
+- node:
+    pkg: scanbot_navigation
+    exec: navigator
+    name: navigator
+    param:
+    - {from: "$(find-pkg-share scanbot_navigation)/config/navigator.yaml"}
+    remap:
+    - {from: /cmd_vel, to: $(var cmd_vel_topic)}
+- node:
+    pkg: scanbot_global_planner
+    exec: global_policy
+    name: global_policy
+    param:
+    - {from: "$(find-pkg-share scanbot_global_planner)/config/global_policy.yaml"}
+- node:
+    pkg: scanbot_local_planner
+    exec: local_policy
+    name: local_policy
+    param:
+    - {from: "$(find-pkg-share scanbot_local_planner)/config/local_policy.yaml"}
+- node:
+    pkg: scanbot_bringup
+    exec: recorder
+    name: recorder
+    param:
+    - name: bag_path
+      value: $(var run_dir)/bag
+    - name: topics
+      value: ["$(var depth_topic):sensor_msgs/msg/Image", "$(var camera_info_topic):sensor_msgs/msg/CameraInfo", "$(var odom_topic):nav_msgs/msg/Odometry", "/scanbot/pose:nav_msgs/msg/Odometry", "/scanbot/occupancy:nav_msgs/msg/OccupancyGrid", "/scanbot/map_cloud:sensor_msgs/msg/PointCloud2", "/scanbot/roi_goal:geometry_msgs/msg/PoseStamped", "/scanbot/nbv_goal:geometry_msgs/msg/PoseStamped", "/scanbot/navigation_result:std_msgs/msg/String", "/scanbot/mission:std_msgs/msg/String"]
+- node:
+    pkg: scanbot_bringup
+    exec: mission
+    name: mission
+    on_exit: shutdown
+    param:
+    - {from: "$(find-pkg-share scanbot_bringup)/config/mission.yaml"}
+    - {name: mission.max_distance_m, value: $(var max_distance_m)}
