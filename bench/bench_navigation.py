@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -268,6 +269,7 @@ def main():
     if args.quick:
         return
     sums = [results[sc]["summary"] for sc in SCENARIOS]
+    load = os.getloadavg()
 
     def row(name, key, fmt):
         return f"| {name} | " + " | ".join(fmt.format(x[key]) for x in sums) + " |"
@@ -278,7 +280,9 @@ def main():
         f"`bench/bench_navigation.py`: {args.houses} synthetic houses at 0.05 m per scenario, the",
         "robot driving 0.5 m along its path between changes. Both planners are numba-compiled over",
         "typed arrays with the same indexed binary heap and graph, in the same run on the same",
-        "costs; their path costs agree to 1e-6 at every replan.",
+        "costs; their path costs agree to 1e-6 at every replan. Load average at the end of the",
+        f"run: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (1/5/15 min) on {os.cpu_count()} cores:",
+        "other jobs share the machine, so compare the two planners rather than absolute times.",
         "",
         "- **local**: known map; each step 1–5 % of the cells within 1 m of the next 4 m of path",
         "  change (the previous boxes vanish, new 0.15–0.5 m boxes appear): a sensor's view.",
@@ -303,9 +307,8 @@ def main():
         row("median of per-replan speedups", "speedup_per_replan_median", "{:.1f}×"),
         row("local costmap update, median (not above)", "costmap_update_ms_median", "{:.1f} ms"),
     ])  # fmt: skip
-    write(
-        "navigation", {sc: v for sc, v in results.items()}, md, "python bench/bench_navigation.py"
-    )
+    data = {"load_average": list(load), **results}
+    write("navigation", data, md, "python bench/bench_navigation.py")
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ def test_heap_matches_reference_under_random_push_update_remove_pop():
         op = rng.random()
         v = int(rng.integers(n))
         if op < 0.5:
-            key = (float(rng.integers(0, 50)), float(rng.integers(0, 5)))  # many ties
+            key = (int(rng.integers(0, 50)), int(rng.integers(0, 5)))  # many ties
             heap_push(K, node, pos, size, v, *key)
             ref[v] = key
         elif op < 0.7:
@@ -56,7 +56,7 @@ def test_pop_top_and_unordered_batches_keep_the_heap_valid():
             for _ in range(int(rng.integers(1, 80))):
                 v = int(rng.integers(n))
                 if rng.random() < 0.8:
-                    key = (float(rng.integers(0, 40)), float(rng.integers(0, 4)))
+                    key = (int(rng.integers(0, 40)), int(rng.integers(0, 4)))
                     heap_set_unordered(K, node, pos, size, v, *key)
                     ref[v] = key
                 else:

@@ -11,20 +11,28 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from scanbot_navigation.core.grid_graph import INF, PaddedGrid, edge_costs, octile, offsets
+from scanbot_navigation.core.grid_graph import (
+    INF,
+    INF_I,
+    SCALE,
+    PaddedGrid,
+    edge_costs,
+    octile,
+    offsets,
+)
 from scanbot_navigation.core.heap import heap_clear, heap_pop, heap_push, new_heap
 
 
 @njit(cache=True)
 def _astar(pen, Wp, ROW, COL, start, goal, g, parent, closed, K, node, pos, size):
-    g[:] = INF
+    g[:] = INF_I
     closed[:] = False
     heap_clear(pos, node, size)
     if pen[start] == INF or pen[goal] == INF:
-        return INF, 0
-    g[start] = 0.0
+        return INF_I, 0
+    g[start] = 0
     parent[start] = -1
-    heap_push(K, node, pos, size, start, octile(start, goal, ROW, COL), 0.0)
+    heap_push(K, node, pos, size, start, octile(start, goal, ROW, COL), np.int64(0))
     off = offsets(Wp)
     expansions = 0
     while size[0] > 0:
@@ -35,14 +43,14 @@ def _astar(pen, Wp, ROW, COL, start, goal, g, parent, closed, K, node, pos, size
         expansions += 1
         c = edge_costs(pen, u, Wp)
         for k in range(8):
-            if c[k] < INF:
+            if c[k] < INF_I:
                 v = u + off[k]
                 t = g[u] + c[k]
                 if not closed[v] and t < g[v]:
                     g[v] = t
                     parent[v] = u
                     heap_push(K, node, pos, size, v, t + octile(v, goal, ROW, COL), -t)
-    return INF, expansions
+    return INF_I, expansions
 
 
 class AStar:
@@ -51,7 +59,7 @@ class AStar:
     def __init__(self, H: int, W: int):
         self.grid = PaddedGrid(np.zeros((H, W)))
         n = len(self.grid.pen)
-        self.g = np.empty(n, np.float64)
+        self.g = np.empty(n, np.int64)
         self.parent = np.empty(n, np.int64)
         self.closed = np.empty(n, np.bool_)
         self.heap = new_heap(n)
@@ -67,9 +75,9 @@ class AStar:
         s, t = gr.vertex(start_rc, "start"), gr.vertex(goal_rc, "goal")
         cost, self.expansions = _astar(gr.pen, gr.Wp, gr.ROW, gr.COL, s, t, self.g, self.parent,
                                        self.closed, *self.heap)  # fmt: skip
-        if cost == INF:
+        if cost >= INF_I:
             return INF, np.zeros((0, 2), np.int64)
         v = [t]
         while v[-1] != s:
             v.append(int(self.parent[v[-1]]))
-        return float(cost), gr.cells(v[::-1])
+        return int(cost) / SCALE, gr.cells(v[::-1])

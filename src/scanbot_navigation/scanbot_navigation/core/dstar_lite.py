@@ -22,6 +22,8 @@ from numba import njit
 
 from scanbot_navigation.core.grid_graph import (
     INF,
+    INF_I,
+    SCALE,
     PaddedGrid,
     edge_costs,
     nearest_reachable,
@@ -56,9 +58,9 @@ def _update_vertex(g, rhs, K, node, pos, size, u, start, km, ROW, COL):
 def _best_rhs(pen, g, u, Wp):
     c = edge_costs(pen, u, Wp)
     off = offsets(Wp)
-    best = INF
+    best = INF_I
     for k in range(8):
-        if c[k] < INF:
+        if c[k] < INF_I:
             t = c[k] + g[u + off[k]]
             if t < best:
                 best = t
@@ -76,13 +78,7 @@ def compute_shortest_path(pen, g, rhs, K, node, pos, size, Wp, ROW, COL, start, 
         a1 = K[0]
         a2 = K[1]
         ms = min(g[start], rhs[start])
-        # Keys are float sums: one ulp must not end the search early (it did, twice, in the
-        # oracle test). Go on while the top is below the start's key exactly as the heap orders
-        # keys, or when first components agree to a relative 1e-9 and the second is below.
-        s1 = ms + km
-        tol = 1e-9 * (1.0 + abs(s1))
-        top_is_less = key_less(a1, a2, s1, ms) or (a1 <= s1 + tol and a2 < ms + tol)
-        if not (top_is_less or rhs[start] > g[start]):
+        if not (key_less(a1, a2, ms + km, ms) or rhs[start] > g[start]):
             break
         if expansions >= max_exp:
             return expansions, False
@@ -97,21 +93,20 @@ def compute_shortest_path(pen, g, rhs, K, node, pos, size, Wp, ROW, COL, start, 
             gu = g[u]
             c = edge_costs(pen, u, Wp)  # symmetric graph: c(s, u) = c(u, s)
             for k in range(8):
-                if c[k] < INF:
+                if c[k] < INF_I:
                     s = u + off[k]
                     if s != goal and c[k] + gu < rhs[s]:
                         rhs[s] = c[k] + gu
                         _update_vertex(g, rhs, K, node, pos, size, s, start, km, ROW, COL)
         else:
             g_old = g[u]
-            g[u] = INF
+            g[u] = INF_I
             _update_vertex(g, rhs, K, node, pos, size, u, start, km, ROW, COL)
             c = edge_costs(pen, u, Wp)
             for k in range(8):
-                if c[k] < INF:
+                if c[k] < INF_I:
                     s = u + off[k]
-                    # rhs[s] was supported by u: re-derive it (the tolerance only adds work)
-                    if s != goal and abs(rhs[s] - (c[k] + g_old)) <= 1e-9 * (1.0 + rhs[s]):
+                    if s != goal and rhs[s] == c[k] + g_old:  # rhs[s] was supported by u
                         rhs[s] = _best_rhs(pen, g, s, Wp)
                         _update_vertex(g, rhs, K, node, pos, size, s, start, km, ROW, COL)
     return expansions, True
@@ -168,20 +163,20 @@ def extract_path(pen, g, Wp, ROW, COL, start, goal, out):
     gc = COL[goal]
     off = offsets(Wp)
     while u != goal:
-        best = INF
+        best = INF_I
         bv = -1
         bd = 0
         c = edge_costs(pen, u, Wp)
         for k in range(8):
-            if c[k] < INF:
+            if c[k] < INF_I:
                 v = u + off[k]
                 t = c[k] + g[v]
                 d = (ROW[v] - gr) ** 2 + (COL[v] - gc) ** 2
-                if t < best - 1e-12 or (abs(t - best) <= 1e-12 and d < bd):
+                if t < best or (t == best and d < bd):
                     best = t
                     bv = v
                     bd = d
-        if bv < 0 or best == INF or n >= len(out):
+        if bv < 0 or best >= INF_I or n >= len(out):
             return 0
         u = bv
         out[n] = u
@@ -195,7 +190,8 @@ class PlanResult:
 
     status: 'ok', 'unreachable' or 'budget' (expansion cap hit: a bug guard).
     path: (M, 2) int64 (row, col) from start to goal; empty unless 'ok'.
-    cost: path cost in cells (octile units × (1 + penalty)); inf unless 'ok'.
+    cost: path cost in cells (octile units × (1 + penalty)); inf unless 'ok'. The search itself
+    runs on exact integers (:data:`grid_graph.SCALE` units per cell).
     nearest: (row, col) of the cell reachable from start nearest the goal, when 'unreachable'.
     expansions: vertices expanded by this call; updated: vertices re-evaluated since last plan.
     """
@@ -216,13 +212,13 @@ class DStarLite:
         self.H, self.W = self.grid.H, self.grid.W
         n = len(self.grid.pen)
         self.pen = self.grid.pen
-        self.g = np.full(n, INF)
-        self.rhs = np.full(n, INF)
+        self.g = np.full(n, INF_I, np.int64)  # integer units (grid_graph.SCALE per cell)
+        self.rhs = np.full(n, INF_I, np.int64)
         self.heap = new_heap(n)
         self._mark = np.zeros(n, np.bool_)
         self._path_buf = np.empty(n, np.int64)
         self.max_expansions = int(max_expansions_per_cell * n) + 1000
-        self.km = 0.0
+        self.km = np.int64(0)
         self.goal = -1
         self.start = -1
         self._last = -1
@@ -242,14 +238,14 @@ class DStarLite:
         """Start a new search towards ``goal_rc`` (a clean restart: all g and rhs cleared)."""
         self.goal = self.grid.vertex(goal_rc, "goal")
         self.start = self._last = self.grid.vertex(start_rc, "start")
-        self.g.fill(INF)
-        self.rhs.fill(INF)
+        self.g.fill(INF_I)
+        self.rhs.fill(INF_I)
         K, node, pos, size = self.heap
         heap_clear(pos, node, size)
-        self.km = 0.0
-        self.rhs[self.goal] = 0.0
-        h = float(octile(self.goal, self.start, self.grid.ROW, self.grid.COL))
-        heap_push(K, node, pos, size, self.goal, h, 0.0)
+        self.km = np.int64(0)
+        self.rhs[self.goal] = 0
+        h = octile(self.goal, self.start, self.grid.ROW, self.grid.COL)
+        heap_push(K, node, pos, size, self.goal, h, np.int64(0))
         self._updated = 0
 
     def set_start(self, start_rc) -> None:
@@ -289,7 +285,7 @@ class DStarLite:
     def _catch_up_start(self) -> None:
         # k_m += h(s_last, s_start) before keys are computed for the new start (paper, Fig. 4).
         if self.start != self._last:
-            self.km += float(octile(self._last, self.start, self.grid.ROW, self.grid.COL))
+            self.km += octile(self._last, self.start, self.grid.ROW, self.grid.COL)
             self._last = self.start
 
     def plan(self) -> PlanResult:
@@ -305,7 +301,8 @@ class DStarLite:
         empty = np.zeros((0, 2), np.int64)
         if not finished:
             return PlanResult(BUDGET, empty, INF, None, int(expansions), updated)
-        cost = float(min(self.g[self.start], self.rhs[self.start]))
+        best = int(min(self.g[self.start], self.rhs[self.start]))
+        cost = best / SCALE if best < INF_I else INF
         if self.start == self.goal and self.pen[self.goal] < INF:
             cost = 0.0
         n = 0
@@ -321,4 +318,5 @@ class DStarLite:
     def cost_to_goal(self, rc) -> float:
         """Current estimate of the cost from cell ``rc`` to the goal (cells; inf if unknown)."""
         v = self.grid.vertex(rc)
-        return float(min(self.g[v], self.rhs[v]))
+        best = int(min(self.g[v], self.rhs[v]))
+        return best / SCALE if best < INF_I else INF

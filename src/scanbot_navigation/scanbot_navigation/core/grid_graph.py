@@ -24,6 +24,16 @@ from numba import njit
 
 SQRT2 = math.sqrt(2.0)
 INF = np.inf
+#: Searches run on exact integer costs: 1 cell = SCALE units. Float keys made ties depend on
+#: rounding, and a one-ulp difference hid an inconsistent vertex behind the heap top, ending a
+#: replan with a wrong cost (found by the 720×720 benchmark's A* cross-check). With integers,
+#: ties are exact and D* Lite is correct as proved. Rounding one edge moves its cost by at most
+#: 0.5 / 2^32 ≈ 1.2e-10 cells.
+SCALE = 2**32
+STEP = np.int64(SCALE)  # orthogonal step
+DIAG = np.int64(round(SQRT2 * SCALE))  # diagonal step (STEP ≤ DIAG ≤ 2·STEP: octile is consistent)
+#: "No path" in integer units; sums with it (plus k_m and h) stay far below 2^63.
+INF_I = np.int64(2**62)
 
 
 class PaddedGrid:
@@ -66,12 +76,12 @@ class PaddedGrid:
 
 @njit(cache=True, inline="always")
 def octile(a, b, ROW, COL):
-    """Octile distance (cells) between vertices a and b."""
-    dr = abs(ROW[a] - ROW[b])
-    dc = abs(COL[a] - COL[b])
+    """Octile distance between vertices a and b, in integer units (int64)."""
+    dr = np.int64(abs(ROW[a] - ROW[b]))
+    dc = np.int64(abs(COL[a] - COL[b]))
     if dr > dc:
-        return dc * SQRT2 + (dr - dc)
-    return dr * SQRT2 + (dc - dr)
+        return dc * DIAG + (dr - dc) * STEP
+    return dr * DIAG + (dc - dr) * STEP
 
 
 @njit(cache=True, inline="always")
@@ -81,31 +91,39 @@ def offsets(Wp):
 
 
 @njit(cache=True, inline="always")
+def _cost(step, pu, pv):
+    # round half up; symmetric in (pu, pv), and ≥ step because the factor is ≥ 1
+    return np.int64(step * (1.0 + 0.5 * (pu + pv)) + 0.5)
+
+
+@njit(cache=True, inline="always")
 def edge_costs(pen, u, Wp):
-    """Costs of the 8 edges out of u, in :func:`offsets` order (inf where absent).
+    """Integer costs of the 8 edges out of u, in :func:`offsets` order (INF_I where absent).
 
     Unrolled on purpose: a loop over offset tables ran 6× slower under numba. Safe on border
     vertices: a blocked u returns before any neighbour is read.
     """
     pu = pen[u]
     if pu == INF:
-        return (INF, INF, INF, INF, INF, INF, INF, INF)
+        return (INF_I, INF_I, INF_I, INF_I, INF_I, INF_I, INF_I, INF_I)
     n = pen[u - Wp]
     e = pen[u + 1]
     s = pen[u + Wp]
     w = pen[u - 1]
-    cn = 1.0 + 0.5 * (pu + n) if n < INF else INF
-    ce = 1.0 + 0.5 * (pu + e) if e < INF else INF
-    cs = 1.0 + 0.5 * (pu + s) if s < INF else INF
-    cw = 1.0 + 0.5 * (pu + w) if w < INF else INF
+    st = float(STEP)
+    dg = float(DIAG)
+    cn = _cost(st, pu, n) if n < INF else INF_I
+    ce = _cost(st, pu, e) if e < INF else INF_I
+    cs = _cost(st, pu, s) if s < INF else INF_I
+    cw = _cost(st, pu, w) if w < INF else INF_I
     p = pen[u - Wp - 1]
-    cnw = SQRT2 * (1.0 + 0.5 * (pu + p)) if (p < INF and n < INF and w < INF) else INF
+    cnw = _cost(dg, pu, p) if (p < INF and n < INF and w < INF) else INF_I
     p = pen[u - Wp + 1]
-    cne = SQRT2 * (1.0 + 0.5 * (pu + p)) if (p < INF and n < INF and e < INF) else INF
+    cne = _cost(dg, pu, p) if (p < INF and n < INF and e < INF) else INF_I
     p = pen[u + Wp - 1]
-    csw = SQRT2 * (1.0 + 0.5 * (pu + p)) if (p < INF and s < INF and w < INF) else INF
+    csw = _cost(dg, pu, p) if (p < INF and s < INF and w < INF) else INF_I
     p = pen[u + Wp + 1]
-    cse = SQRT2 * (1.0 + 0.5 * (pu + p)) if (p < INF and s < INF and e < INF) else INF
+    cse = _cost(dg, pu, p) if (p < INF and s < INF and e < INF) else INF_I
     return (cnw, cn, cne, cw, ce, csw, cs, cse)
 
 
@@ -126,7 +144,7 @@ def reachable_from(pen, Wp, start, out):
         u = stack[top]
         c = edge_costs(pen, u, Wp)
         for k in range(8):
-            if c[k] < INF:
+            if c[k] < INF_I:
                 v = u + off[k]
                 if not out[v]:
                     out[v] = True
@@ -160,9 +178,10 @@ def nearest_reachable(pen, Wp, ROW, COL, start, goal):
 
 @njit(cache=True)
 def path_cost(pen, Wp, path):
-    """Sum of edge costs along ``path`` ((M,) int64 vertices); inf if a step is not an edge."""
+    """Sum of edge costs (cells) along ``path`` ((M,) int64 vertices); inf if a step is not an
+    edge."""
     off = offsets(Wp)
-    total = 0.0
+    total = np.int64(0)
     for i in range(len(path) - 1):
         u = path[i]
         v = path[i + 1]
@@ -170,12 +189,14 @@ def path_cost(pen, Wp, path):
         found = False
         for k in range(8):
             if u + off[k] == v:
+                if c[k] == INF_I:
+                    return INF
                 total += c[k]
                 found = True
                 break
         if not found:
             return INF
-    return total
+    return total / SCALE
 
 
 def grid_path_cost(pen2d: np.ndarray, path_rc: np.ndarray) -> float:

@@ -1,10 +1,10 @@
-"""An indexed binary min-heap on numba typed arrays, keyed by (k1, k2) pairs.
+"""An indexed binary min-heap on numba typed arrays, keyed by exact (k1, k2) integer pairs.
 
 Every vertex has at most one entry; ``pos[v]`` is its slot (−1 when absent), so a key can be
 changed or an entry removed in O(log n) — the decrease-key D* Lite needs. The heap lives in
 plain numpy arrays so numba-compiled searches use it without Python objects:
 
-    K     : (2N,) float64  keys, interleaved: slot i holds (K[2i], K[2i+1]) = (k1, k2)
+    K     : (2N,) int64    keys, interleaved: slot i holds (K[2i], K[2i+1]) = (k1, k2)
     node  : (N,) int32     vertex of each slot
     pos   : (N,) int32     slot of each vertex, −1 when the vertex is not queued
     size  : (1,) int64     number of entries
@@ -22,7 +22,7 @@ from numba import njit
 def new_heap(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Arrays for an empty heap over ``n`` vertices: (K, node, pos, size)."""
     return (
-        np.zeros(2 * n, np.float64),
+        np.zeros(2 * n, np.int64),
         np.zeros(n, np.int32),
         np.full(n, -1, np.int32),
         np.zeros(1, np.int64),
