@@ -15,7 +15,7 @@ from scanbot_bringup.graph import find_pkg_share, load_graph
 from scanbot_bringup.launcher import Launcher
 
 
-def test_scan_of_a_small_house_leaves_every_output(ros_domain, tmp_path):
+def test_scan_of_a_small_house_leaves_every_output_and_replays(ros_domain, tmp_path):
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "scanbot_bringup.cli", "scan", "--out", str(run),
            "--max-distance-m", "40", "--domain-id", str(ros_domain), "--timeout-s", "900"]  # fmt: skip
@@ -47,6 +47,17 @@ def test_scan_of_a_small_house_leaves_every_output(ros_domain, tmp_path):
     with open(first, "rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         assert next(iter(reader.iter_decoded_messages())) is not None
+
+    # replay: the same perception cores offline reproduce the live run's MC and SC within
+    # 0.05 (frames the best-effort sensor QoS dropped in one process but not the other and the
+    # last map cloud being up to 5 s old make the two differ slightly)
+    rep = subprocess.run([sys.executable, "-m", "scanbot_bringup.cli", "replay", str(run / "bag")],
+                         capture_output=True, text=True, timeout=900)  # fmt: skip
+    assert rep.returncode == 0, rep.stderr[-3000:]
+    r = json.loads((run / "replay_metrics.json").read_text())
+    assert abs(r["mc"] - m["mc"]) <= 0.05, (r["mc"], m["mc"])
+    assert abs(r["sc"]["0.05"] - m["sc"]["0.05"]) <= 0.05, (r["sc"], m["sc"])
+    assert "oc" in r and "oq" in r
 
 
 def test_a_dead_node_is_reported_and_the_graph_shuts_down(ros_domain, tmp_path):

@@ -38,7 +38,7 @@ def _launch(argv) -> int:
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    commands = {"evaluate": None, "scan": None, "launch": _launch}
+    commands = {"evaluate": None, "scan": None, "replay": None, "launch": _launch}
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in commands:
         print(__doc__.strip(), file=sys.stderr)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
@@ -47,6 +47,10 @@ def main(argv=None) -> int:
         from scanbot_bringup.evaluate import main as evaluate_main
 
         return evaluate_main(rest)
+    if cmd == "replay":
+        from scanbot_bringup.replay import main as replay_main
+
+        return replay_main(rest)
     if cmd == "scan":
         from scanbot_bringup.scan import main as scan_main
 

@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from scanbot_bringup.core import metrics
+from scanbot_bringup.core.fusion import Fusion
 from scanbot_bringup.core.mission import CommandKind, Mission, MissionConfig
 from scanbot_common.core.transforms import matrix_to_se2, wrap_angle
 from scanbot_global_planner.core.frontier import FrontierPolicy
@@ -35,12 +36,6 @@ from scanbot_local_planner.core.greedy_nbv import GreedyNbvPolicy
 from scanbot_local_planner.core.interface import LocalObservation
 from scanbot_navigation.config import NavigatorConfig
 from scanbot_navigation.core.navigator import SUCCEEDED, Navigator
-from scanbot_perception.config import ObjectMapConfig, PoseConfig, QualityMapConfig, TSDFConfig
-from scanbot_perception.core.cloud import depth_normals, depth_to_cloud, transform_points
-from scanbot_perception.core.object_map import ObjectMap
-from scanbot_perception.core.pose import PoseEstimator
-from scanbot_perception.core.quality_map import QualityMap
-from scanbot_perception.core.tsdf import TSDFFusion
 from scanbot_sim_bridge.config import NoiseConfig, WorldConfig
 from scanbot_sim_bridge.core import ground_truth as gt
 from scanbot_sim_bridge.core.generator import GENERATOR_VERSION
@@ -150,17 +145,14 @@ class Episode:
         self.world = SimWorld(scene, wcfg)
         self.intr = self.world.intrinsics
         self.T_base_camera = self.world.T_base_camera
-        self.pose = PoseEstimator(
-            PoseConfig(mode="external" if cfg.pose_mode == "gt" else "odometry_icp"),
-            self.T_base_camera,
-        )
-        self.tsdf = TSDFFusion(TSDFConfig(voxel_size_m=cfg.tsdf_voxel_m,
-                                          block_count=cfg.tsdf_block_count))  # fmt: skip
-        self.objects = ObjectMap(ObjectMapConfig())
-        self.qcfg = QualityMapConfig()
         start = scene.start
-        self.qmap = QualityMap(self.qcfg, (start.x_m, start.y_m))
-        self.qmap.set_categories(scene.categories())
+        self.fusion = Fusion(cfg.pose_mode, self.T_base_camera, (start.x_m, start.y_m),
+                             scene.categories(), cfg.tsdf_voxel_m, cfg.tsdf_block_count)  # fmt: skip
+        self.tsdf, self.objects, self.qmap = (
+            self.fusion.tsdf,
+            self.fusion.objects,
+            self.fusion.qmap,
+        )
         self.nav = Navigator(cfg.navigator)
         self.mission = Mission(MissionConfig(
             max_rois=cfg.max_rois, max_nbvs_per_roi=cfg.max_nbvs_per_roi,
@@ -190,7 +182,6 @@ class Episode:
         self.traj_gt: list[tuple[float, float, float]] = []
         self.traj_est: list[tuple[float, float, float]] = []
         self.frames = 0
-        self.degraded_frames = 0
         self.nav_results: list[dict] = []
         self._next_metrics_m = 0.0
         self._frame_period = 1.0 / cfg.camera_rate_hz
@@ -202,22 +193,9 @@ class Episode:
     def sense(self) -> None:
         """Render a frame at the current pose and fuse it into every map."""
         frame = self.world.render()
-        cloud = depth_to_cloud(frame.depth_m, self.intr, 0.1, 10.0, frame.instance_ids)
-        pix = cloud.pixels
-        normals = depth_normals(frame.depth_m, self.intr)[pix[:, 0], pix[:, 1]]
-        if self.cfg.pose_mode == "gt":
-            est = self.pose.update_external(self.world.T_map_base)
-        else:
-            est = self.pose.update(self.world.T_odom_base, cloud.points, normals)
-        self.degraded_frames += int(est.degraded)
+        est = self.fusion.add_frame(frame.depth_m, frame.instance_ids, self.intr,
+                                    self.world.T_odom_base, self.world.T_map_base)  # fmt: skip
         self.T_map_base_est = est.T_map_base
-        T_map_cam = est.T_map_base @ self.T_base_camera
-        self.tsdf.integrate(frame.depth_m, self.intr, T_map_cam)
-        self.objects.update(cloud.points, normals, cloud.instance, T_map_cam)
-        q = self.qcfg
-        keep = (cloud.points[:, 2] > q.min_depth_m) & (cloud.points[:, 2] < q.max_depth_m)
-        pts_map = transform_points(T_map_cam, cloud.points[keep])
-        self.qmap.update(pts_map, cloud.instance[keep], tuple(est.T_map_base[:2, 3]))
         self.nav.set_map(self.qmap.occupancy())
         self.frames += 1
 
@@ -279,15 +257,7 @@ class Episode:
     # ------------------------------------------------------------------ metrics
 
     def surface_points(self) -> np.ndarray:
-        """The TSDF surface; empty while no voxel has reached the weight threshold."""
-        try:
-            return self.tsdf.surface_points()
-        except RuntimeError as exc:
-            # Open3D 0.20 raises instead of returning an empty cloud when nothing passes the
-            # weight threshold (e.g. after the first frame); anything else is a real error.
-            if "expected to have compatible with {None, 3}" not in str(exc):
-                raise
-            return np.zeros((0, 3), np.float32)
+        return self.fusion.surface_points()
 
     def measure(self) -> dict:
         sc = metrics.scene_completeness(
@@ -346,7 +316,7 @@ class Episode:
         stats = {
             "rois": s.rois, "nbvs": s.nbvs, "failed_goals": s.failed_goals,
             "replans": sum(r.get("replans", 0) for r in self.nav_results),
-            "frames": self.frames, "degraded_frames": self.degraded_frames,
+            "frames": self.frames, "degraded_frames": self.fusion.degraded_frames,
             "collisions": self.world.collisions,
             "distance_to_threshold_m": ttt[0], "time_to_threshold_s": ttt[1],
         }  # fmt: skip
