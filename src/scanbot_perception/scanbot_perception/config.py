@@ -62,7 +62,11 @@ class PoseConfig:
     #: which starts at 2 m and is far too loose indoors.
     fixed_threshold_m: float = 0.1
     max_points_per_voxel: int = 20
+    #: Gauss-Newton iterations per frame, and the step norm that ends them early. From a good
+    #: odometry prior a few iterations suffice; noisy depth rarely meets a tight criterion,
+    #: and each iteration costs ~3–10 ms at 128×128 on this machine.
     max_num_iterations: int = 100
+    convergence_criterion: float = 1e-4
     #: Guards (below any of these the frame is not registered: odometry kept, pose degraded).
     min_points: int = 200
     #: Minimum spread (std, metres) of the cloud along its second principal axis.
@@ -89,6 +93,7 @@ class PoseConfig:
         _positive(self, "voxel_size_m", "max_range_m", "max_correction_m", "max_correction_rad")
         _positive(self, "max_points_per_voxel", "max_num_iterations", "min_points")
         _non_negative(self, "min_range_m", "fixed_threshold_m", "min_extent_m")
+        _positive(self, "convergence_criterion")
         _non_negative(self, "min_constraint_ratio", "max_num_threads")
         if not 0.0 < self.icp_weight <= 1.0:
             raise ValueError(f"PoseConfig.icp_weight: must be in (0, 1], got {self.icp_weight}")

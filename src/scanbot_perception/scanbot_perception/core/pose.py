@@ -95,6 +95,7 @@ class PoseEstimator:
         kcfg.mapping.voxel_size = cfg.voxel_size_m  # unset unless loaded from YAML
         kcfg.mapping.max_points_per_voxel = cfg.max_points_per_voxel
         kcfg.registration.max_num_iterations = cfg.max_num_iterations
+        kcfg.registration.convergence_criterion = cfg.convergence_criterion
         kcfg.registration.max_num_threads = cfg.max_num_threads
         if cfg.fixed_threshold_m > 0:
             kcfg.adaptive_threshold.fixed_threshold = cfg.fixed_threshold_m
