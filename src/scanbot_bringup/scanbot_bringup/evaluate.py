@@ -156,6 +156,7 @@ def main(argv=None) -> int:
     run_meta["commands"].append(
         "scanbot evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
     )
+    run_meta.setdefault("code", []).append(_code_version())
     meta_path.write_text(json.dumps(run_meta, indent=2))
     if not args.report_only and jobs:
         _run_jobs(jobs, args.workers)
@@ -164,6 +165,20 @@ def main(argv=None) -> int:
     path = write_report(out)
     print(f"report: {path}")
     return 0
+
+
+def _code_version() -> str:
+    """The git commit the episodes run on (+ '-dirty' with uncommitted changes), if any."""
+    import subprocess
+
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+        return rev + ("-dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
 
 
 def _one_thread() -> None:

@@ -44,8 +44,8 @@ def write_report(run_dir) -> Path:
         json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
     )
     lines = ["# Evaluation results", ""]
-    for c in meta.get("commands", []):
-        lines += [f"Command: `{c}`", ""]
+    for c, rev in zip(meta.get("commands", []), meta.get("code", []) or [""] * 99, strict=False):
+        lines += [f"Command: `{c}`" + (f" (code {rev})" if rev else ""), ""]
     if eps:
         e0 = eps[0]
         cam = e0["config"]["world"]["camera"]
