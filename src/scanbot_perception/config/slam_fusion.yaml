@@ -23,15 +23,16 @@ slam_fusion:
     output_dir: "runs/perception"
     pose:
       mode: "odometry_icp"
-      voxel_size_m: 0.05
+      voxel_size_m: 0.08
       max_range_m: 6.0
       min_range_m: 0.2
       fixed_threshold_m: 0.1
-      max_points_per_voxel: 20
-      max_num_iterations: 100
+      max_points_per_voxel: 10
+      max_num_iterations: 10
+      convergence_criterion: 0.001
       min_points: 200
       min_extent_m: 0.3
-      min_constraint_ratio: 0.05
+      min_constraint_ratio: 0.15
       max_correction_m: 0.25
       max_correction_rad: 0.15
       icp_weight: 1.0

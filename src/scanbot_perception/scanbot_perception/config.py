@@ -53,7 +53,7 @@ class PoseConfig:
     #: reckoning only), or "external" (trust the given pose: ground truth or robot localisation).
     mode: str = "odometry_icp"
     #: KISS-ICP map voxel (metres); its source cloud uses 1.5× this, its map 0.5×.
-    voxel_size_m: float = 0.05
+    voxel_size_m: float = 0.08
     #: KISS-ICP keeps map points within this distance of the robot (metres).
     max_range_m: float = 6.0
     #: Points closer to the camera than this are ignored by ICP (metres).
@@ -61,19 +61,19 @@ class PoseConfig:
     #: Max correspondence distance = 3 × this (metres). 0 = KISS-ICP's adaptive threshold,
     #: which starts at 2 m and is far too loose indoors.
     fixed_threshold_m: float = 0.1
-    max_points_per_voxel: int = 20
+    max_points_per_voxel: int = 10
     #: Gauss-Newton iterations per frame, and the step norm that ends them early. From a good
     #: odometry prior a few iterations suffice; noisy depth rarely meets a tight criterion,
     #: and each iteration costs ~3–10 ms at 128×128 on this machine.
-    max_num_iterations: int = 100
-    convergence_criterion: float = 1e-4
+    max_num_iterations: int = 10
+    convergence_criterion: float = 1e-3
     #: Guards (below any of these the frame is not registered: odometry kept, pose degraded).
     min_points: int = 200
     #: Minimum spread (std, metres) of the cloud along its second principal axis.
     min_extent_m: float = 0.3
     #: Minimum of the horizontal point-to-plane information, as a share of the points: a
     #: single wall constrains translation only along its normal (ICP would slide along it).
-    min_constraint_ratio: float = 0.05
+    min_constraint_ratio: float = 0.15
     #: Reject an ICP correction (relative to the odometry prediction) larger than these.
     max_correction_m: float = 0.25
     max_correction_rad: float = 0.15
