@@ -21,10 +21,10 @@ def load_bench():
     return mod
 
 
-@pytest.mark.parametrize("split", ["small", "medium"])
-def test_reaches_goals_without_collision_and_reports_unreachable(split):
+@pytest.mark.parametrize("split, map_mode", [("small", "known"), ("medium", "reveal")])
+def test_reaches_goals_without_collision_and_reports_unreachable(split, map_mode):
     bench = load_bench()
-    rows = bench.evaluate(split, [1], 4, 1, np.random.default_rng(5))
+    rows = bench.evaluate(split, [1], 4, 1, np.random.default_rng(5), map_mode)
     reachable = [r for r in rows if r["reachable"]]
     unreachable = [r for r in rows if not r["reachable"]]
     assert len(reachable) == 4 and len(unreachable) == 1
@@ -34,3 +34,5 @@ def test_reaches_goals_without_collision_and_reports_unreachable(split):
         assert r["distance_m"] > 0
     assert unreachable[0]["status"] == "unreachable", unreachable[0]
     assert unreachable[0]["nearest_reachable_xy"] is not None
+    if map_mode == "reveal":  # furniture appeared on the way: the paths were repaired
+        assert sum(r["replans"] for r in reachable) > 0
