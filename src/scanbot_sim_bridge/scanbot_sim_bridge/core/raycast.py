@@ -216,7 +216,7 @@ def _render_general(
                         ta, tb = _slab2(
                             px, py, dx, dy, boxes[j, 0], boxes[j, 1], boxes[j, 3], boxes[j, 4]
                         )
-                        if tb < ta:
+                        if tb < ta or ta >= best:
                             continue
                         z0, z1 = boxes[j, 2], boxes[j, 5]
                         if abs(dz) < 1e-12:
