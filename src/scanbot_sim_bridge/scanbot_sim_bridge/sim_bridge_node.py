@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -35,6 +34,10 @@ from scanbot_sim_bridge.core.world import SimWorld, validate_command
 
 #: Twist components a differential drive cannot execute are ignored above this magnitude.
 PLANAR_TOL = 1e-6
+#: Most sim steps one timer tick may run to catch up with wall time.
+MAX_CATCHUP_STEPS = 5
+#: A lag of sim behind wall time × real_time_factor beyond this (s) is dropped, not caught up.
+MAX_LAG_S = 0.5
 
 
 def load_scene(cfg: SimBridgeConfig) -> Scene:
@@ -75,8 +78,8 @@ class SimBridgeNode(Node):
             self.create_subscription(Twist, "/cmd_vel", self._on_cmd_vel, command)
         self.create_service(Trigger, "/sim/reset", self._on_reset)
         self.rejected = 0
-        self._start(c)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._start(c)
         self._make_timer()
 
     # ------------------------------------------------------------------ configuration
@@ -100,7 +103,7 @@ class SimBridgeNode(Node):
         self.cmd_time_s = -math.inf
         self.collisions_recent = 0
         self.last_diag_steps = 0
-        self.wall_start = time.monotonic()  # only for the achieved real-time factor
+        self.wall_start_ns = self._steady.now().nanoseconds  # paces sim time against wall time
         r = cfg.world.robot.sim_rate_hz
         self.cam_every = max(1, round(r / cfg.camera_rate_hz))
         self.odom_every = max(1, round(r / cfg.odom_rate_hz))
@@ -171,6 +174,22 @@ class SimBridgeNode(Node):
 
     # ------------------------------------------------------------------ the loop
     def _on_tick(self) -> None:
+        """Advance sim time to wall time × real_time_factor: one step per tick when on time, a
+        few more to catch up after a late tick; a lag beyond MAX_LAG_S is dropped."""
+        rtf = self.cfg.real_time_factor
+        elapsed_s = (self._steady.now().nanoseconds - self.wall_start_ns) * 1e-9
+        target_s = elapsed_s * rtf
+        if target_s - self.world.time_s > MAX_LAG_S:
+            self.wall_start_ns += round(
+                (target_s - self.world.time_s - self.world.dt_s) / rtf * 1e9
+            )
+            target_s = self.world.time_s + self.world.dt_s
+        for _ in range(MAX_CATCHUP_STEPS):
+            self._step_once()
+            if self.world.time_s >= target_s - 1e-9:
+                break
+
+    def _step_once(self) -> None:
         w = self.world
         v, om = self.cmd
         if w.time_s - self.cmd_time_s > self.cfg.cmd_timeout_s:
@@ -203,7 +222,7 @@ class SimBridgeNode(Node):
 
     def _publish_diagnostics(self, ns: int) -> None:
         w = self.world
-        wall = max(1e-9, time.monotonic() - self.wall_start)
+        wall = max(1e-9, (self._steady.now().nanoseconds - self.wall_start_ns) * 1e-9)
         st = DiagnosticStatus(name="sim_bridge", hardware_id="sim")
         if self.collisions_recent:
             st.level = DiagnosticStatus.WARN
