@@ -10,12 +10,10 @@ from __future__ import annotations
 import json
 import math
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -27,6 +25,7 @@ from scanbot_common.conversions import (
     transform_to_pose_stamped,
 )
 from scanbot_common.core.transforms import check_finite, matrix_to_se2, se2_to_matrix
+from scanbot_common.node_utils import run_node
 from scanbot_common.qos import qos_from_name
 from scanbot_navigation.config import NavigatorConfig
 from scanbot_navigation.core.navigator import Navigator, NavResult
@@ -211,17 +210,7 @@ class NavigatorNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = NavigatorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(NavigatorNode, args)
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 import os
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -23,14 +24,23 @@ def test_executable_starts_with_yaml_and_exits_cleanly_on_sigint(ros_domain):
         [str(EXE), "--ros-args", "--params-file", str(PKG / "config" / "navigator.yaml")],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stderr.readline, "")))
+    reader.start()
     try:
-        time.sleep(3.0)
-        assert proc.poll() is None, f"navigator exited early:\n{proc.communicate()[1]}"
+        # wait for the node to be up (imports and numba caches take seconds on a busy machine)
+        end = time.monotonic() + 120
+        while not any("goals on /scanbot/roi_goal" in ln for ln in lines):
+            assert proc.poll() is None, "navigator exited early:\n" + "".join(lines)
+            assert time.monotonic() < end, "navigator did not start within 120 s"
+            time.sleep(0.1)
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=10)
+        proc.wait(timeout=20)
     finally:
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
+        reader.join(10)
+    err = "".join(lines)
+    out = proc.stdout.read()
     assert proc.returncode == 0, err
     assert "Traceback" not in err and "Traceback" not in out, err
-    assert "goals on /scanbot/roi_goal" in out + err
