@@ -108,6 +108,15 @@ class SimBridgeNode(Node):
         self.cam_every = max(1, round(r / cfg.camera_rate_hz))
         self.odom_every = max(1, round(r / cfg.odom_rate_hz))
         self.diag_every = max(1, round(r / cfg.diagnostics_rate_hz))
+        for name, want, every in (
+            ("camera_rate_hz", cfg.camera_rate_hz, self.cam_every),
+            ("odom_rate_hz", cfg.odom_rate_hz, self.odom_every),
+        ):
+            if abs(r / every - want) > 1e-6 * want:
+                self.get_logger().warning(
+                    f"{name} {want}: not a divisor of robot.sim_rate_hz {r}; publishing every "
+                    f"{every} steps = {r / every:.3f} Hz of sim time"
+                )
         self.pub_cats.publish(
             String(data=json.dumps({str(k): v for k, v in scene.categories().items()}))
         )
