@@ -184,18 +184,20 @@ class SlamFusionNode(Node):
         ids = self._instances_at(stamp, depth.shape)
         if ids is None:
             ids = np.zeros(depth.shape, np.int32)
+        normal_img = depth_normals(depth, intr)
         if self.pose_cfg.mode == "external":
             est = self.estimator.update_external(T_odom_base)
         else:
-            icp = depth_to_cloud(depth, intr, self.pose_cfg.min_range_m, self.pose_cfg.max_range_m)
-            normals = depth_normals(depth, intr)[icp.pixels[:, 0], icp.pixels[:, 1]]
+            pc = self.pose_cfg
+            icp = depth_to_cloud(depth, intr, pc.min_range_m, pc.max_range_m)
+            normals = normal_img[icp.pixels[:, 0], icp.pixels[:, 1]]
             est = self.estimator.update(T_odom_base, icp.points, normals)
         T_map_camera = est.T_map_base @ self.T_base_camera
         self.tsdf.integrate(depth, intr, T_map_camera)
         obj = depth_to_cloud(
             depth, intr, self.object_cfg.min_range_m, self.object_cfg.max_range_m, ids
         )
-        normals = depth_normals(depth, intr)[obj.pixels[:, 0], obj.pixels[:, 1]]
+        normals = normal_img[obj.pixels[:, 0], obj.pixels[:, 1]]
         self.objects.update(obj.points, normals, obj.instance, T_map_camera)
 
         cc = self.cloud_cfg

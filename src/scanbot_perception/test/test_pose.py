@@ -84,15 +84,26 @@ def test_a_single_wall_is_degenerate_and_icp_cannot_slide_along_it():
     assert out.T_map_base[0, 3] == pytest.approx(0.2, abs=0.02)  # the constrained direction
 
 
-def test_rejects_large_corrections():
-    est, T0 = _started()
-    # odometry claims a 1 m jump the depth does not show: ICP's correction (if it converges)
-    # exceeds max_correction_m, or it does not converge: either way odometry is kept
-    T1 = T0 @ base_pose(1.0, 0.0, 0.0)
-    out = est.update(T1, *_frame(T0))
-    np.testing.assert_allclose(out.T_map_base[:3, 3], T1[:3, 3], atol=0.26)
-    if out.degraded:
-        assert out.reason == pose.CORRECTION_TOO_LARGE
+def test_rejects_large_corrections_and_keeps_them_out_of_the_map():
+    # odometry says 5 cm more than the robot moved; ICP finds the truth, but a correction
+    # above max_correction_m is refused: odometry is kept and the frame flagged
+    cfg = PoseConfig(max_correction_m=0.01, min_constraint_ratio=0.0)
+    est = pose.PoseEstimator(cfg, MOUNT)
+    T0 = base_pose(-1.5, -1.5, 0.3)
+    est.update(T0, *_frame(T0))
+    map_before = len(est.icp.local_map.point_cloud())
+    true1 = T0 @ base_pose(0.10, 0.0, 0.0)
+    odo1 = T0 @ base_pose(0.15, 0.0, 0.0)
+    out = est.update(odo1, *_frame(true1))
+    assert out.degraded and out.reason == pose.CORRECTION_TOO_LARGE
+    assert out.correction_m > 0.03  # ICP did see the 5 cm
+    np.testing.assert_allclose(out.T_map_base, odo1, atol=1e-9)
+    assert len(est.icp.local_map.point_cloud()) >= map_before
+    # with the default limit the same correction is accepted
+    est2 = pose.PoseEstimator(PoseConfig(min_constraint_ratio=0.0), MOUNT)
+    est2.update(T0, *_frame(T0))
+    ok = est2.update(odo1, *_frame(true1))
+    assert not ok.degraded and ok.icp_used and ok.correction_m == pytest.approx(out.correction_m)
 
 
 def test_external_and_odometry_modes():
