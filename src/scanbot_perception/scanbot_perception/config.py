@@ -6,7 +6,6 @@ ROS parameters and YAML keys are the field names one-for-one (see ``config/*.yam
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -294,19 +293,3 @@ class QualityMapNodeConfig:
 
     def __post_init__(self):
         _positive(self, "publish_period_s", "diagnostics_period_s", "max_pose_age_s")
-
-
-def fields_of(cls) -> list[dataclasses.Field]:
-    return [f for f in dataclasses.fields(cls) if f.init]
-
-
-__all__ = [
-    "CloudConfig",
-    "PoseConfig",
-    "TSDFConfig",
-    "ObjectMapConfig",
-    "QualityMapConfig",
-    "SlamFusionConfig",
-    "QualityMapNodeConfig",
-    "fields_of",
-]

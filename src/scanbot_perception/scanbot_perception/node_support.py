@@ -1,66 +1,18 @@
-"""What both perception nodes share: config dataclasses ⇄ ROS parameters (one parameter per
-field, named ``<prefix><field>``), counted rejection of bad input, and /diagnostics messages."""
+"""What both perception nodes share: counted rejection of bad input, /diagnostics messages,
+stamped pose buffers and the category table. Parameters: :mod:`scanbot_common.node_utils`."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from collections import Counter, deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from scanbot_perception.core.se3 import blend
-
-
-def _to_param(value):
-    return list(value) if isinstance(value, tuple) else value
-
-
-def _from_param(value, default, name: str):
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ValueError(f"parameter {name}: expected true/false, got {value!r}")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"parameter {name}: expected an integer, got {value!r}")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"parameter {name}: expected a number, got {value!r}")
-        return float(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ValueError(f"parameter {name}: expected a string, got {value!r}")
-        return value
-    if isinstance(default, tuple):
-        items = tuple(value)
-        if default and isinstance(default[0], float):
-            return tuple(float(v) for v in items)
-        return items
-    return value
-
-
-def declare_config(node: Node, cls, prefix: str = ""):
-    """Declare every field of ``cls`` as a parameter and build the (validated) config.
-
-    Raises ValueError (from the dataclass) naming the field when a value is out of range.
-    """
-    values = {}
-    for f in dataclasses.fields(cls):
-        if not f.init:
-            continue
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        name = prefix + f.name
-        value = node.declare_parameter(
-            name, _to_param(default), ParameterDescriptor(dynamic_typing=True)
-        ).value
-        values[f.name] = _from_param(value, default, name)
-    return cls(**values)
 
 
 def reject_runtime_changes(node: Node) -> None:

@@ -8,15 +8,12 @@ The map is centred on the first pose. Bad input is logged, counted and skipped.
 
 from __future__ import annotations
 
-import sys
 from collections import deque
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String, UInt8MultiArray
@@ -24,13 +21,13 @@ from std_srvs.srv import Trigger
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
+from scanbot_common.node_utils import declare_config, run_node
 from scanbot_perception.config import QualityMapConfig, QualityMapNodeConfig
 from scanbot_perception.core.quality_map import QualityMap
 from scanbot_perception.core.render import render_png
 from scanbot_perception.node_support import (
     RejectCounter,
     StampedBuffer,
-    declare_config,
     diagnostics,
     parse_categories,
     reject_runtime_changes,
@@ -164,20 +161,7 @@ class QualityMapNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = QualityMapNode()
-    except ValueError as exc:  # invalid parameters: say which, exit non-zero
-        rclpy.logging.get_logger("quality_map").fatal(f"invalid configuration: {exc}")
-        rclpy.try_shutdown()
-        sys.exit(2)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(QualityMapNode, args)
 
 
 if __name__ == "__main__":

@@ -8,15 +8,12 @@ publishes /scanbot/pose, /scanbot/frame_cloud, the latched /scanbot/map_cloud an
 from __future__ import annotations
 
 import json
-import sys
 from collections import deque
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import String
@@ -24,6 +21,7 @@ from std_srvs.srv import Trigger
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
+from scanbot_common.node_utils import declare_config, run_node
 from scanbot_perception.config import (
     CloudConfig,
     ObjectMapConfig,
@@ -44,7 +42,6 @@ from scanbot_perception.core.tsdf import TSDFFusion, export_ply
 from scanbot_perception.node_support import (
     RejectCounter,
     StampedBuffer,
-    declare_config,
     diagnostics,
     parse_categories,
     reject_runtime_changes,
@@ -283,20 +280,7 @@ class SlamFusionNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = SlamFusionNode()
-    except ValueError as exc:  # invalid parameters: say which, exit non-zero
-        rclpy.logging.get_logger("slam_fusion").fatal(f"invalid configuration: {exc}")
-        rclpy.try_shutdown()
-        sys.exit(2)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(SlamFusionNode, args)
 
 
 if __name__ == "__main__":
