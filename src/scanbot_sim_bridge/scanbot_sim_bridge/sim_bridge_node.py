@@ -12,13 +12,11 @@ from __future__ import annotations
 import json
 import math
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image
@@ -26,6 +24,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from scanbot_common import conversions as conv
+from scanbot_common.node_utils import run_node
 from scanbot_common.qos import qos_from_name
 from scanbot_sim_bridge.config import SimBridgeConfig
 from scanbot_sim_bridge.core import ground_truth as gt
@@ -286,17 +285,7 @@ class SimBridgeNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimBridgeNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(SimBridgeNode, args)
 
 
 if __name__ == "__main__":
