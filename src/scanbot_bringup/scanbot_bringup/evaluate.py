@@ -153,11 +153,12 @@ def main(argv=None) -> int:
                              methods.index(j["method"])))  # fmt: skip
     meta_path = out / "run.json"
     run_meta = json.loads(meta_path.read_text()) if meta_path.exists() else {"commands": []}
-    run_meta["commands"].append(
-        "scanbot evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
-    )
-    run_meta.setdefault("code", []).append(_code_version())
-    meta_path.write_text(json.dumps(run_meta, indent=2))
+    if not args.report_only:
+        run_meta["commands"].append(
+            "scanbot evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
+        )
+        run_meta.setdefault("code", []).append(_code_version())
+        meta_path.write_text(json.dumps(run_meta, indent=2))
     if not args.report_only and jobs:
         _run_jobs(jobs, args.workers)
     from scanbot_bringup.report import write_report

@@ -19,13 +19,12 @@ def load_episodes(run_dir) -> list[dict]:
     return eps
 
 
-def _ms(values) -> str:
+def _ms(values, digits: int = 3) -> str:
+    """'mean ± std' of the finite values, or '–' when there are none."""
     v = np.asarray([x for x in values if x is not None and not math.isnan(x)], float)
     if len(v) == 0:
         return "–"
-    return (
-        f"{v.mean():.3f} ± {v.std():.3f}" if v.mean() < 10 else f"{v.mean():.1f} ± {v.std():.1f}"
-    )
+    return f"{v.mean():.{digits}f} ± {v.std():.{digits}f}"
 
 
 def summary_rows(episodes: list[dict]):

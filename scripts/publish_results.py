@@ -1,0 +1,34 @@
+"""Copy an evaluation run's report into docs/: docs/results.md (intro + table) and the curves
+and per-episode summaries into docs/results/. Usage: python scripts/publish_results.py RUN_DIR"""
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main(run_dir: str) -> None:
+    run = Path(run_dir)
+    out = ROOT / "docs" / "results"
+    out.mkdir(parents=True, exist_ok=True)
+    for png in run.glob("curves_*.png"):
+        shutil.copy(png, out / png.name)
+    summaries = []
+    for f in sorted((run / "episodes").glob("*.json")):
+        e = json.loads(f.read_text())
+        summaries.append({k: e[k] for k in ("episode", "method", "scene", "termination",
+                                              "detail", "final", "stats", "wall_s", "sim_s")})  # fmt: skip
+    (out / "episodes.json").write_text(json.dumps(summaries, indent=1) + "\n")
+    intro = (ROOT / "docs" / "results_intro.md").read_text()
+    report = (run / "results.md").read_text().split("\n", 1)[1]  # drop its title
+    report = report.replace("`curves_", "`results/curves_")
+    curves = "\n".join(f"![{p.stem}](results/{p.name})" for p in sorted(out.glob("curves_*.png")))
+    (ROOT / "docs" / "results.md").write_text(
+        intro.rstrip() + "\n" + report + "\n" + curves + "\n"
+    )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
