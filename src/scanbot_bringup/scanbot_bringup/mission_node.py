@@ -142,11 +142,13 @@ class MissionRunner:
             self.spin()
         return fut.result() if fut.done() else None
 
-    def wait_result(self, source: str) -> tuple[bool, str, tuple | None]:
-        """The next navigation result for ``source`` goals: (succeeded, reason, goal_xy)."""
+    def wait_result(self, source: str, since: int) -> tuple[bool, str, tuple | None]:
+        """The first navigation result for ``source`` goals after result number ``since``
+        (counted before the goal was requested: a fast result may arrive while the planner's
+        service call is still being answered): (succeeded, reason, goal_xy)."""
         n = self.node
         start = n.now_s()
-        seen = len(n.results)
+        seen = since
         while n.now_s() - start < n.cfg.goal_timeout_s and rclpy.ok(context=n.context):
             for r in n.results[seen:]:
                 if r.get("source") == source:
@@ -171,8 +173,9 @@ class MissionRunner:
                 se2_to_matrix(x, y, wrap_angle(yaw + 2 * math.pi / k)), n.cfg.map_frame,
                 n.get_clock().now().nanoseconds,
             )  # fmt: skip
+            mark = len(n.results)
             n.goal_pub.publish(goal)
-            ok, reason, _ = self.wait_result("nbv")
+            ok, reason, _ = self.wait_result("nbv", mark)
             if not ok:
                 n.get_logger().warning(f"look-around step {i}/{k}: {reason}")
 
@@ -184,11 +187,13 @@ class MissionRunner:
             n.publish_state()
             return 1
         cmd = n.mission.start()
+        mark = 0  # results seen before the goal now being driven was requested
         while cmd.kind is not CommandKind.FINISH and rclpy.ok(context=n.context):
             if cmd.kind is CommandKind.LOOK_AROUND:
                 self.look_around()
                 cmd = n.mission.on_look_around_done()
             elif cmd.kind is CommandKind.REQUEST_ROI:
+                mark = len(n.results)
                 resp = self.call(n.global_cli)
                 goal = None
                 if resp is not None and resp.success:
@@ -199,6 +204,7 @@ class MissionRunner:
                 cmd = n.mission.on_roi(goal)
             elif cmd.kind is CommandKind.REQUEST_NBV:
                 view = None
+                mark = len(n.results)
                 if n.cfg.use_local_policy:
                     resp = self.call(n.local_cli)
                     if resp is not None and resp.success:
@@ -207,7 +213,7 @@ class MissionRunner:
                 cmd = n.mission.on_nbv(view)
             elif cmd.kind is CommandKind.NAVIGATE:
                 # the planner already published this goal; wait for the navigator's verdict
-                ok, reason, goal_xy = self.wait_result(cmd.goal_kind)
+                ok, reason, goal_xy = self.wait_result(cmd.goal_kind, mark)
                 if n.mission.finished:
                     break
                 cmd = n.mission.on_navigation_result(ok, goal_xy or cmd.goal[:2], reason)
