@@ -41,6 +41,7 @@ DEFAULT_TOPICS = [
     "/scanbot/pose:nav_msgs/msg/Odometry",
     "/scanbot/occupancy:nav_msgs/msg/OccupancyGrid",
     "/scanbot/map_cloud:sensor_msgs/msg/PointCloud2",
+    "/scanbot/object_map:sensor_msgs/msg/PointCloud2",
     "/scanbot/roi_goal:geometry_msgs/msg/PoseStamped",
     "/scanbot/nbv_goal:geometry_msgs/msg/PoseStamped",
     "/scanbot/path:nav_msgs/msg/Path",
@@ -50,7 +51,7 @@ DEFAULT_TOPICS = [
 ]
 #: Topics recorded with the LATCHED profile (their publishers are transient-local).
 LATCHED_TOPICS = {"/camera/instances/categories", "/sim/scene", "/scanbot/occupancy",
-                  "/scanbot/quality_map", "/scanbot/map_cloud"}  # fmt: skip
+                  "/scanbot/quality_map", "/scanbot/map_cloud", "/scanbot/object_map"}  # fmt: skip
 SENSOR_TOPICS = {"/camera/depth/image_raw", "/camera/depth/camera_info",
                  "/camera/instances/image_raw", "/scanbot/frame_cloud"}  # fmt: skip
 

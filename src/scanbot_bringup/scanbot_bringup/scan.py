@@ -37,7 +37,7 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
 
     scene = generate_scene(split, seed)
     out: dict = {"split": split, "seed": seed, "pose_source": "graph"}
-    grid = cloud = None
+    grid = cloud = objects = None
     gt_poses, est_poses, mission = [], [], None
     from nav_msgs.msg import OccupancyGrid, Odometry
     from sensor_msgs.msg import PointCloud2
@@ -48,6 +48,8 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
             grid = raw
         elif topic == "/scanbot/map_cloud":
             cloud = raw
+        elif topic == "/scanbot/object_map":
+            objects = raw
         elif topic == "/sim/ground_truth/odom":
             gt_poses.append(matrix_to_se2(cv.odometry_to_transform(
                 deserialize_message(bytes(raw), Odometry)).T))  # fmt: skip
@@ -80,7 +82,15 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
         out.update(distance_m=dist, rotation_rad=rot, time_s=metrics.travel_time_s(dist, rot))
     if mission is not None:
         out["mission"] = mission
-    out["omitted"] = ["oc", "oq"]  # the object map is not recorded in the bag yet
+    if objects is not None:
+        arr = cv.cloud_to_structured(deserialize_message(bytes(objects), PointCloud2))
+        vox = gt.object_voxels(scene)
+        centres = np.stack([arr["x"], arr["y"], arr["z"]], axis=1)
+        obj = metrics.object_scores(vox.centers, vox.instance, centres, arr["instance"],
+                                    arr["quality"], vox.voxel_size_m)  # fmt: skip
+        out.update(oc=obj.oc, oq=obj.oq)
+    else:
+        out["omitted"] = ["oc", "oq"]  # no object map in the bag
     out["_trajectories"] = (tg, np.asarray(est_poses))
     return out
 

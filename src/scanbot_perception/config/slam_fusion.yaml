@@ -10,6 +10,7 @@ slam_fusion:
     pose_topic: "/scanbot/pose"
     frame_cloud_topic: "/scanbot/frame_cloud"
     map_cloud_topic: "/scanbot/map_cloud"
+    object_map_topic: "/scanbot/object_map"
     save_service: "/scanbot/save"
     map_frame: "map"
     base_frame: "base_link"

@@ -255,6 +255,9 @@ class SlamFusionConfig:
     pose_topic: str = "/scanbot/pose"
     frame_cloud_topic: str = "/scanbot/frame_cloud"
     map_cloud_topic: str = "/scanbot/map_cloud"
+    #: The instance object map (voxel centres x, y, z, ``instance``, best ``quality``), latched,
+    #: published with the map cloud: the local policy's input.
+    object_map_topic: str = "/scanbot/object_map"
     save_service: str = "/scanbot/save"
     map_frame: str = "map"
     base_frame: str = "base_link"

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import String
@@ -21,6 +22,7 @@ from std_srvs.srv import Trigger
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
+from scanbot_common.core.cloud_codec import FLOAT32, UINT32, fields_to_dtype
 from scanbot_common.node_utils import declare_config, run_node
 from scanbot_perception.config import (
     CloudConfig,
@@ -47,6 +49,22 @@ from scanbot_perception.node_support import (
     reject_runtime_changes,
 )
 
+#: How long a depth frame waits for its instance image (steady time).
+PENDING_TIMEOUT_NS = 100_000_000
+OBJECT_FIELDS = (("x", 0, FLOAT32, 1), ("y", 4, FLOAT32, 1), ("z", 8, FLOAT32, 1),
+                 ("instance", 12, UINT32, 1), ("quality", 16, FLOAT32, 1))  # fmt: skip
+
+
+def object_map_cloud(objects, frame_id: str, stamp_ns: int) -> PointCloud2:
+    """The object map as a PointCloud2: voxel centres, instance id, best observation quality."""
+    n = len(objects)
+    arr = np.zeros(n, fields_to_dtype(OBJECT_FIELDS, 20, False))
+    c = objects.centres()
+    arr["x"], arr["y"], arr["z"] = c[:, 0], c[:, 1], c[:, 2]
+    arr["instance"] = objects.instance[:n]
+    arr["quality"] = objects.quality[:n]
+    return cv.structured_to_cloud(arr, frame_id, stamp_ns)
+
 
 class SlamFusionNode(Node):
     def __init__(self, **kwargs):
@@ -67,6 +85,11 @@ class SlamFusionNode(Node):
         self.categories: dict[int, str] = {}
         self.odom = StampedBuffer()
         self.instances: deque[tuple[int, np.ndarray]] = deque(maxlen=10)
+        #: a depth frame waiting for its instance image: (stamp_ns, depth, T_odom_base)
+        self._pending: tuple[int, np.ndarray, np.ndarray] | None = None
+        self._pending_since_ns = 0
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)  # a paused /clock must not hold it
+        self.create_timer(0.05, self._flush_stale, clock=self._steady)
         self.last_depth_ns: int | None = None
         self.frames = 0
         self.degraded = 0
@@ -87,6 +110,7 @@ class SlamFusionNode(Node):
         self.pose_pub = self.create_publisher(Odometry, cfg.pose_topic, qos.COMMAND)
         self.cloud_pub = self.create_publisher(PointCloud2, cfg.frame_cloud_topic, qos.SENSOR)
         self.map_pub = self.create_publisher(PointCloud2, cfg.map_cloud_topic, qos.LATCHED)
+        self.object_pub = self.create_publisher(PointCloud2, cfg.object_map_topic, qos.LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
         self.create_service(Trigger, cfg.save_service, self._on_save)
         self.create_timer(cfg.map_cloud_period_s, self._publish_map_cloud)
@@ -130,6 +154,11 @@ class SlamFusionNode(Node):
             self.rejects("bad_instances", str(exc))
             return
         self.instances.append((stamp, ids))
+        if (
+            self._pending is not None
+            and self._instances_at(self._pending[0], self._pending[1].shape) is not None
+        ):
+            self._flush_pending()
 
     def _instances_at(self, stamp_ns: int, shape) -> np.ndarray | None:
         tol = int(self.cfg.instance_sync_tol_s * 1e9)
@@ -167,12 +196,35 @@ class SlamFusionNode(Node):
         if T_odom is None:
             self.rejects("no_pose", f"no odometry/pose within {self.cfg.max_odom_age_s} s")
             return
+        self.last_depth_ns = stamp
+        if self.instances and self._instances_at(stamp, depth.shape) is None:
+            # a segmenter is running and this frame's instance image (published just after the
+            # depth image) has not arrived yet: hold the frame until it does, or until the next
+            # depth frame, which sends it on without ids
+            self._flush_pending()
+            self._pending = (stamp, depth, T_odom)
+            self._pending_since_ns = self._steady.now().nanoseconds
+            return
+        self._flush_pending()
+        self._run(stamp, depth, T_odom)
+
+    def _run(self, stamp: int, depth: np.ndarray, T_odom: np.ndarray) -> None:
         try:
             self._process(stamp, depth, T_odom)
         except ValueError as exc:
             self.rejects("bad_frame", str(exc))
-            return
-        self.last_depth_ns = stamp
+
+    def _flush_stale(self) -> None:
+        """A held frame whose instance image has not come within 0.1 s goes on without ids."""
+        if self._pending is not None and (
+            self._steady.now().nanoseconds - self._pending_since_ns > PENDING_TIMEOUT_NS
+        ):
+            self._flush_pending()
+
+    def _flush_pending(self) -> None:
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            self._run(*pending)
 
     # ------------------------------------------------------------------ processing
 
@@ -221,6 +273,7 @@ class SlamFusionNode(Node):
         pts = self.tsdf.surface_points()
         stamp = self.get_clock().now().nanoseconds
         self.map_pub.publish(cv.points_to_cloud(pts, self.cfg.map_frame, stamp))
+        self.object_pub.publish(object_map_cloud(self.objects, self.cfg.map_frame, stamp))
 
     def _publish_diagnostics(self) -> None:
         values = {

@@ -118,6 +118,7 @@ def test_slam_fusion_skips_bad_input_and_keeps_its_map(slam):
     ]:
         slam.listen(t, topic, qos.SENSOR if t is PointCloud2 else qos.COMMAND)
     slam.listen(PointCloud2, "/scanbot/map_cloud", qos.LATCHED)
+    slam.listen(PointCloud2, "/scanbot/object_map", qos.LATCHED)
     counts = node.rejects.counts
 
     def expect(reason, send, n=1):
@@ -222,6 +223,14 @@ def test_slam_fusion_skips_bad_input_and_keeps_its_map(slam):
     assert slam.spin_until(diag_has_counts), "diagnostics without the rejection counts"
     assert slam.spin_until(lambda: len(slam.got["/scanbot/map_cloud"]) > 0)
     assert slam.got["/scanbot/map_cloud"][-1].width > 500
+    # the object map goes out with it: voxel centres, instance and best quality per voxel
+    assert slam.spin_until(lambda: len(slam.got["/scanbot/object_map"]) > 0)
+    objects = cv.cloud_to_structured(slam.got["/scanbot/object_map"][-1])
+    assert 0 < len(objects) <= len(node.objects)
+    assert set(objects["instance"].tolist()) <= set(
+        node.objects.instance[: len(node.objects)].tolist()
+    )
+    assert ((objects["quality"] > 0) & (objects["quality"] <= 1)).all()
 
     # /scanbot/save writes the coloured meshes, the object summary and the trajectory
     client = slam.driver.create_client(Trigger, "/scanbot/save")
