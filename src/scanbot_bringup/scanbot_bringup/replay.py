@@ -95,6 +95,13 @@ def replay(bag: Path, pose_mode: str = "gt", tol_s: float = 0.05) -> dict:
     start = (gt_track.poses[0] if gt_track.stamps else np.eye(4))[:2, 3]
     fusion = Fusion(pose_mode, T_base_camera, (float(start[0]), float(start[1])), categories)
     tol = int(tol_s * 1e9)
+    # with ground truth in the bag, SLAM runs in the GT map frame (odometry anchored at the
+    # first GT pose) so its maps can be scored; without, the map frame is the odometry's
+    T_map_odom = np.eye(4)
+    if pose_mode == "slam" and gt_track.stamps and odom.stamps:
+        T_od0 = odom.at(gt_track.stamps[0], tol)
+        if T_od0 is not None:
+            T_map_odom = gt_track.poses[0] @ np.linalg.inv(T_od0)
     skipped = 0
     traj = []
     for img in sorted(depth_frames, key=lambda m: cv.time_to_ns(m.header.stamp)):
@@ -105,6 +112,7 @@ def replay(bag: Path, pose_mode: str = "gt", tol_s: float = 0.05) -> dict:
             continue
         inst = instance_frames.get(stamp)
         ids = cv.instance_image_to_ids(inst) if inst is not None else None
+        T_od = None if T_od is None else T_map_odom @ T_od
         est = fusion.add_frame(cv.depth_image_to_metres(img), ids, intr, T_od, T_gt)
         traj.append(transforms.matrix_to_se2(est.T_map_base))
     out: dict = {"bag": str(bag), "pose_mode": pose_mode, "frames": fusion.frames,

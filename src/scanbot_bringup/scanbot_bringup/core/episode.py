@@ -177,6 +177,7 @@ class Episode:
         self.distance_m = 0.0
         self.rotation_rad = 0.0
         self.T_map_base_est = self.world.T_map_base
+        self._T_map_odom = self.world.T_map_base @ np.linalg.inv(self.world.T_odom_base)
         self.roi_xy: tuple[float, float] | None = None
         self.curve: list[dict] = []
         self.traj_gt: list[tuple[float, float, float]] = []
@@ -193,8 +194,11 @@ class Episode:
     def sense(self) -> None:
         """Render a frame at the current pose and fuse it into every map."""
         frame = self.world.render()
+        # odometry expressed in the map frame from the known start pose, so the SLAM estimate
+        # and the ground truth share one frame (the metrics compare them there)
+        T_odom = self._T_map_odom @ self.world.T_odom_base
         est = self.fusion.add_frame(frame.depth_m, frame.instance_ids, self.intr,
-                                    self.world.T_odom_base, self.world.T_map_base)  # fmt: skip
+                                    T_odom, self.world.T_map_base)  # fmt: skip
         self.T_map_base_est = est.T_map_base
         self.nav.set_map(self.qmap.occupancy())
         self.frames += 1
