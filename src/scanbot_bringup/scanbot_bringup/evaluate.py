@@ -153,7 +153,7 @@ def main(argv=None) -> int:
                              methods.index(j["method"])))  # fmt: skip
     meta_path = out / "run.json"
     run_meta = json.loads(meta_path.read_text()) if meta_path.exists() else {"commands": []}
-    if not args.report_only:
+    if not args.report_only and jobs:  # a command that runs nothing leaves no trace
         run_meta["commands"].append(
             "scanbot evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
         )
