@@ -126,7 +126,7 @@ def replay(bag: Path, pose_mode: str = "gt", tol_s: float = 0.05) -> dict:
         g = GroundTruth(scene)
         om = fusion.objects
         sc = metrics.scene_completeness(
-            g.samples.points, g.samples.weights_m2, fusion.surface_points()
+            g.samples.points, g.samples.weights_m2, fusion.tsdf.surface_points()
         )
         obj = metrics.object_scores(g.voxels.centers, g.voxels.instance, om.centres(),
                                     om.instance[: om.size], om.quality[: om.size])  # fmt: skip

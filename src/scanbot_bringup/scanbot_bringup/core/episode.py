@@ -182,7 +182,6 @@ class Episode:
         self.curve: list[dict] = []
         self.traj_gt: list[tuple[float, float, float]] = []
         self.traj_est: list[tuple[float, float, float]] = []
-        self.frames = 0
         self.nav_results: list[dict] = []
         self._next_metrics_m = 0.0
         self._frame_period = 1.0 / cfg.camera_rate_hz
@@ -201,7 +200,6 @@ class Episode:
                                     T_odom, self.world.T_map_base)  # fmt: skip
         self.T_map_base_est = est.T_map_base
         self.nav.set_map(self.qmap.occupancy())
-        self.frames += 1
 
     def est_pose(self) -> tuple[float, float, float]:
         return matrix_to_se2(self.T_map_base_est)
@@ -260,12 +258,9 @@ class Episode:
 
     # ------------------------------------------------------------------ metrics
 
-    def surface_points(self) -> np.ndarray:
-        return self.fusion.surface_points()
-
     def measure(self) -> dict:
         sc = metrics.scene_completeness(
-            self.gt.samples.points, self.gt.samples.weights_m2, self.surface_points()
+            self.gt.samples.points, self.gt.samples.weights_m2, self.tsdf.surface_points()
         )
         om = self.objects
         obj = metrics.object_scores(
@@ -320,7 +315,7 @@ class Episode:
         stats = {
             "rois": s.rois, "nbvs": s.nbvs, "failed_goals": s.failed_goals,
             "replans": sum(r.get("replans", 0) for r in self.nav_results),
-            "frames": self.frames, "degraded_frames": self.fusion.degraded_frames,
+            "frames": self.fusion.frames, "degraded_frames": self.fusion.degraded_frames,
             "collisions": self.world.collisions,
             "distance_to_threshold_m": ttt[0], "time_to_threshold_s": ttt[1],
         }  # fmt: skip

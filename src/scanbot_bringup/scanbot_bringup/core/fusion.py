@@ -79,14 +79,3 @@ class Fusion:
         self.qmap.update(pts_map, cloud.instance[keep], tuple(est.T_map_base[:2, 3]))
         self.frames += 1
         return est
-
-    def surface_points(self) -> np.ndarray:
-        """The TSDF surface; empty while no voxel has reached the weight threshold."""
-        try:
-            return self.tsdf.surface_points()
-        except RuntimeError as exc:
-            # Open3D 0.20 raises instead of returning an empty cloud when nothing passes the
-            # weight threshold (e.g. after the first frame); anything else is a real error.
-            if "expected to have compatible with {None, 3}" not in str(exc):
-                raise
-            return np.zeros((0, 3), np.float32)
