@@ -9,6 +9,9 @@ launch:
 - arg: {name: real_time_factor, default: "1.0"}
 - arg: {name: max_distance_m, default: "60.0"}
 - arg: {name: use_local_policy, default: "true"}
+# lockstep: the simulator holds sim time until the occupancy grid of each camera frame is out
+# (repeatable runs on any machine); '' = free-running at real_time_factor
+- arg: {name: lockstep_topic, default: /scanbot/occupancy}
 - node:
     pkg: scanbot_sim_bridge
     exec: sim_bridge
@@ -19,6 +22,7 @@ launch:
     - {name: seed, value: $(var seed)}
     - {name: real_time_factor, value: $(var real_time_factor)}
     - {name: camera_rate_hz, value: 4.0}
+    - {name: lockstep_topic, value: $(var lockstep_topic)}
 - node:
     pkg: scanbot_perception
     exec: slam_fusion
@@ -36,6 +40,7 @@ launch:
     param:
     - {from: "$(find-pkg-share scanbot_perception)/config/quality_map.yaml"}
     - {name: output_dir, value: $(var run_dir)}
+    - {name: publish_period_s, value: 0.0}   # a grid per frame, as lockstep and in-process
 - node:
     pkg: scanbot_navigation
     exec: navigator

@@ -188,6 +188,8 @@ def load_graph(path, overrides: dict[str, str] | None = None) -> Graph:
 def _param_literal(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
+    if value == "":
+        return "''"  # an empty string, not a missing value
     return str(value)
 
 

@@ -24,9 +24,10 @@ def test_full_cycle_roi_nbvs_stop_then_nothing_left():
     assert m.on_nbv((1.5, 2.0, 0.3)).goal == (1.5, 2.0, 0.3)
     assert m.on_navigation_result(True).kind is CommandKind.REQUEST_NBV
     assert m.on_nbv((1.6, 2.0, 0.3)).kind is CommandKind.NAVIGATE
-    assert m.on_navigation_result(False, (1.6, 2.0)).kind is CommandKind.REQUEST_NBV
-    # third NBV exceeds max_nbvs_per_roi = 2 → back to the global policy
-    assert m.on_nbv((1.7, 2.0, 0.0)).kind is CommandKind.REQUEST_ROI
+    # the second NBV spent max_nbvs_per_roi = 2: back to the global policy without asking the
+    # local one for a view it would not take (a node publishes its answer as a goal at once:
+    # the graph's mission preempted its own next goal this way)
+    assert m.on_navigation_result(False, (1.6, 2.0)).kind is CommandKind.REQUEST_ROI
     fin = m.on_roi(None)
     assert fin.kind is CommandKind.FINISH and fin.reason is Termination.NO_REACHABLE_GOAL
     assert (m.stats.rois, m.stats.nbvs, m.stats.failed_goals) == (1, 2, 1)
@@ -57,8 +58,7 @@ def test_roi_budget():
     m = Mission(MissionConfig(look_around=False, max_rois=1, max_nbvs_per_roi=0))
     m.start()
     m.on_roi((1.0, 1.0))
-    m.on_navigation_result(True)
-    cmd = m.on_nbv((1.0, 1.0, 0.0))  # max_nbvs_per_roi = 0 → straight back to ROI selection
+    cmd = m.on_navigation_result(True)  # max_nbvs_per_roi = 0 → straight to ROI selection
     assert cmd.kind is CommandKind.FINISH and m.termination is Termination.BUDGET_SPENT
 
 

@@ -134,3 +134,31 @@ def test_goal_keeps_clear_of_walls_and_wall_hugging_frontiers_are_skipped():
     assert rc[0] >= 21, "the goal must lie where the wall leaves 0.25 m"
     occ[:, 3] = 100  # the wall along the whole frontier: no cell has 0.35 m clearance
     assert FrontierPolicy().select(GlobalObservation(_grid(occ), (2.0, 2.0, 0.0))) is None
+
+
+def _room_behind_gap(gap_cells: int) -> np.ndarray:
+    """A 4 m × 6 m map (0.1 m cells): the robot's room (x < 3 m), a wall at x = 3 m with a gap of
+    ``gap_cells`` cells, a known room behind it and unknown space beyond x = 5 m."""
+    occ = np.zeros((40, 60), np.int8)
+    occ[:, 30] = 100
+    occ[20 - gap_cells // 2 : 20 - gap_cells // 2 + gap_cells, 30] = 0
+    occ[:, 50:] = -1
+    return occ
+
+
+def test_a_frontier_behind_a_gap_the_robot_cannot_pass_is_skipped():
+    obs = GlobalObservation(_grid(_room_behind_gap(4)), (1.0, 2.0, 0.0))  # a 0.4 m gap
+    assert FrontierPolicy().select(obs) is None, "0.4 m < 2 × 0.375 m: not reachable"
+    # without the connectivity check the same frontier is chosen (the navigator then fails)
+    assert FrontierPolicy(FrontierConfig(passage_clearance_m=0.0)).select(obs) is not None
+    wide = GlobalObservation(_grid(_room_behind_gap(10)), (1.0, 2.0, 0.0))  # a 1 m door
+    goal = FrontierPolicy().select(wide)
+    assert goal is not None and goal.xy_m[0] > 4.5
+
+
+def test_a_robot_hugging_a_wall_still_finds_its_component():
+    occ = _room_behind_gap(10)
+    occ[:, 0] = 100
+    # the robot's own cell is 0.15 m from the wall (inside the blocked radius)
+    goal = FrontierPolicy().select(GlobalObservation(_grid(occ), (0.2, 2.0, 0.0)))
+    assert goal is not None and goal.xy_m[0] > 4.5

@@ -37,6 +37,7 @@ navigator:
       max_stuck_events: 5
       goal_timeout_s: 300.0
       pose_timeout_s: 1.0
+      pose_lost_abort_s: 10.0
     node:
       map_frame: "map"
       control_rate_hz: 10.0

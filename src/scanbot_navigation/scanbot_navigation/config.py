@@ -149,8 +149,11 @@ class RecoveryConfig:
     max_stuck_events: int = 5
     #: Abort the goal after this long (0 = no limit).
     goal_timeout_s: float = 300.0
-    #: Abort the goal when no pose arrives for this long while it is active.
+    #: Stop the base (and hold the goal) when no pose arrives for this long while it is active.
     pose_timeout_s: float = 1.0
+    #: Abort the goal when the pose stays missing this long (a perception hiccup on a loaded
+    #: machine is waited out; a dead pose source is not).
+    pose_lost_abort_s: float = 10.0
 
     def __post_init__(self):
         _finite_pos("stuck_window_s", self.stuck_window_s)
@@ -164,6 +167,9 @@ class RecoveryConfig:
                self.max_stuck_events)  # fmt: skip
         _finite_pos("goal_timeout_s", self.goal_timeout_s, allow_zero=True)
         _finite_pos("pose_timeout_s", self.pose_timeout_s)
+        _finite_pos("pose_lost_abort_s", self.pose_lost_abort_s)
+        _check(self.pose_lost_abort_s >= self.pose_timeout_s, "pose_lost_abort_s",
+               "must be ≥ pose_timeout_s", self.pose_lost_abort_s)  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -150,14 +150,20 @@ class NavigatorNode(Node):
                 self.cmd_pub.publish(Twist())
                 self._stopped = True
             return
-        if self._pose is None or now - self._pose_time_s > self.cfg.recovery.pose_timeout_s:
-            self.cmd_pub.publish(Twist())
-            if now - max(self._pose_time_s, self.nav.goal.t0) > self.cfg.recovery.pose_timeout_s:
+        rec = self.cfg.recovery
+        if self._pose is None or now - self._pose_time_s > rec.pose_timeout_s:
+            self.cmd_pub.publish(Twist())  # hold still until the pose is back
+            if now - max(self._pose_time_s, self.nav.goal.t0) > rec.pose_lost_abort_s:
                 res = self.nav.cancel(
-                    f"no pose on {self.cfg.node.pose_topic} for "
-                    f"{self.cfg.recovery.pose_timeout_s:.1f} s", now
-                )  # fmt: skip
+                    f"no pose on {self.cfg.node.pose_topic} for {rec.pose_lost_abort_s:.1f} s",
+                    now,
+                )
                 self._publish_result(res)
+            else:
+                self.get_logger().warning(
+                    f"no pose on {self.cfg.node.pose_topic} for {rec.pose_timeout_s:.1f} s: "
+                    "holding the goal, base stopped", throttle_duration_sec=5.0,
+                )  # fmt: skip
             return
         out = self.nav.step(*self._pose, now)
         cmd = Twist()

@@ -37,7 +37,8 @@ def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
     probe.create_subscription(String, "/scanbot/navigation_result",
                               lambda m: results.append(json.loads(m.data)), COMMAND)  # fmt: skip
     probe.create_subscription(Path, "/scanbot/path", paths.append, COMMAND)
-    node.set_parameters([Parameter("costmap.robot_radius_m", value=0.2)])
+    node.set_parameters([Parameter("costmap.robot_radius_m", value=0.2),
+                         Parameter("recovery.pose_lost_abort_s", value=3.0)])  # fmt: skip
     probe.create_subscription(Twist, "/cmd_vel", cmds.append, COMMAND)
     map_pub = probe.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
     pose_pub = probe.create_publisher(Odometry, "/scanbot/pose", COMMAND)
@@ -90,9 +91,15 @@ def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
         assert spin_until(lambda: any(r["status"] == "aborted" for r in results))
         pre = [r for r in results if r["status"] == "aborted"][0]
         assert "preempted" in pre["reason"] and pre["source"] == "nbv"
-        # Without fresh poses the goal is aborted (pose timeout) and the robot stopped.
-        assert spin_until(lambda: any("no pose" in r["reason"] for r in results), timeout=5.0)
+        # Without fresh poses the robot is stopped at once (pose_timeout_s) but the goal is
+        # held; it is aborted only when the pose stays missing for pose_lost_abort_s.
+        t0 = time.monotonic()
         assert spin_until(lambda: cmds[-1].linear.x == 0.0 and cmds[-1].angular.z == 0.0)
+        n_before = len(results)
+        assert spin_until(lambda: any("no pose" in r["reason"] for r in results), timeout=8.0)
+        assert time.monotonic() - t0 > 1.5, "aborted before pose_lost_abort_s"
+        assert len(results) == n_before + 1 and "3.0 s" in results[-1]["reason"]
+        assert cmds[-1].linear.x == 0.0 and cmds[-1].angular.z == 0.0
 
         # Parameters are validated with a reason; the node survives all of this.
         res = node.set_parameters([Parameter("controller.arrival_radius_m", value=-1.0)])

@@ -48,7 +48,7 @@ class QualityMapNode(Node):
         self.pending: deque[tuple[int, np.ndarray, np.ndarray | None]] = deque(maxlen=20)
         self.last_cloud_ns: int | None = None
         self.frames = 0
-        self._published = -1
+        self._published_ns: int | None = None  # stamp of the last published map
         cfg = self.cfg
         self.create_subscription(PointCloud2, cfg.frame_cloud_topic, self._on_cloud, qos.SENSOR)
         self.create_subscription(Odometry, cfg.pose_topic, self._on_pose, qos.COMMAND)
@@ -57,7 +57,6 @@ class QualityMapNode(Node):
         self.grid_pub = self.create_publisher(OccupancyGrid, cfg.occupancy_topic, qos.LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
         self.create_service(Trigger, cfg.quality_map_topic + "/save", self._on_save)
-        self.create_timer(cfg.publish_period_s, self._publish)
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
 
     # ------------------------------------------------------------------ inputs
@@ -123,15 +122,22 @@ class QualityMapNode(Node):
             self.map.update(xyz, inst, (T[0, 3], T[1, 3]))
             self.last_cloud_ns = stamp
             self.frames += 1
+        self._publish()
 
     # ------------------------------------------------------------------ outputs
 
     def _publish(self) -> None:
-        if self.map is None or self.frames == self._published:
+        """Publish the maps, stamped with the newest fused cloud, once that stamp is
+        ``publish_period_s`` past the last publication's (0: after every fused cloud)."""
+        stamp = self.last_cloud_ns
+        if self.map is None or stamp is None or stamp == self._published_ns:
             return
-        self._published = self.frames
+        if self._published_ns is not None and (
+            stamp - self._published_ns < self.cfg.publish_period_s * 1e9
+        ):
+            return
+        self._published_ns = stamp
         self.map_pub.publish(cv.chw_to_multiarray(self.map.to_uint8(), self.map.names))
-        stamp = self.get_clock().now().nanoseconds
         self.grid_pub.publish(cv.grid_to_occupancy(self.map.occupancy(), stamp))
 
     def _publish_diagnostics(self) -> None:

@@ -17,6 +17,9 @@ sim_bridge:
     sensor_qos: sensor
     latched_qos: latched
     command_qos: command
+    lockstep_topic: ''
+    lockstep_type: nav_msgs/msg/OccupancyGrid
+    lockstep_timeout_s: 2.0
     renderer: raycast
     camera:
       width_px: 128

@@ -191,6 +191,16 @@ class SimBridgeConfig:
     sensor_qos: str = "sensor"
     latched_qos: str = "latched"
     command_qos: str = "command"
+    #: lockstep: after each camera frame, hold sim time until a message stamped at or after
+    #: that frame arrives on this topic (the end of the perception chain, e.g.
+    #: /scanbot/occupancy), so a slow or loaded machine slows the simulation instead of letting
+    #: the robot drive on stale poses and maps. '' = free-running at real_time_factor.
+    lockstep_topic: str = ""
+    #: message type of lockstep_topic (any type with a std_msgs/Header ``header``)
+    lockstep_type: str = "nav_msgs/msg/OccupancyGrid"
+    #: wall seconds to wait for the lockstep acknowledgement of one frame before going on
+    #: (logged; a frame the chain dropped must not stall the simulation)
+    lockstep_timeout_s: float = 2.0
     world: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self):
@@ -207,8 +217,18 @@ class SimBridgeConfig:
             and 0.01 <= self.real_time_factor <= 100.0,
             f"real_time_factor: must be in [0.01, 100], got {self.real_time_factor}",
         )
-        for n in ("camera_rate_hz", "odom_rate_hz", "diagnostics_rate_hz", "cmd_timeout_s"):
+        for n in (
+            "camera_rate_hz",
+            "odom_rate_hz",
+            "diagnostics_rate_hz",
+            "cmd_timeout_s",
+            "lockstep_timeout_s",
+        ):
             _pos(n, getattr(self, n))
+        _check(
+            isinstance(self.lockstep_type, str) and self.lockstep_type.count("/") == 2,
+            f"lockstep_type: must be 'package/msg/Type', got {self.lockstep_type!r}",
+        )
         _check(
             self.camera_rate_hz <= self.world.robot.sim_rate_hz
             and self.odom_rate_hz <= self.world.robot.sim_rate_hz,

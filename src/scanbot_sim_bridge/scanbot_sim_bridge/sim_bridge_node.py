@@ -5,10 +5,20 @@ The node is the clock source: it steps the world at ``robot.sim_rate_hz`` of sim
 a steady wall-clock timer at ``real_time_factor``, publishes /clock every step, and stamps every
 message with that sim time (what a ``use_sim_time`` node clock reads). Parameter changes are
 validated at once and take effect on the next ``/sim/reset``.
+
+Lockstep (``lockstep_topic`` set): after each camera frame the node holds sim time — no
+steps, no /clock — until a message stamped at or after the frame arrives on that topic (the
+last output of the perception chain), or ``lockstep_timeout_s`` of wall time passes. Every
+use_sim_time node then sees the same sensor-to-map latency of zero sim seconds whatever the
+machine's load, which is what makes a graph run repeatable and comparable with the in-process
+runner; ``real_time_factor`` becomes an upper bound on the pace. Before the first step the
+node waits for the chain to be up (a subscriber on the depth topic and a publisher on the
+lockstep topic).
 """
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 
@@ -37,6 +47,17 @@ PLANAR_TOL = 1e-6
 MAX_CATCHUP_STEPS = 5
 #: A lag of sim behind wall time × real_time_factor beyond this (s) is dropped, not caught up.
 MAX_LAG_S = 0.5
+#: Lockstep: how long (wall s) to wait for the perception chain to come up before the first step.
+LOCKSTEP_STARTUP_S = 120.0
+
+
+def message_type(name: str):
+    """'nav_msgs/msg/OccupancyGrid' → the message class; ValueError naming it if unknown."""
+    pkg, kind, cls = name.split("/")
+    try:
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), cls)
+    except (ImportError, AttributeError) as e:
+        raise ValueError(f"lockstep_type: unknown message type {name!r} ({e})") from e
 
 
 def load_scene(cfg: SimBridgeConfig) -> Scene:
@@ -78,6 +99,11 @@ class SimBridgeNode(Node):
         self.create_service(Trigger, "/sim/reset", self._on_reset)
         self.rejected = 0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._lock_acked_ns = -1  # newest stamp seen on the lockstep topic
+        self.lockstep_timeouts = 0
+        self.lockstep_wait_s = 0.0  # wall time spent holding for the chain
+        self._lock_sub = None
+        self._lock_key = ("", "")
         self._start(c)
         self._make_timer()
 
@@ -95,6 +121,21 @@ class SimBridgeNode(Node):
         return SetParametersResult(successful=True)
 
     def _start(self, cfg: SimBridgeConfig) -> None:
+        key = (cfg.lockstep_topic, cfg.lockstep_type)
+        if key != self._lock_key:  # (re)subscribe when the lockstep topic changed
+            msg_type = message_type(cfg.lockstep_type) if cfg.lockstep_topic else None
+            if self._lock_sub is not None:
+                self.destroy_subscription(self._lock_sub)
+                self._lock_sub = None
+            if msg_type is not None:
+                self._lock_sub = self.create_subscription(
+                    msg_type, cfg.lockstep_topic, self._on_lockstep,
+                    qos_from_name(cfg.latched_qos),
+                )  # fmt: skip
+            self._lock_key = key
+        self._lock_acked_ns = -1
+        self._lock_frame_ns: int | None = None  # None: not started; -1: free; else held frame
+        self._lock_since_ns = self._steady.now().nanoseconds
         scene = load_scene(cfg)
         self.cfg = cfg
         self.world = SimWorld(scene, cfg.world)
@@ -126,6 +167,49 @@ class SimBridgeNode(Node):
             f"{scene.navigable_area_m2 or 0.0:.1f} m² navigable; camera "
             f"{cfg.world.camera.width_px}×{cfg.world.camera.height_px} at {cfg.camera_rate_hz} Hz"
         )
+
+    def _on_lockstep(self, msg) -> None:
+        self._lock_acked_ns = max(self._lock_acked_ns, conv.time_to_ns(msg.header.stamp))
+
+    def _lockstep_holding(self) -> bool:
+        """True while sim time must stay put (lockstep: the chain is not up or has not yet
+        acknowledged the last frame); resets the pacing when the hold ends."""
+        c = self.cfg
+        if not c.lockstep_topic:
+            return False
+        now = self._steady.now().nanoseconds
+        if self._lock_frame_ns is None:  # before the first step: wait for the chain
+            up = self.count_subscribers("/camera/depth/image_raw") > 0 and (
+                self.count_publishers(c.lockstep_topic) > 0
+            )
+            waited = (now - self._lock_since_ns) * 1e-9
+            if not up and waited < LOCKSTEP_STARTUP_S:
+                return True
+            if not up:
+                self.get_logger().warning(
+                    f"lockstep: no subscriber on the depth topic or no publisher on "
+                    f"{c.lockstep_topic} after {LOCKSTEP_STARTUP_S:.0f} s; starting anyway"
+                )
+            self._lock_frame_ns = -1
+        elif self._lock_frame_ns >= 0:
+            waited = (now - self._lock_since_ns) * 1e-9
+            if self._lock_acked_ns < self._lock_frame_ns:
+                if waited < c.lockstep_timeout_s:
+                    return True
+                self.lockstep_timeouts += 1
+                self.get_logger().warning(
+                    f"lockstep: no message on {c.lockstep_topic} stamped ≥ "
+                    f"{self._lock_frame_ns * 1e-9:.3f} s within {c.lockstep_timeout_s} s; "
+                    f"going on ({self.lockstep_timeouts} so far)",
+                    throttle_duration_sec=5.0,
+                )
+            self.lockstep_wait_s += waited
+            self._lock_frame_ns = -1
+        else:
+            return False
+        # the hold is over: pace from here, without catching up the held wall time
+        self.wall_start_ns = now - round(self.world.time_s / c.real_time_factor * 1e9)
+        return False
 
     def _make_timer(self) -> None:
         period = self.cfg.world.robot.dt_s / self.cfg.real_time_factor
@@ -184,6 +268,8 @@ class SimBridgeNode(Node):
     def _on_tick(self) -> None:
         """Advance sim time to wall time × real_time_factor: one step per tick when on time, a
         few more to catch up after a late tick; a lag beyond MAX_LAG_S is dropped."""
+        if self._lockstep_holding():
+            return
         rtf = self.cfg.real_time_factor
         elapsed_s = (self._steady.now().nanoseconds - self.wall_start_ns) * 1e-9
         target_s = elapsed_s * rtf
@@ -194,7 +280,7 @@ class SimBridgeNode(Node):
             target_s = self.world.time_s + self.world.dt_s
         for _ in range(MAX_CATCHUP_STEPS):
             self._step_once()
-            if self.world.time_s >= target_s - 1e-9:
+            if self.world.time_s >= target_s - 1e-9 or self._lock_frame_ns not in (None, -1):
                 break
 
     def _step_once(self) -> None:
@@ -225,6 +311,9 @@ class SimBridgeNode(Node):
             self.pub_inst.publish(
                 conv.ids_to_instance_image(frame.instance_ids, c.camera_frame, ns)
             )
+            if c.lockstep_topic:  # hold until the chain has digested this frame
+                self._lock_frame_ns = ns
+                self._lock_since_ns = self._steady.now().nanoseconds
         if w.steps % self.diag_every == 0:
             self._publish_diagnostics(ns)
 
@@ -248,6 +337,9 @@ class SimBridgeNode(Node):
                 ("collisions_recent", self.collisions_recent),
                 ("rejected_commands", self.rejected),
                 ("real_time_factor_achieved", f"{w.time_s / wall:.3f}"),
+                ("lockstep", self.cfg.lockstep_topic or "off"),
+                ("lockstep_timeouts", self.lockstep_timeouts),
+                ("lockstep_wait_s", f"{self.lockstep_wait_s:.1f}"),
                 ("scene", self.cfg.scene_file or f"{s.split}/{s.seed}"),
                 ("generator_version", s.generator_version),
                 ("navigable_area_m2", f"{s.navigable_area_m2 or 0.0:.2f}"),

@@ -179,3 +179,53 @@ def test_scene_file_parameter(rclpy_context):
         assert sim.world.scene.navigable_area_m2 == pytest.approx(14.7)
     finally:
         sim.destroy_node()
+
+
+def test_lockstep_holds_sim_time_until_each_frame_is_acknowledged(rclpy_context):
+    from nav_msgs.msg import OccupancyGrid
+
+    sim = make_node(rclpy_context, lockstep_topic="/scanbot/occupancy", lockstep_timeout_s=1.0)
+    probe = Probe(rclpy_context)
+    ack = probe.node.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(sim)
+    ex.add_node(probe.node)
+    try:
+        # the chain is up (a depth subscriber and an ack publisher exist): the first frame goes
+        # out, then sim time stays at it while nothing acknowledges it
+        assert spin_until(ex, lambda: len(probe.got["depth"]) == 1)
+        frame_s = stamps_s(probe.got["depth"])[0]
+        t_end = time.monotonic() + 0.6
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.05)
+        assert sim.world.time_s == pytest.approx(frame_s) and len(probe.got["depth"]) == 1
+        # an acknowledgement stamped before the frame does not release it ...
+        old = OccupancyGrid()
+        old.header.stamp = conv.ns_to_time(round((frame_s - 0.05) * 1e9))
+        ack.publish(old)
+        t_end = time.monotonic() + 0.3
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.05)
+        assert len(probe.got["depth"]) == 1
+        # ... one stamped at the frame does, and the next frame is held in turn
+        ok = OccupancyGrid()
+        ok.header.stamp = probe.got["depth"][0].header.stamp
+        ack.publish(ok)
+        assert spin_until(ex, lambda: len(probe.got["depth"]) == 2, wall_limit_s=5.0)
+        second = stamps_s(probe.got["depth"])[1]
+        assert second == pytest.approx(frame_s + 0.1)
+        assert sim.lockstep_timeouts == 0
+        # without an acknowledgement the hold ends after lockstep_timeout_s (counted, logged)
+        assert spin_until(ex, lambda: len(probe.got["depth"]) == 3, wall_limit_s=5.0)
+        assert sim.lockstep_timeouts == 1
+    finally:
+        ex.shutdown()
+        probe.node.destroy_node()
+        sim.destroy_node()
+
+
+def test_lockstep_type_is_validated(rclpy_context):
+    with pytest.raises(ValueError, match="lockstep_type"):
+        make_node(rclpy_context, lockstep_topic="/x", lockstep_type="nav_msgs/msg/Nope")
+    with pytest.raises(ValueError, match="lockstep_type"):
+        make_node(rclpy_context, lockstep_topic="/x", lockstep_type="OccupancyGrid")

@@ -165,6 +165,11 @@ class Mission:
             return budget
         if was_roi and not succeeded:
             return self._to_select_roi()  # never scan around a ROI we did not reach
+        if self._nbvs_in_roi >= self.cfg.max_nbvs_per_roi:
+            # this ROI's NBV budget is spent: do not ask the local policy for a view we would
+            # not take (its answer may have side effects: a node publishes the goal at once, a
+            # policy remembers the view as taken)
+            return self._to_select_roi()
         self.state = State.SELECT_NBV
         return Command(CommandKind.REQUEST_NBV)
 

@@ -4,10 +4,11 @@ Frontiers are free cells 8-adjacent to unknown cells, grouped by 8-connectivity.
 of at least ``min_frontier_size_m`` gets the explore_lite cost
 ``potential_scale · distance − gain_scale · size`` (both in metres; distance from the robot to
 the frontier's nearest cell), and the cheapest one wins. The goal is the frontier cell nearest
-its centroid among those at least ``goal_clearance_m`` from any known obstacle, so it is always
-a known free cell the robot's footprint fits on (a frontier hugging a wall whose every cell is
-inside the inflation would send the navigator to an unreachable goal); frontiers without such a
-cell are skipped. Frontiers near goals that already failed are
+its centroid among those at least ``goal_clearance_m`` from any known obstacle and connected to
+the robot through cells farther than ``passage_clearance_m`` from known obstacles (unknown cells
+included, as the navigator may cross them), so it is always a known free cell the navigator can
+reach (a frontier hugging a wall, or one seen through a gap the robot cannot pass, would send it
+to an unreachable goal); frontiers without such a cell are skipped. Frontiers near goals that already failed are
 blacklisted, as in explore_lite; so are frontiers near goals this policy already chose: a
 frontier that survives a visit is one the camera cannot resolve from there (unknown cells in
 the blind zone at the robot's feet, under furniture), and choosing it again would loop.
@@ -47,11 +48,26 @@ class FrontierConfig:
     """Frontier goals closer than this to the robot are skipped (already there)."""
     revisit_radius_m: float = 0.75
     """Frontier goals this close to a goal chosen before are skipped (0 = no memory)."""
-    goal_clearance_m: float = 0.35
-    """The goal cell must be this far from known obstacles (robot radius plus a margin)."""
+    goal_clearance_m: float = 0.4
+    """The goal cell must be this far from known obstacles (more than the navigator's blocked
+    radius: robot radius + safety margin + half a cell = 0.375 m by default)."""
+    passage_clearance_m: float = 0.375
+    """The goal must be connected to the robot through cells farther than this from known
+    obstacles (the navigator's blocked radius); 0 = no connectivity check."""
+    robot_search_radius_m: float = 0.5
+    """When the robot's own cell is within ``passage_clearance_m`` of an obstacle, its component
+    is that of the nearest clear cell within this radius (the navigator's escape radius)."""
 
     def __post_init__(self):
-        for name in ("potential_scale", "gain_scale", "min_frontier_size_m", "blacklist_radius_m"):
+        for name in (
+            "potential_scale",
+            "gain_scale",
+            "min_frontier_size_m",
+            "blacklist_radius_m",
+            "goal_clearance_m",
+            "passage_clearance_m",
+            "robot_search_radius_m",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: must be finite and ≥ 0, got {v}")
@@ -73,6 +89,23 @@ def frontier_cells(occ: np.ndarray) -> np.ndarray:
     return free & ndimage.binary_dilation(unknown, structure=_EIGHT)
 
 
+def robot_component(clear: np.ndarray, robot_rc, radius_cells: float) -> np.ndarray | None:
+    """(H, W) bool: the 8-connected component of ``clear`` cells the robot is in (or the one of
+    the nearest clear cell within ``radius_cells``); None when there is none."""
+    H, W = clear.shape
+    r0, c0 = int(robot_rc[0]), int(robot_rc[1])
+    k = int(math.ceil(radius_cells))
+    rr, cc = np.mgrid[max(0, r0 - k) : min(H, r0 + k + 1), max(0, c0 - k) : min(W, c0 + k + 1)]
+    d2 = (rr - r0) ** 2 + (cc - c0) ** 2
+    near = clear[rr, cc] & (d2 <= radius_cells**2)
+    if not near.any():
+        return None
+    i = int(np.argmin(np.where(near, d2, np.iinfo(np.int64).max)))
+    seed = (int(rr.flat[i]), int(cc.flat[i]))
+    labels, _ = ndimage.label(clear, structure=_EIGHT)
+    return labels == labels[seed]
+
+
 def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig, visited_xy=()) -> list[Frontier]:
     """Every frontier of the observation's grid with its explore_lite cost, cheapest first.
 
@@ -85,6 +118,10 @@ def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig, visited_xy=()) -
     if n == 0:
         return []
     robot_rc = grid.world_to_cell(np.array(obs.pose_xy_yaw[:2]))[0]
+    reachable = None
+    if cfg.passage_clearance_m > 0 and grid.in_bounds(robot_rc[None])[0]:
+        reachable = robot_component(clearance_m > cfg.passage_clearance_m, robot_rc,
+                                    cfg.robot_search_radius_m / res)  # fmt: skip
     rows, cols = np.nonzero(labels)
     lab = labels[rows, cols] - 1
     order = np.argsort(lab, kind="stable")
@@ -98,6 +135,8 @@ def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig, visited_xy=()) -
         d = np.hypot(r - robot_rc[0], c - robot_rc[1]) * res
         cr, cc = r.mean(), c.mean()
         ok = clearance_m[r, c] >= cfg.goal_clearance_m
+        if reachable is not None:
+            ok &= reachable[r, c]
         if not ok.any():
             continue
         k = int(np.argmin(np.where(ok, (r - cr) ** 2 + (c - cc) ** 2, np.inf)))
