@@ -49,8 +49,8 @@ from scanbot_perception.node_support import (
     reject_runtime_changes,
 )
 
-#: How long a depth frame waits for its instance image (steady time).
-PENDING_TIMEOUT_NS = 100_000_000
+#: How long a depth frame waits for its odometry and instance image (steady time).
+PENDING_TIMEOUT_NS = 300_000_000
 OBJECT_FIELDS = (("x", 0, FLOAT32, 1), ("y", 4, FLOAT32, 1), ("z", 8, FLOAT32, 1),
                  ("instance", 12, UINT32, 1), ("quality", 16, FLOAT32, 1))  # fmt: skip
 
@@ -86,7 +86,7 @@ class SlamFusionNode(Node):
         self.odom = StampedBuffer()
         self.instances: deque[tuple[int, np.ndarray]] = deque(maxlen=10)
         #: a depth frame waiting for its instance image: (stamp_ns, depth, T_odom_base)
-        self._pending: tuple[int, np.ndarray, np.ndarray] | None = None
+        self._pending: tuple[int, np.ndarray] | None = None  # (stamp_ns, depth)
         self._pending_since_ns = 0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)  # a paused /clock must not hold it
         self.create_timer(0.05, self._flush_stale, clock=self._steady)
@@ -145,6 +145,8 @@ class SlamFusionNode(Node):
                 "odometry_stamp_not_newer",
                 f"stamp {st.stamp_ns} ns ≤ last {self.odom.last_stamp} ns",
             )
+            return
+        self._try_pending()
 
     def _on_instances(self, msg: Image) -> None:
         try:
@@ -154,11 +156,7 @@ class SlamFusionNode(Node):
             self.rejects("bad_instances", str(exc))
             return
         self.instances.append((stamp, ids))
-        if (
-            self._pending is not None
-            and self._instances_at(self._pending[0], self._pending[1].shape) is not None
-        ):
-            self._flush_pending()
+        self._try_pending()
 
     def _instances_at(self, stamp_ns: int, shape) -> np.ndarray | None:
         tol = int(self.cfg.instance_sync_tol_s * 1e9)
@@ -177,8 +175,9 @@ class SlamFusionNode(Node):
         except ValueError as exc:
             self.rejects("bad_depth", str(exc))
             return
-        if self.last_depth_ns is not None and stamp <= self.last_depth_ns:
-            self.rejects("depth_stamp_not_newer", f"{stamp} ns ≤ last {self.last_depth_ns} ns")
+        newest = max(self.last_depth_ns or -1, self._pending[0] if self._pending else -1)
+        if newest >= 0 and stamp <= newest:
+            self.rejects("depth_stamp_not_newer", f"{stamp} ns ≤ last {newest} ns")
             return
         intr = self.intrinsics
         if depth.shape != (intr.height, intr.width):
@@ -191,22 +190,26 @@ class SlamFusionNode(Node):
         if not (np.isfinite(depth) & (depth > 0)).any():
             self.rejects("empty_frame", "no valid depth pixel (all NaN, ±inf or ≤ 0)")
             return
-        tol = int(self.cfg.max_odom_age_s * 1e9)
-        T_odom = self.odom.at(stamp, tol)
-        if T_odom is None:
-            self.rejects("no_pose", f"no odometry/pose within {self.cfg.max_odom_age_s} s")
+        # hold the frame until the odometry of its stamp and (when a segmenter is running) its
+        # instance image are in: topics arrive in any order, and a node busy for a moment (a map
+        # cloud export) finds the depth image ahead of the odometry queued behind it. The next
+        # depth frame, or PENDING_TIMEOUT_NS, sends a held frame on with what it has.
+        self._flush_pending()
+        self._pending = (stamp, depth)
+        self._pending_since_ns = self._steady.now().nanoseconds
+        self._try_pending()
+
+    def _try_pending(self) -> None:
+        """Process the held frame once its odometry and instance image are in."""
+        if self._pending is None:
             return
-        self.last_depth_ns = stamp
+        stamp, depth = self._pending
+        last = self.odom.last_stamp
+        if last is None or last < stamp:
+            return
         if self.instances and self._instances_at(stamp, depth.shape) is None:
-            # a segmenter is running and this frame's instance image (published just after the
-            # depth image) has not arrived yet: hold the frame until it does, or until the next
-            # depth frame, which sends it on without ids
-            self._flush_pending()
-            self._pending = (stamp, depth, T_odom)
-            self._pending_since_ns = self._steady.now().nanoseconds
             return
         self._flush_pending()
-        self._run(stamp, depth, T_odom)
 
     def _run(self, stamp: int, depth: np.ndarray, T_odom: np.ndarray) -> None:
         try:
@@ -215,16 +218,24 @@ class SlamFusionNode(Node):
             self.rejects("bad_frame", str(exc))
 
     def _flush_stale(self) -> None:
-        """A held frame whose instance image has not come within 0.1 s goes on without ids."""
+        """A frame held longer than PENDING_TIMEOUT_NS goes on with what it has."""
         if self._pending is not None and (
             self._steady.now().nanoseconds - self._pending_since_ns > PENDING_TIMEOUT_NS
         ):
             self._flush_pending()
 
     def _flush_pending(self) -> None:
-        if self._pending is not None:
-            pending, self._pending = self._pending, None
-            self._run(*pending)
+        """Process the held frame now: with the odometry interpolated (or the nearest sample
+        within ``max_odom_age_s``) and without instance ids if its image never came."""
+        if self._pending is None:
+            return
+        (stamp, depth), self._pending = self._pending, None
+        T_odom = self.odom.at(stamp, int(self.cfg.max_odom_age_s * 1e9))
+        if T_odom is None:
+            self.rejects("no_pose", f"no odometry/pose within {self.cfg.max_odom_age_s} s")
+            return
+        self.last_depth_ns = stamp
+        self._run(stamp, depth, T_odom)
 
     # ------------------------------------------------------------------ processing
 

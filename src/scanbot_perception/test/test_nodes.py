@@ -104,6 +104,33 @@ def _map_state(node):
     )
 
 
+def test_a_depth_frame_ahead_of_its_odometry_waits_for_it(slam):
+    """A node busy for a moment finds the depth image before the odometry queued behind it;
+    the frame is held (not rejected for want of a pose) and fused when the odometry comes.
+    The graph lost a frame this way every 30 s of sim time, stalling the simulator's lockstep."""
+    node = slam.node
+    depth_pub = slam.pub(Image, "/camera/depth/image_raw", qos.SENSOR)
+    info_pub = slam.pub(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
+    odom_pub = slam.pub(Odometry, "/odom", qos.COMMAND)
+    slam.listen(Odometry, "/scanbot/pose", qos.COMMAND)
+    info = cv.intrinsics_to_camera_info(INTR, "camera_depth_optical_frame")
+    assert slam.spin_until(
+        lambda: node.intrinsics is not None, resend=lambda: info_pub.publish(info)
+    )
+    T0 = base_pose(-1.0, -1.0, 0.4)
+    odom_pub.publish(_odom(1 * SEC, T0))  # odometry up to 1 s ...
+    depth, _ = _depth_msg(2 * SEC)  # ... and the frame of 2 s (> max_odom_age_s ahead)
+    assert slam.spin_until(
+        lambda: node._pending is not None, resend=lambda: depth_pub.publish(depth)
+    )
+    assert node.frames == 0 and node.rejects.counts["no_pose"] == 0
+    odom_pub.publish(_odom(2 * SEC, T0))
+    assert slam.spin_until(lambda: node.frames == 1, timeout_s=5.0)
+    assert node.rejects.counts["no_pose"] == 0
+    assert slam.spin_until(lambda: slam.got["/scanbot/pose"])
+    assert cv.time_to_ns(slam.got["/scanbot/pose"][-1].header.stamp) == 2 * SEC
+
+
 def test_slam_fusion_skips_bad_input_and_keeps_its_map(slam):
     node = slam.node
     depth_pub = slam.pub(Image, "/camera/depth/image_raw", qos.SENSOR)

@@ -306,11 +306,12 @@ class SimBridgeNode(Node):
             )
         if w.steps % self.cam_every == 0:
             frame = w.render()
-            self.pub_depth.publish(conv.metres_to_depth_image(frame.depth_m, c.camera_frame, ns))
+            # camera_info and instances first: a consumer of the depth image needs both
             self.pub_info.publish(conv.intrinsics_to_camera_info(w.intrinsics, c.camera_frame, ns))
             self.pub_inst.publish(
                 conv.ids_to_instance_image(frame.instance_ids, c.camera_frame, ns)
             )
+            self.pub_depth.publish(conv.metres_to_depth_image(frame.depth_m, c.camera_frame, ns))
             if c.lockstep_topic:  # hold until the chain has digested this frame
                 self._lock_frame_ns = ns
                 self._lock_since_ns = self._steady.now().nanoseconds
