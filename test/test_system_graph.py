@@ -14,21 +14,36 @@ import pytest
 from scanbot_bringup.graph import find_pkg_share, load_graph
 from scanbot_bringup.launcher import Launcher
 
+#: The scanned house and the mission budget (as `make scan`'s defaults).
+SPLIT, SEED, BUDGET_M = "small", 100_000, 60.0
+#: In-process and graph runs of one scene and seed take different paths (the graph's timing is
+#: not the runner's lock-step), so they agree on the outcome, not on every metre.
+AGREEMENT_TOL = 0.05
 
-def test_scan_of_a_small_house_leaves_every_output_and_replays(ros_domain, tmp_path):
-    run = tmp_path / "run"
+
+@pytest.fixture(scope="module")
+def graph_scan(tmp_path_factory):
+    """One `scanbot scan` of the small house as the real multi-process graph (its own private
+    domain), shared by the tests below: (run directory, metrics, the command's output)."""
+    run = tmp_path_factory.mktemp("graph") / "run"
     cmd = [sys.executable, "-m", "scanbot_bringup.cli", "scan", "--out", str(run),
-           "--max-distance-m", "40", "--domain-id", str(ros_domain), "--timeout-s", "900"]  # fmt: skip
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1000)
+           "--split", SPLIT, "--seed", str(SEED), "--max-distance-m", str(BUDGET_M),
+           "--timeout-s", "1500"]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1600)
     log = proc.stdout[-4000:] + proc.stderr[-4000:]
     assert proc.returncode == 0, log
+    return run, json.loads((run / "metrics.json").read_text()), proc.stdout, log
+
+
+def test_the_graph_scans_a_small_house_to_sc_0_8_and_leaves_every_output(graph_scan):
+    run, m, stdout, log = graph_scan
     for name in ("mesh_instances.ply", "mesh_categories.ply", "quality_map.png", "trajectory.png",
                  "metrics.json", "bag/metadata.yaml"):  # fmt: skip
         assert (run / name).is_file() and (run / name).stat().st_size > 0, f"missing {name}\n{log}"
-    m = json.loads((run / "metrics.json").read_text())
     assert m["mission"]["state"] == "finished", m
-    assert m["distance_m"] > 5.0 and m["mc"] > 0.4 and m["sc"]["0.1"] > 0.4, m
-    assert "[progress]" in proc.stdout
+    assert m["sc"]["0.05"] >= 0.8, m
+    assert m["mc"] >= 0.9 and m["distance_m"] > 5.0, m
+    assert "[progress]" in stdout
     # the bag opens with rosbags and with mcap + mcap-ros2-support
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -48,9 +63,12 @@ def test_scan_of_a_small_house_leaves_every_output_and_replays(ros_domain, tmp_p
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         assert next(iter(reader.iter_decoded_messages())) is not None
 
-    # replay: the same perception cores offline reproduce the live run's MC and SC within
-    # 0.05 (frames the best-effort sensor QoS dropped in one process but not the other and the
-    # last map cloud being up to 5 s old make the two differ slightly)
+
+def test_replay_of_the_bag_reproduces_the_live_metrics(graph_scan):
+    # the same perception cores offline reproduce the live run's MC and SC within 0.05 (a
+    # frame the best-effort sensor QoS dropped in one process but not the other, and the last
+    # map cloud being up to 5 s old, make the two differ slightly)
+    run, m, _, _ = graph_scan
     rep = subprocess.run([sys.executable, "-m", "scanbot_bringup.cli", "replay", str(run / "bag")],
                          capture_output=True, text=True, timeout=900)  # fmt: skip
     assert rep.returncode == 0, rep.stderr[-3000:]
@@ -58,6 +76,20 @@ def test_scan_of_a_small_house_leaves_every_output_and_replays(ros_domain, tmp_p
     assert abs(r["mc"] - m["mc"]) <= 0.05, (r["mc"], m["mc"])
     assert abs(r["sc"]["0.05"] - m["sc"]["0.05"]) <= 0.05, (r["sc"], m["sc"])
     assert "oc" in r and "oq" in r
+
+
+def test_in_process_and_graph_runs_of_one_scene_agree(graph_scan):
+    from scanbot_bringup.core.episode import EpisodeConfig, run_episode
+
+    _, m, _, _ = graph_scan
+    res = run_episode(EpisodeConfig(split=SPLIT, seed=SEED, global_policy="frontier",
+                                    local_policy="greedy", pose_mode="gt",
+                                    max_distance_m=BUDGET_M))  # fmt: skip
+    ip = res.final
+    assert abs(ip["mc"] - m["mc"]) <= AGREEMENT_TOL, ("MC in-process vs graph", ip["mc"], m["mc"])
+    assert abs(ip["sc"]["0.05"] - m["sc"]["0.05"]) <= AGREEMENT_TOL, (
+        "SC@5cm in-process vs graph", ip["sc"]["0.05"], m["sc"]["0.05"],
+    )  # fmt: skip
 
 
 def test_a_dead_node_is_reported_and_the_graph_shuts_down(ros_domain, tmp_path):

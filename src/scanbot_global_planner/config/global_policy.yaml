@@ -16,4 +16,6 @@ global_policy:
     frontier.blacklist_radius_m: 0.5
     frontier.min_goal_distance_m: 0.3
     frontier.revisit_radius_m: 0.75
-    frontier.goal_clearance_m: 0.35
+    frontier.goal_clearance_m: 0.4
+    frontier.passage_clearance_m: 0.375
+    frontier.robot_search_radius_m: 0.5
