@@ -40,7 +40,6 @@ launch:
     param:
     - {from: "$(find-pkg-share scanbot_perception)/config/quality_map.yaml"}
     - {name: output_dir, value: $(var run_dir)}
-    - {name: publish_period_s, value: 0.0}   # a grid per frame, as lockstep and in-process
 - node:
     pkg: scanbot_navigation
     exec: navigator

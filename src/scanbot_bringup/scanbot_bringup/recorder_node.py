@@ -7,7 +7,9 @@ pose topics — ``map→odom`` from ``/scanbot/pose`` (map→base_link) and the 
 ``odom→base_link`` from ``/odom`` — and ``/tf_static`` with the camera mount, so Foxglove can
 place every frame.
 
-Parameters: ``bag_path`` (directory to create), ``topics`` (``"name:pkg/msg/Type"`` strings),
+Parameters: ``bag_path`` (directory to create), ``topics`` (``"name:pkg/msg/Type"`` strings,
+optionally ``"name:pkg/msg/Type@period_s"``: at most one message per period of node-clock time,
+the newest held back one always written at close, so a map's final state is in the bag),
 ``segment_s`` (durability granularity: a SIGKILL loses at most this much), the frame names,
 and the camera mount ``camera_height_m``/``camera_tilt_deg``.
 """
@@ -39,7 +41,8 @@ DEFAULT_TOPICS = [
     "/sim/ground_truth/odom:nav_msgs/msg/Odometry",
     "/sim/scene:std_msgs/msg/String",
     "/scanbot/pose:nav_msgs/msg/Odometry",
-    "/scanbot/occupancy:nav_msgs/msg/OccupancyGrid",
+    # the grid comes with every camera frame (0.5 MB each on a 36 m map): 1 Hz is plenty offline
+    "/scanbot/occupancy:nav_msgs/msg/OccupancyGrid@1.0",
     "/scanbot/map_cloud:sensor_msgs/msg/PointCloud2",
     "/scanbot/object_map:sensor_msgs/msg/PointCloud2",
     "/scanbot/roi_goal:geometry_msgs/msg/PoseStamped",
@@ -56,16 +59,26 @@ SENSOR_TOPICS = {"/camera/depth/image_raw", "/camera/depth/camera_info",
                  "/camera/instances/image_raw", "/scanbot/frame_cloud"}  # fmt: skip
 
 
-def parse_topic(spec: str) -> tuple[str, str]:
-    """'name:pkg/msg/Type' → (name, type); ValueError naming the problem."""
+def parse_topic(spec: str) -> tuple[str, str, float]:
+    """'name:pkg/msg/Type[@period_s]' → (name, type, period_s; 0 = every message); ValueError
+    naming the problem."""
     if ":" not in spec:
-        raise ValueError(f"topics: {spec!r} is not 'name:pkg/msg/Type'")
+        raise ValueError(f"topics: {spec!r} is not 'name:pkg/msg/Type[@period_s]'")
     name, msgtype = spec.rsplit(":", 1)
+    period = 0.0
+    if "@" in msgtype:
+        msgtype, p = msgtype.split("@", 1)
+        try:
+            period = float(p)
+        except ValueError:
+            period = math.nan
+        if not (math.isfinite(period) and period >= 0):
+            raise ValueError(f"topics: {spec!r}: period {p!r} must be a number of seconds ≥ 0")
     if not name.startswith("/"):
         raise ValueError(f"topics: {name!r} must be an absolute topic name")
     if msgtype not in TYPESTORE.types:
         raise ValueError(f"topics: {msgtype!r} is not a ROS 2 Jazzy message type")
-    return name, msgtype
+    return name, msgtype, period
 
 
 def message_class(msgtype: str):
@@ -117,8 +130,13 @@ class RecorderNode(Node):
         self.bag.add_topic("/tf", "tf2_msgs/msg/TFMessage")
         self.bag.add_topic("/tf_static", "tf2_msgs/msg/TFMessage")
         self.counts: dict[str, int] = {}
+        self.periods_ns: dict[str, int] = {}
+        self._last_ns: dict[str, int] = {}  # throttled topics: stamp of the last written message
+        self._held: dict[str, tuple[int, bytes]] = {}  # ... and the newest one held back
         for spec in p["topics"]:
-            name, msgtype = parse_topic(spec)
+            name, msgtype, period = parse_topic(spec)
+            if period > 0:
+                self.periods_ns[name] = round(period * 1e9)
             self.bag.add_topic(name, msgtype)
             profile = (qos.LATCHED if name in LATCHED_TOPICS
                        else qos.SENSOR if name in SENSOR_TOPICS else qos.COMMAND)  # fmt: skip
@@ -137,6 +155,14 @@ class RecorderNode(Node):
         stamp = self._now_ns()
         if not self._static_written:
             self._write_static(stamp)
+        period = self.periods_ns.get(topic)
+        if period is not None:
+            last = self._last_ns.get(topic)
+            if last is not None and stamp - last < period:
+                self._held[topic] = (stamp, bytes(raw))
+                return
+            self._last_ns[topic] = stamp
+            self._held.pop(topic, None)
         self.bag.write(topic, stamp, raw)
         self.counts[topic] = self.counts.get(topic, 0) + 1
         if msgtype == "nav_msgs/msg/Odometry" and topic in ("/odom", "/scanbot/pose"):
@@ -175,6 +201,10 @@ class RecorderNode(Node):
         self._static_written = True
 
     def close(self) -> None:
+        for topic, (stamp, raw) in sorted(self._held.items(), key=lambda kv: kv[1][0]):
+            self.bag.write(topic, stamp, raw)  # the newest state of each throttled topic
+            self.counts[topic] = self.counts.get(topic, 0) + 1
+        self._held.clear()
         self.bag.close()
         self.get_logger().info(
             f"bag closed: {self.bag.path} ({sum(self.counts.values())} messages)"

@@ -9,7 +9,7 @@ ground truth and leaves in the run directory:
     quality_map.png (+ .npz)                  the 2D quality map's channels
     trajectory.png                            top-down ground-truth and estimated trajectory
     metrics.json                              MC, SC@2.5/5/10 cm, distance, time, termination
-    bag/                                      the rosbag2 (MCAP) recording of the run
+    bag/                                      the rosbag2 recording of the run (one MCAP file)
 """
 
 from __future__ import annotations
@@ -131,6 +131,11 @@ def main(argv=None) -> int:
     if not res.ok:
         print(f"scan FAILED: {res.reason}", file=sys.stderr)
         return 1
+    from scanbot_bringup.core.bag import consolidate_bag
+
+    # the recorder wrote crash-safe 1 s segments; one file is what Foxglove and mcap open
+    print("scan: merging the bag's segments into one MCAP file", flush=True)
+    consolidate_bag(run_dir / "bag")
     m = run_metrics(run_dir, a.split, a.seed)
     tg, te = m.pop("_trajectories")
     ep = {"episode": run_dir.name, "scene": {"split": a.split, "seed": a.seed},

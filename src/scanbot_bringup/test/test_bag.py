@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
-from scanbot_bringup.core.bag import TYPESTORE, BagRecorder, read_bag
+from scanbot_bringup.core.bag import TYPESTORE, BagRecorder, consolidate_bag, read_bag
 
 Odometry = TYPESTORE.types["nav_msgs/msg/Odometry"]
 Header = TYPESTORE.types["std_msgs/msg/Header"]
@@ -77,6 +77,42 @@ def test_segments_read_back_with_rosbags_and_mcap(tmp_path):
             reader = make_reader(fh, decoder_factories=[DecoderFactory()])
             seen += [m.pose.pose.position.x for *_, m in reader.iter_decoded_messages()]
     assert seen == [float(i) for i in range(30)]
+
+
+def test_consolidate_merges_segments_into_one_mcap_file(tmp_path):
+    clock = FakeClock()
+    bag = tmp_path / "run"
+    with BagRecorder(bag, segment_s=1.0, clock=clock) as rec:
+        rec.add_topic("/odom", "nav_msgs/msg/Odometry")
+        rec.add_topic("/chatter", "std_msgs/msg/String")
+        for i in range(30):
+            clock.t = i * 0.1
+            rec.write("/odom", 1_000_000_000 + i * 100_000_000, _odom(i))
+            if i % 10 == 0:
+                rec.write_message("/chatter", 1_000_000_000 + i * 100_000_000 + 1,
+                                  TYPESTORE.types["std_msgs/msg/String"](data=f"m{i}"))  # fmt: skip
+    assert len(list(bag.glob("*.mcap"))) == 3
+    out = consolidate_bag(bag)
+    assert out == bag / "run.mcap" and sorted(p.name for p in bag.iterdir()) == [
+        "metadata.yaml", "run.mcap"]  # fmt: skip
+    with Reader(bag) as r:
+        assert r.message_count == 33
+        msgs = [(c.topic, ts) for c, ts, _ in r.messages()]
+        assert [ts for _, ts in msgs] == sorted(ts for _, ts in msgs)
+        xs = [TYPESTORE.deserialize_cdr(raw, c.msgtype).pose.pose.position.x
+              for c, _, raw in r.messages() if c.topic == "/odom"]  # fmt: skip
+        assert xs == [float(i) for i in range(30)]
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(out, "rb") as fh:  # one file with a summary: what Foxglove opens and seeks in
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == 33
+        assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
+        assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
+        assert sum(1 for _ in reader.iter_decoded_messages()) == 33
+    assert consolidate_bag(bag) == out, "a one-file bag is left as it is"
 
 
 def test_rejects_unknown_types_topics_and_existing_path(tmp_path):

@@ -72,7 +72,46 @@ def test_records_topics_and_builds_tf(rclpy_context, tmp_path):
 def test_parse_topic_rejects_bad_specs():
     import pytest
 
-    assert parse_topic("/odom:nav_msgs/msg/Odometry") == ("/odom", "nav_msgs/msg/Odometry")
-    for bad in ("odom:nav_msgs/msg/Odometry", "/odom", "/x:nope/msg/Nope"):
+    assert parse_topic("/odom:nav_msgs/msg/Odometry") == ("/odom", "nav_msgs/msg/Odometry", 0.0)
+    assert parse_topic("/m:nav_msgs/msg/OccupancyGrid@1.5") == (
+        "/m", "nav_msgs/msg/OccupancyGrid", 1.5)  # fmt: skip
+    for bad in ("odom:nav_msgs/msg/Odometry", "/odom", "/x:nope/msg/Nope",
+                "/m:nav_msgs/msg/OccupancyGrid@-1", "/m:nav_msgs/msg/OccupancyGrid@soon"):  # fmt: skip
         with pytest.raises(ValueError, match="topics"):
             parse_topic(bad)
+
+
+def test_a_throttled_topic_keeps_its_first_and_its_newest_message(rclpy_context, tmp_path):
+    from std_msgs.msg import String
+
+    bag = tmp_path / "bag"
+    rec = RecorderNode(
+        context=rclpy_context,
+        parameter_overrides=[
+            Parameter("bag_path", value=str(bag)),
+            Parameter("topics", value=["/scanbot/mission:std_msgs/msg/String@60.0"]),
+        ],
+    )
+    pub_node = rclpy.create_node("pub", context=rclpy_context)
+    pub = pub_node.create_publisher(String, "/scanbot/mission", qos.COMMAND)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(rec)
+    ex.add_node(pub_node)
+    deadline = time.monotonic() + 10
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.05)
+    for i in range(5):
+        pub.publish(String(data=f"m{i}"))
+        for _ in range(3):
+            ex.spin_once(timeout_sec=0.02)
+    end = time.monotonic() + 2
+    while "/scanbot/mission" not in rec._held and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    rec.close()
+    ex.shutdown()
+    rec.destroy_node()
+    pub_node.destroy_node()
+    with Reader(bag) as r:
+        got = [TYPESTORE.deserialize_cdr(raw, c.msgtype).data for c, _, raw in r.messages()
+               if c.topic == "/scanbot/mission"]  # fmt: skip
+    assert got[0] == "m0" and got[-1] == "m4" and len(got) == 2, got

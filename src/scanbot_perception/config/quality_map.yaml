@@ -7,6 +7,7 @@ quality_map:
     quality_map_topic: "/scanbot/quality_map"
     occupancy_topic: "/scanbot/occupancy"
     publish_period_s: 0.5
+    occupancy_period_s: 0.0
     diagnostics_period_s: 1.0
     max_pose_age_s: 0.2
     output_dir: "runs/perception"

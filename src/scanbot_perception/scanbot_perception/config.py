@@ -289,16 +289,19 @@ class QualityMapNodeConfig:
     categories_topic: str = "/camera/instances/categories"
     quality_map_topic: str = "/scanbot/quality_map"
     occupancy_topic: str = "/scanbot/occupancy"
-    #: The maps are published (stamped with the newest fused cloud) once that stamp is this far
-    #: past the last publication's; 0 = after every fused cloud (what the simulator's lockstep
-    #: needs: it waits for the occupancy grid of each frame).
+    #: The quality map (C×H×W, ~11 MB on the default 36 m map) is published, stamped with the
+    #: newest fused cloud, once that stamp is this far past its last publication's.
     publish_period_s: float = 0.5
+    #: The same for the occupancy grid (0.5 MB); 0 = after every fused cloud, which is what the
+    #: navigator wants and what the simulator's lockstep waits for.
+    occupancy_period_s: float = 0.0
     diagnostics_period_s: float = 1.0
     #: A frame cloud is placed with the latest pose no older than this (seconds).
     max_pose_age_s: float = 0.2
 
     def __post_init__(self):
         _positive(self, "diagnostics_period_s", "max_pose_age_s")
-        p = self.publish_period_s
-        if not (isinstance(p, int | float) and math.isfinite(p) and p >= 0):
-            raise ValueError(f"publish_period_s: must be finite and ≥ 0, got {p}")
+        for name in ("publish_period_s", "occupancy_period_s"):
+            p = getattr(self, name)
+            if not (isinstance(p, int | float) and math.isfinite(p) and p >= 0):
+                raise ValueError(f"{name}: must be finite and ≥ 0, got {p}")

@@ -48,7 +48,7 @@ class QualityMapNode(Node):
         self.pending: deque[tuple[int, np.ndarray, np.ndarray | None]] = deque(maxlen=20)
         self.last_cloud_ns: int | None = None
         self.frames = 0
-        self._published_ns: int | None = None  # stamp of the last published map
+        self._published_ns: dict[str, int] = {}  # stamp of each map's last publication
         cfg = self.cfg
         self.create_subscription(PointCloud2, cfg.frame_cloud_topic, self._on_cloud, qos.SENSOR)
         self.create_subscription(Odometry, cfg.pose_topic, self._on_pose, qos.COMMAND)
@@ -126,19 +126,23 @@ class QualityMapNode(Node):
 
     # ------------------------------------------------------------------ outputs
 
+    def _due(self, which: str, period_s: float) -> bool:
+        """True (and noted) when ``which`` is to be published for the newest fused cloud: its
+        stamp is ``period_s`` past that map's last publication (0: every new cloud)."""
+        stamp, last = self.last_cloud_ns, self._published_ns.get(which)
+        if stamp is None or stamp == last or (last is not None and stamp - last < period_s * 1e9):
+            return False
+        self._published_ns[which] = stamp
+        return True
+
     def _publish(self) -> None:
-        """Publish the maps, stamped with the newest fused cloud, once that stamp is
-        ``publish_period_s`` past the last publication's (0: after every fused cloud)."""
-        stamp = self.last_cloud_ns
-        if self.map is None or stamp is None or stamp == self._published_ns:
+        """Publish the maps, stamped with the newest fused cloud, each at its period."""
+        if self.map is None:
             return
-        if self._published_ns is not None and (
-            stamp - self._published_ns < self.cfg.publish_period_s * 1e9
-        ):
-            return
-        self._published_ns = stamp
-        self.map_pub.publish(cv.chw_to_multiarray(self.map.to_uint8(), self.map.names))
-        self.grid_pub.publish(cv.grid_to_occupancy(self.map.occupancy(), stamp))
+        if self._due("occupancy", self.cfg.occupancy_period_s):
+            self.grid_pub.publish(cv.grid_to_occupancy(self.map.occupancy(), self.last_cloud_ns))
+        if self._due("quality", self.cfg.publish_period_s):
+            self.map_pub.publish(cv.chw_to_multiarray(self.map.to_uint8(), self.map.names))
 
     def _publish_diagnostics(self) -> None:
         values = {"frames": self.frames, "pending_clouds": len(self.pending)}

@@ -33,14 +33,11 @@ from scanbot_perception.config import (
 )
 from scanbot_perception.core import pose as pose_core
 from scanbot_perception.core.cloud import (
-    depth_normals,
-    depth_to_cloud,
     mount_transform,
-    transform_points,
     voxel_downsample,
 )
-from scanbot_perception.core.object_map import ObjectMap
-from scanbot_perception.core.tsdf import TSDFFusion, export_ply
+from scanbot_perception.core.pipeline import PerceptionPipeline
+from scanbot_perception.core.tsdf import export_ply
 from scanbot_perception.node_support import (
     RejectCounter,
     StampedBuffer,
@@ -77,9 +74,10 @@ class SlamFusionNode(Node):
         reject_runtime_changes(self)
         cfg = self.cfg
         self.T_base_camera = mount_transform(cfg.camera_xyz_m, cfg.camera_rpy_rad)
-        self.estimator = pose_core.PoseEstimator(self.pose_cfg, self.T_base_camera)
-        self.tsdf = TSDFFusion(self.tsdf_cfg)
-        self.objects = ObjectMap(self.object_cfg)
+        self.pipeline = PerceptionPipeline(self.T_base_camera, self.pose_cfg, self.tsdf_cfg,
+                                           self.object_cfg, self.cloud_cfg)  # fmt: skip
+        self.estimator = self.pipeline.estimator
+        self.tsdf, self.objects = self.pipeline.tsdf, self.pipeline.objects
         self.rejects = RejectCounter(self)
         self.intrinsics = None
         self.categories: dict[int, str] = {}
@@ -240,30 +238,12 @@ class SlamFusionNode(Node):
     # ------------------------------------------------------------------ processing
 
     def _process(self, stamp: int, depth: np.ndarray, T_odom_base: np.ndarray) -> None:
-        intr = self.intrinsics
         ids = self._instances_at(stamp, depth.shape)
         if ids is None:
             ids = np.zeros(depth.shape, np.int32)
-        normal_img = depth_normals(depth, intr)
-        if self.pose_cfg.mode == "external":
-            est = self.estimator.update_external(T_odom_base)
-        else:
-            pc = self.pose_cfg
-            icp = depth_to_cloud(depth, intr, pc.min_range_m, pc.max_range_m)
-            normals = normal_img[icp.pixels[:, 0], icp.pixels[:, 1]]
-            est = self.estimator.update(T_odom_base, icp.points, normals)
-        T_map_camera = est.T_map_base @ self.T_base_camera
-        self.tsdf.integrate(depth, intr, T_map_camera)
-        obj = depth_to_cloud(
-            depth, intr, self.object_cfg.min_range_m, self.object_cfg.max_range_m, ids
-        )
-        normals = normal_img[obj.pixels[:, 0], obj.pixels[:, 1]]
-        self.objects.update(obj.points, normals, obj.instance, T_map_camera)
-
-        cc = self.cloud_cfg
-        fc = depth_to_cloud(depth, intr, cc.min_depth_m, cc.max_depth_m, ids, cc.pixel_stride)
-        pts, inst = transform_points(T_map_camera, fc.points), fc.instance
-        pts, inst = voxel_downsample(pts, self.cfg.frame_cloud_voxel_m, inst)
+        out = self.pipeline.process(depth, self.intrinsics, T_odom_base, ids)
+        est = out.estimate
+        pts, inst = voxel_downsample(out.points_map, self.cfg.frame_cloud_voxel_m, out.instances)
         self.frames += 1
         self.degraded += int(est.degraded)
         self.last_reason = est.reason

@@ -173,6 +173,49 @@ class BagRecorder:
                 (self.path / s["relative_file_paths"][0]).unlink(missing_ok=True)
 
 
+def consolidate_bag(path) -> Path:
+    """Merge a closed segmented bag into one MCAP file (``<name>.mcap``), for tools that open a
+    single file (Foxglove, ``mcap`` CLI). Crash-safe: the merged file is written aside, moved
+    in, then ``metadata.yaml`` is switched to it atomically, and only then are the segments
+    removed — interrupted at any point, the directory is a valid bag. Returns the MCAP path; a
+    bag that already has one file is left as it is."""
+    from rosbags.rosbag2 import Reader
+
+    path = Path(path)
+    meta_path = path / "metadata.yaml"
+    info = yaml.safe_load(meta_path.read_text())["rosbag2_bagfile_information"]
+    files = list(info["relative_file_paths"])
+    if len(files) <= 1:
+        return path / files[0] if files else path
+    work = path / ".merge"
+    shutil.rmtree(work, ignore_errors=True)
+    with Reader(path) as reader:
+        writer = Writer(work, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        conns = {}
+        for c in reader.connections:
+            if c.topic not in conns:
+                conns[c.topic] = writer.add_connection(c.topic, c.msgtype, typestore=TYPESTORE)
+        for conn, ts, raw in reader.messages():
+            writer.write(conns[conn.topic], ts, raw)
+        writer.close()
+    merged = yaml.safe_load((work / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    name = f"{path.name}.mcap"
+    os.replace(work / merged["relative_file_paths"][0], path / name)
+    shutil.rmtree(work)
+    merged["relative_file_paths"] = [name]
+    merged["files"][0]["path"] = name
+    merged["custom_data"] = {**(info.get("custom_data") or {}), "consolidated_from": len(files)}
+    merged["ros_distro"] = info.get("ros_distro", "jazzy")
+    tmp = path / "metadata.yaml.tmp"
+    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": merged}, sort_keys=False))
+    os.replace(tmp, meta_path)
+    for f in files:
+        if f != name:
+            (path / f).unlink(missing_ok=True)
+    return path / name
+
+
 def read_bag(path):
     """Yield (topic, msgtype, timestamp_ns, rawdata) of every message, in time order."""
     from rosbags.rosbag2 import Reader

@@ -1,18 +1,18 @@
-"""One frame into every map: pose → TSDF, object map, quality map — the perception chain the
-in-process runner and the offline ``replay`` share (the ROS graph runs the same cores as the
-``slam_fusion`` and ``quality_map`` nodes)."""
+"""One frame into every map: the perception pipeline (pose → TSDF, object map) plus the
+quality map — what the in-process runner and the offline ``replay`` use. The ROS graph runs the
+same :class:`~scanbot_perception.core.pipeline.PerceptionPipeline` inside the ``slam_fusion``
+node and the same :class:`~scanbot_perception.core.quality_map.QualityMap` inside the
+``quality_map`` node."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from scanbot_common.core.camera import CameraIntrinsics
-from scanbot_perception.config import ObjectMapConfig, PoseConfig, QualityMapConfig, TSDFConfig
-from scanbot_perception.core.cloud import depth_normals, depth_to_cloud, transform_points
-from scanbot_perception.core.object_map import ObjectMap
-from scanbot_perception.core.pose import PoseEstimate, PoseEstimator
+from scanbot_perception.config import PoseConfig, QualityMapConfig, TSDFConfig
+from scanbot_perception.core.pipeline import PerceptionPipeline
+from scanbot_perception.core.pose import PoseEstimate
 from scanbot_perception.core.quality_map import QualityMap
-from scanbot_perception.core.tsdf import TSDFFusion
 
 
 class Fusion:
@@ -30,19 +30,23 @@ class Fusion:
         if pose_mode not in ("gt", "slam"):
             raise ValueError(f"pose_mode: 'gt' or 'slam', got {pose_mode!r}")
         self.pose_mode = pose_mode
-        self.T_base_camera = np.asarray(T_base_camera, dtype=np.float64)
-        self.pose = PoseEstimator(
+        self.pipeline = PerceptionPipeline(
+            T_base_camera,
             PoseConfig(mode="external" if pose_mode == "gt" else "odometry_icp"),
-            self.T_base_camera,
+            TSDFConfig(voxel_size_m=tsdf_voxel_m, block_count=tsdf_block_count),
         )
-        self.tsdf = TSDFFusion(TSDFConfig(voxel_size_m=tsdf_voxel_m, block_count=tsdf_block_count))
-        self.objects = ObjectMap(ObjectMapConfig())
-        self.qcfg = QualityMapConfig()
-        self.qmap = QualityMap(self.qcfg, start_xy_m)
+        self.tsdf, self.objects = self.pipeline.tsdf, self.pipeline.objects
+        self.qmap = QualityMap(QualityMapConfig(), start_xy_m)
         self.qmap.set_categories(categories)
-        self.frames = 0
-        self.degraded_frames = 0
         self.T_map_base = None
+
+    @property
+    def frames(self) -> int:
+        return self.pipeline.frames
+
+    @property
+    def degraded_frames(self) -> int:
+        return self.pipeline.degraded_frames
 
     def add_frame(
         self,
@@ -57,25 +61,12 @@ class Fusion:
         'gt' mode needs ``T_map_base``; 'slam' mode needs ``T_odom_base`` (the odometry at the
         frame's stamp).
         """
-        cloud = depth_to_cloud(depth_m, intr, 0.1, 10.0, instance_ids)
-        pix = cloud.pixels
-        normals = depth_normals(depth_m, intr)[pix[:, 0], pix[:, 1]]
-        if self.pose_mode == "gt":
-            if T_map_base is None:
-                raise ValueError("T_map_base: required in 'gt' pose mode")
-            est = self.pose.update_external(T_map_base)
-        else:
-            if T_odom_base is None:
-                raise ValueError("T_odom_base: required in 'slam' pose mode")
-            est = self.pose.update(T_odom_base, cloud.points, normals)
-        self.degraded_frames += int(est.degraded)
-        self.T_map_base = est.T_map_base
-        T_map_cam = est.T_map_base @ self.T_base_camera
-        self.tsdf.integrate(depth_m, intr, T_map_cam)
-        self.objects.update(cloud.points, normals, cloud.instance, T_map_cam)
-        q = self.qcfg
-        keep = (cloud.points[:, 2] > q.min_depth_m) & (cloud.points[:, 2] < q.max_depth_m)
-        pts_map = transform_points(T_map_cam, cloud.points[keep])
-        self.qmap.update(pts_map, cloud.instance[keep], tuple(est.T_map_base[:2, 3]))
-        self.frames += 1
-        return est
+        if self.pose_mode == "gt" and T_map_base is None:
+            raise ValueError("T_map_base: required in 'gt' pose mode")
+        if self.pose_mode == "slam" and T_odom_base is None:
+            raise ValueError("T_odom_base: required in 'slam' pose mode")
+        T = T_map_base if self.pose_mode == "gt" else T_odom_base
+        out = self.pipeline.process(depth_m, intr, T, instance_ids)
+        self.T_map_base = out.estimate.T_map_base
+        self.qmap.update(out.points_map, out.instances, tuple(self.T_map_base[:2, 3]))
+        return out.estimate

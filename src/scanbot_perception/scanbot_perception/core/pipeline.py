@@ -1,0 +1,90 @@
+"""The per-frame perception chain: pose → TSDF → object map → frame cloud for the quality map.
+
+One implementation for every use: the ``slam_fusion`` node wraps it (and publishes the pose
+and the frame cloud), the in-process episode runner and the offline ``replay`` call it
+directly (and feed the frame cloud to their :class:`~.quality_map.QualityMap`). Each stage
+takes its own depth range from its config: the pose estimator's ICP cloud
+``PoseConfig.min/max_range_m``, the object map ``ObjectMapConfig.min/max_range_m``, the frame
+cloud ``CloudConfig.min/max_depth_m`` (and ``pixel_stride``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scanbot_common.core.camera import CameraIntrinsics
+from scanbot_perception.config import CloudConfig, ObjectMapConfig, PoseConfig, TSDFConfig
+from scanbot_perception.core.cloud import depth_normals, depth_to_cloud, transform_points
+from scanbot_perception.core.object_map import ObjectMap
+from scanbot_perception.core.pose import PoseEstimate, PoseEstimator
+from scanbot_perception.core.tsdf import TSDFFusion
+
+
+@dataclass(frozen=True)
+class FrameOutput:
+    estimate: PoseEstimate
+    T_map_camera: np.ndarray
+    points_map: np.ndarray
+    """(N, 3) float32: the frame cloud in the map frame (what the quality map takes)."""
+    instances: np.ndarray
+    """(N,) int64 instance id per point (0 = none)."""
+
+
+class PerceptionPipeline:
+    """Fuses depth frames into the TSDF and the object map with the pose of
+    ``pose_cfg.mode``: 'external' trusts the given map→base pose, 'odometry' the odometry,
+    'odometry_icp' refines the odometry with KISS-ICP."""
+
+    def __init__(
+        self,
+        T_base_camera: np.ndarray,
+        pose_cfg: PoseConfig | None = None,
+        tsdf_cfg: TSDFConfig | None = None,
+        object_cfg: ObjectMapConfig | None = None,
+        cloud_cfg: CloudConfig | None = None,
+    ):
+        self.T_base_camera = np.asarray(T_base_camera, dtype=np.float64)
+        self.pose_cfg = pose_cfg or PoseConfig()
+        self.cloud_cfg = cloud_cfg or CloudConfig()
+        self.estimator = PoseEstimator(self.pose_cfg, self.T_base_camera)
+        self.tsdf = TSDFFusion(tsdf_cfg or TSDFConfig())
+        self.objects = ObjectMap(object_cfg or ObjectMapConfig())
+        self.frames = 0
+        self.degraded_frames = 0
+
+    def process(
+        self,
+        depth_m: np.ndarray,
+        intr: CameraIntrinsics,
+        T_pose: np.ndarray,
+        instance_ids: np.ndarray | None = None,
+    ) -> FrameOutput:
+        """One (H, W) depth frame (metres, NaN invalid) with its instance ids (or None).
+
+        ``T_pose``: map→base in 'external' mode, odom→base (the odometry at the frame's stamp)
+        otherwise. Raises ValueError on a frame that does not fit ``intr``."""
+        normal_img = depth_normals(depth_m, intr)
+        if self.pose_cfg.mode == "external":
+            est = self.estimator.update_external(T_pose)
+        else:
+            pc = self.pose_cfg
+            icp = depth_to_cloud(depth_m, intr, pc.min_range_m, pc.max_range_m)
+            est = self.estimator.update(
+                T_pose, icp.points, normal_img[icp.pixels[:, 0], icp.pixels[:, 1]]
+            )
+        T_map_camera = est.T_map_base @ self.T_base_camera
+        self.tsdf.integrate(depth_m, intr, T_map_camera)
+        oc = self.objects.cfg
+        obj = depth_to_cloud(depth_m, intr, oc.min_range_m, oc.max_range_m, instance_ids)
+        normals = normal_img[obj.pixels[:, 0], obj.pixels[:, 1]]
+        self.objects.update(obj.points, normals, obj.instance, T_map_camera)
+        cc = self.cloud_cfg
+        fc = depth_to_cloud(
+            depth_m, intr, cc.min_depth_m, cc.max_depth_m, instance_ids, cc.pixel_stride
+        )
+        self.frames += 1
+        self.degraded_frames += int(est.degraded)
+        return FrameOutput(est, T_map_camera, transform_points(T_map_camera, fc.points),
+                           fc.instance)  # fmt: skip
