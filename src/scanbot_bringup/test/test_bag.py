@@ -50,15 +50,23 @@ class FakeClock:
         return self.t
 
 
-def test_segments_read_back_with_rosbags_and_mcap(tmp_path):
+def _three_segments(bag, extra_topic: str, extra=None) -> None:
+    """30 odometry messages over 3 s of recorder clock → 3 one-second segments; ``extra(rec,
+    i)`` may write more per step."""
     clock = FakeClock()
-    bag = tmp_path / "run"
     with BagRecorder(bag, segment_s=1.0, clock=clock) as rec:
         rec.add_topic("/odom", "nav_msgs/msg/Odometry")
-        rec.add_topic("/never", "std_msgs/msg/String")
+        rec.add_topic(extra_topic, "std_msgs/msg/String")
         for i in range(30):
-            clock.t = i * 0.1  # 3 s of messages → 3 segments
+            clock.t = i * 0.1
             rec.write("/odom", 1_000_000_000 + i * 100_000_000, _odom(i))
+            if extra is not None:
+                extra(rec, i)
+
+
+def test_segments_read_back_with_rosbags_and_mcap(tmp_path):
+    bag = tmp_path / "run"
+    _three_segments(bag, "/never")
     files = sorted(p.name for p in bag.glob("*.mcap"))
     assert files == ["run_0.mcap", "run_1.mcap", "run_2.mcap"]
     assert not list(bag.glob(".segment_*"))
@@ -80,17 +88,16 @@ def test_segments_read_back_with_rosbags_and_mcap(tmp_path):
 
 
 def test_consolidate_merges_segments_into_one_mcap_file(tmp_path):
-    clock = FakeClock()
     bag = tmp_path / "run"
-    with BagRecorder(bag, segment_s=1.0, clock=clock) as rec:
-        rec.add_topic("/odom", "nav_msgs/msg/Odometry")
-        rec.add_topic("/chatter", "std_msgs/msg/String")
-        for i in range(30):
-            clock.t = i * 0.1
-            rec.write("/odom", 1_000_000_000 + i * 100_000_000, _odom(i))
-            if i % 10 == 0:
-                rec.write_message("/chatter", 1_000_000_000 + i * 100_000_000 + 1,
-                                  TYPESTORE.types["std_msgs/msg/String"](data=f"m{i}"))  # fmt: skip
+    String = TYPESTORE.types["std_msgs/msg/String"]  # noqa: N806 - a message class
+
+    def chatter(rec, i):
+        if i % 10 == 0:
+            rec.write_message(
+                "/chatter", 1_000_000_000 + i * 100_000_000 + 1, String(data=f"m{i}")
+            )
+
+    _three_segments(bag, "/chatter", chatter)
     assert len(list(bag.glob("*.mcap"))) == 3
     out = consolidate_bag(bag)
     assert out == bag / "run.mcap" and sorted(p.name for p in bag.iterdir()) == [

@@ -14,6 +14,17 @@ from scanbot_common import qos
 from scanbot_common.core.transforms import se2_to_matrix
 
 
+def _spin_then_close(ex, rec, pub_node, done, limit_s=2.0) -> None:
+    """Spin until ``done()`` (or ``limit_s``), then close the bag and tear the nodes down."""
+    end = time.monotonic() + limit_s
+    while not done() and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    rec.close()
+    ex.shutdown()
+    rec.destroy_node()
+    pub_node.destroy_node()
+
+
 def test_records_topics_and_builds_tf(rclpy_context, tmp_path):
     bag = tmp_path / "bag"
     topics = ["/odom:nav_msgs/msg/Odometry", "/scanbot/pose:nav_msgs/msg/Odometry"]
@@ -45,13 +56,7 @@ def test_records_topics_and_builds_tf(rclpy_context, tmp_path):
         pose_pub.publish(cv.transform_to_odometry(T_map, "map", "base_link", i))
         for _ in range(3):
             ex.spin_once(timeout_sec=0.02)
-    end = time.monotonic() + 2
-    while sum(rec.counts.values()) < 40 and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
-    rec.close()
-    ex.shutdown()
-    rec.destroy_node()
-    pub_node.destroy_node()
+    _spin_then_close(ex, rec, pub_node, lambda: sum(rec.counts.values()) >= 40)
 
     with Reader(bag) as r:
         counts = {c.topic: 0 for c in r.connections}
@@ -104,13 +109,7 @@ def test_a_throttled_topic_keeps_its_first_and_its_newest_message(rclpy_context,
         pub.publish(String(data=f"m{i}"))
         for _ in range(3):
             ex.spin_once(timeout_sec=0.02)
-    end = time.monotonic() + 2
-    while "/scanbot/mission" not in rec._held and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
-    rec.close()
-    ex.shutdown()
-    rec.destroy_node()
-    pub_node.destroy_node()
+    _spin_then_close(ex, rec, pub_node, lambda: "/scanbot/mission" in rec._held)
     with Reader(bag) as r:
         got = [TYPESTORE.deserialize_cdr(raw, c.msgtype).data for c, _, raw in r.messages()
                if c.topic == "/scanbot/mission"]  # fmt: skip
