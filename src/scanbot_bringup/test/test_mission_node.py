@@ -1,0 +1,106 @@
+"""The mission node with real rclpy, in-process: a driver node plays the rest of the graph
+(pose, map, the global policy's Trigger service, the navigator's results, a save service)."""
+
+import json
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from scanbot_bringup.mission_node import MissionNode, MissionRunner
+from scanbot_common import conversions as cv
+from scanbot_common import qos
+from scanbot_common.core.grid import GridMap
+from scanbot_common.core.transforms import se2_to_matrix
+
+
+class Graph:
+    """Answers the mission like the planner and navigator nodes would."""
+
+    def __init__(self, ctx, roi_answers):
+        self.node = rclpy.create_node("graph", context=ctx)
+        self.answers = list(roi_answers)
+        self.calls = 0
+        self.saved = 0
+        self.states: list[dict] = []
+        n = self.node
+        self.result_pub = n.create_publisher(String, "/scanbot/navigation_result", qos.COMMAND)
+        self.pose_pub = n.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
+        self.grid_pub = n.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
+        n.create_service(Trigger, "/global_policy/select", self._select)
+        n.create_service(Trigger, "/test/save", self._save)
+        n.create_subscription(String, "/scanbot/mission",
+                              lambda m: self.states.append(json.loads(m.data)), qos.LATCHED)  # fmt: skip
+        n.create_timer(0.1, self._publish_pose)
+        self.grid_pub.publish(cv.grid_to_occupancy(GridMap(np.zeros((20, 20), np.int8), 0.1)))
+
+    def _publish_pose(self):
+        self.pose_pub.publish(cv.transform_to_odometry(se2_to_matrix(1.0, 1.0, 0.0), "map",
+                                                       "base_link",
+                                                       self.node.get_clock().now().nanoseconds))  # fmt: skip
+
+    def _select(self, request, response):
+        self.calls += 1
+        goal = self.answers.pop(0) if self.answers else None
+        if goal is None:
+            response.success, response.message = False, "no goal left"
+            return response
+        response.success, response.message = True, json.dumps({"x": goal[0], "y": goal[1]})
+        # the navigator reports the goal it was sent (here: at once, as a fast arrival would)
+        res = {"source": "roi", "status": goal[2], "reason": "test", "goal_xy": list(goal[:2])}
+        self.result_pub.publish(String(data=json.dumps(res)))
+        return response
+
+    def _save(self, request, response):
+        self.saved += 1
+        response.success, response.message = True, "saved"
+        return response
+
+
+def _mission(ctx, **params):
+    base = {"use_local_policy": False, "mission.look_around": False, "startup_timeout_s": 20.0,
+            "save_services": ["/test/save"], "progress_period_s": 0.2,
+            "goal_timeout_s": 20.0}  # fmt: skip
+    base.update(params)
+    return MissionNode(context=ctx,
+                       parameter_overrides=[Parameter(k, value=v) for k, v in base.items()])  # fmt: skip
+
+
+def test_mission_runs_rois_until_none_is_left_then_saves_and_reports(rclpy_context):
+    graph = Graph(rclpy_context, [(1.5, 1.0, "succeeded"), (0.5, 1.5, "unreachable")])
+    node = _mission(rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(graph.node)
+    try:
+        assert MissionRunner(node, ex).run() == 0
+        for _ in range(20):  # let the latched final state arrive
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        graph.node.destroy_node()
+    assert graph.calls == 3 and graph.saved == 1
+    final = graph.states[-1]
+    assert final["state"] == "finished" and final["termination"] == "no_reachable_goal"
+    assert "no goal left" in final["detail"]
+    assert (final["rois"], final["failed_goals"]) == (2, 1)
+    assert node.mission.stats.failed_goal_xy == [(0.5, 1.5)]
+
+
+def test_mission_without_planners_aborts_at_startup(rclpy_context):
+    node = _mission(rclpy_context, startup_timeout_s=1.0,
+                    global_select_service="/nobody/select")  # fmt: skip
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    try:
+        assert MissionRunner(node, ex).run() == 1
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+    assert node.mission.termination.value == "aborted"
+    assert "startup" in node.mission.detail
