@@ -12,7 +12,11 @@ SEEDS=100000-100009
 $EVAL --methods frontier+greedy,frontier,random,oracle --splits small,medium --seeds $SEEDS --pose-modes gt
 # the two online classical methods with SLAM poses (KISS-ICP on noisy odometry)
 $EVAL --methods frontier+greedy,frontier --splits small,medium --seeds $SEEDS --pose-modes slam
-# a few large houses
+# random ROI and the oracle tour with SLAM poses, small houses
+$EVAL --methods random,oracle --splits small --seeds $SEEDS --pose-modes slam
+# a few large houses (200 m budget), ground-truth poses
+$EVAL --methods frontier+greedy,frontier,oracle --splits large --seeds 100000-100001 --pose-modes gt
+# random ROI and the oracle tour with SLAM poses, medium houses
+$EVAL --methods random,oracle --splits medium --seeds $SEEDS --pose-modes slam
+# a third large house
 $EVAL --methods frontier+greedy,frontier,oracle --splits large --seeds 100000-100002 --pose-modes gt
-# random ROI and the oracle tour with SLAM poses
-$EVAL --methods random,oracle --splits small,medium --seeds $SEEDS --pose-modes slam
