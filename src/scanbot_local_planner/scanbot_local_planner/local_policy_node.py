@@ -29,7 +29,11 @@ from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix
 from scanbot_common.node_utils import declare_config, run_node
 from scanbot_local_planner.config import LocalPolicyNodeConfig
 from scanbot_local_planner.core.greedy_nbv import GreedyNbvConfig, GreedyNbvPolicy
-from scanbot_local_planner.core.interface import LocalObservation, ObjectMapView
+from scanbot_local_planner.core.interface import (
+    LocalObservation,
+    ObjectMapView,
+    object_centres_and_sizes,
+)
 
 
 def object_map_from_cloud(msg: PointCloud2) -> ObjectMapView:
@@ -129,6 +133,8 @@ class LocalPolicyNode(Node):
         return response
 
     def _publish_markers(self, d) -> None:
+        """Candidate views as arrows (cyan feasible, magenta not) and the selected objects'
+        voxel bounding boxes as translucent orange cubes."""
         header = cv.make_header(self.cfg.map_frame, self.get_clock().now().nanoseconds)
         markers = [Marker(header=header, ns="candidates", action=Marker.DELETEALL)]
         for k, c in enumerate(d.candidates):
@@ -136,6 +142,19 @@ class LocalPolicyNode(Node):
             m.pose = cv.matrix_to_pose(se2_to_matrix(*c.xy_yaw, 0.3))
             m.scale.x, m.scale.y, m.scale.z = 0.4, 0.06, 0.06
             m.color.r, m.color.g, m.color.a = (0.1, 0.9, 0.9) if c.feasible else (0.9, 0.1, 0.9)
+            markers.append(m)
+        boxes = object_centres_and_sizes(self.objects) if d.selected_objects else {}
+        for inst in d.selected_objects:
+            if int(inst) not in boxes:
+                continue
+            lo, hi = boxes[int(inst)][2]
+            m = Marker(header=header, ns="objects", id=int(inst), type=Marker.CUBE,
+                       action=Marker.ADD)  # fmt: skip
+            T = np.eye(4)
+            T[:3, 3] = (lo + hi) / 2
+            m.pose = cv.matrix_to_pose(T)
+            m.scale.x, m.scale.y, m.scale.z = (float(v) for v in np.maximum(hi - lo, 0.02))
+            m.color.r, m.color.g, m.color.b, m.color.a = 1.0, 0.6, 0.1, 0.35
             markers.append(m)
         self.marker_pub.publish(MarkerArray(markers=markers))
 

@@ -11,6 +11,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
@@ -44,6 +45,8 @@ def test_select_returns_a_view_of_the_unseen_side(rclpy_context):
     peer = rclpy.create_node("peer", context=rclpy_context)
     got = []
     peer.create_subscription(PoseStamped, "/scanbot/nbv_goal", got.append, qos.COMMAND)
+    markers = []
+    peer.create_subscription(MarkerArray, "/scanbot/markers", markers.append, qos.COMMAND)
     grid_pub = peer.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
     obj_pub = peer.create_publisher(PointCloud2, "/scanbot/object_map", qos.LATCHED)
     pose_pub = peer.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
@@ -79,6 +82,20 @@ def test_select_returns_a_view_of_the_unseen_side(rclpy_context):
         ex.spin_once(timeout_sec=0.05)
     yaw = cv.pose_stamped_to_transform(got[0]).T
     assert math.isclose(math.atan2(yaw[1, 0], yaw[0, 0]), view["yaw"], abs_tol=1e-6)
+    # markers: candidate arrows coloured by feasibility, the selected object's box
+    end = time.monotonic() + 5
+    while not any(m.ns == "objects" for a in markers for m in a.markers) and (
+        time.monotonic() < end
+    ):
+        ex.spin_once(timeout_sec=0.05)
+    last = [m for m in markers[-1].markers]
+    arrows = [m for m in last if m.ns == "candidates" and m.action == Marker.ADD]
+    colours = {(round(m.color.r, 2), round(m.color.g, 2)) for m in arrows}
+    assert len(arrows) >= 8 and colours <= {(0.1, 0.9), (0.9, 0.1)}
+    box = next(m for m in last if m.ns == "objects")
+    assert box.id == 5 and box.type == Marker.CUBE
+    # the test cloud is the face the robot saw: x = 2.0 m, 0.6 m wide, 0.8 m high
+    assert 1.9 < box.pose.position.x < 2.7 and box.scale.y > 0.4 and box.scale.z > 0.6
     ex.shutdown()
     node.destroy_node()
     peer.destroy_node()
