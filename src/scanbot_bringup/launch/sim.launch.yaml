@@ -12,6 +12,11 @@ launch:
 # lockstep: the simulator holds sim time until the occupancy grid of each camera frame is out
 # (repeatable runs on any machine); '' = free-running at real_time_factor
 - arg: {name: lockstep_topic, default: /scanbot/occupancy}
+# wheel-odometry noise of the simulated base (scan --pose-mode odometry_icp sets the in-process
+# runner's SLAM-mode values: 0.02, 0.05, 0.002)
+- arg: {name: odom_linear_sigma, default: "0.0"}
+- arg: {name: odom_angular_sigma, default: "0.0"}
+- arg: {name: odom_yaw_drift_radps, default: "0.0"}
 - node:
     pkg: scanbot_sim_bridge
     exec: sim_bridge
@@ -23,6 +28,10 @@ launch:
     - {name: real_time_factor, value: $(var real_time_factor)}
     - {name: camera_rate_hz, value: 4.0}
     - {name: lockstep_topic, value: $(var lockstep_topic)}
+    - {name: noise.odom_linear_sigma, value: $(var odom_linear_sigma)}
+    - {name: noise.odom_angular_sigma, value: $(var odom_angular_sigma)}
+    - {name: noise.odom_yaw_drift_radps, value: $(var odom_yaw_drift_radps)}
+    - {name: noise.seed, value: $(var seed)}
 - node:
     pkg: scanbot_perception
     exec: slam_fusion

@@ -95,13 +95,22 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
     return out
 
 
+def _slam_noise() -> dict[str, str]:
+    """The in-process runner's SLAM-mode wheel-odometry noise, as graph arguments."""
+    from scanbot_bringup.core.episode import SLAM_NOISE
+
+    return {k: str(getattr(SLAM_NOISE, k))
+            for k in ("odom_linear_sigma", "odom_angular_sigma", "odom_yaw_drift_radps")}  # fmt: skip
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="scanbot scan", description=__doc__.splitlines()[0])
     p.add_argument("--split", default="small")
     p.add_argument("--seed", type=int, default=100_000)
     p.add_argument("--out", default="", help="run directory (default runs/<time>)")
     p.add_argument("--pose-mode", default="external", choices=["external", "odometry_icp"],
-                   help="external = ground-truth pose; odometry_icp = KISS-ICP on odometry")  # fmt: skip
+                   help="external = ground-truth pose; odometry_icp = KISS-ICP on odometry "
+                        "(with the in-process SLAM mode's odometry noise)")  # fmt: skip
     p.add_argument("--real-time-factor", type=float, default=1.0)
     p.add_argument("--max-distance-m", type=float, default=60.0)
     p.add_argument("--timeout-s", type=float, default=3600.0, help="wall-clock limit")
@@ -120,6 +129,7 @@ def main(argv=None) -> int:
         find_pkg_share("scanbot_bringup") / "launch" / "sim.launch.yaml",
         {"split": a.split, "seed": str(a.seed), "run_dir": str(run_dir),
          "pose_mode": a.pose_mode, "real_time_factor": str(a.real_time_factor),
+         **(_slam_noise() if a.pose_mode == "odometry_icp" else {}),
          "max_distance_m": str(a.max_distance_m)},
     )  # fmt: skip
     print(f"scan: {a.split} house, seed {a.seed}, run directory {run_dir}", flush=True)
