@@ -15,6 +15,12 @@ def main(run_dir: str) -> None:
     out.mkdir(parents=True, exist_ok=True)
     for png in run.glob("curves_*.png"):
         shutil.copy(png, out / png.name)
+    # the top-down trajectories of the first scene of each split (all of them stay in RUN_DIR)
+    traj = out / "trajectories"
+    shutil.rmtree(traj, ignore_errors=True)
+    traj.mkdir()
+    for png in sorted((run / "trajectories").glob("*_100000_*.png")):
+        shutil.copy(png, traj / png.name)
     summaries = []
     for f in sorted((run / "episodes").glob("*.json")):
         e = json.loads(f.read_text())
@@ -25,6 +31,13 @@ def main(run_dir: str) -> None:
     report = (run / "results.md").read_text().split("\n", 1)[1]  # drop its title
     report = report.replace("`curves_", "`results/curves_")
     curves = "\n".join(f"![{p.stem}](results/{p.name})" for p in sorted(out.glob("curves_*.png")))
+    trajs = sorted(traj.glob("*.png"))
+    if trajs:
+        curves += (
+            "\n\nTop-down trajectories (ground truth blue, estimate red dashed) of scene 100000 of each split: "
+            + ", ".join(f"[{p.stem}](results/trajectories/{p.name})" for p in trajs)
+            + ".\n"
+        )
     (ROOT / "docs" / "results.md").write_text(
         intro.rstrip() + "\n" + report + "\n" + curves + "\n"
     )
