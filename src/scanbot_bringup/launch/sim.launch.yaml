@@ -17,6 +17,8 @@ launch:
 - arg: {name: odom_linear_sigma, default: "0.0"}
 - arg: {name: odom_angular_sigma, default: "0.0"}
 - arg: {name: odom_yaw_drift_radps, default: "0.0"}
+# SLAM poses: the map-frame start pose of the robot (the odometry origin), "[x, y, yaw]"
+- arg: {name: odom_origin, default: "[0.0, 0.0, 0.0]"}
 - node:
     pkg: scanbot_sim_bridge
     exec: sim_bridge
@@ -39,6 +41,7 @@ launch:
     param:
     - {from: "$(find-pkg-share scanbot_perception)/config/slam_fusion.yaml"}
     - {name: pose.mode, value: $(var pose_mode)}
+    - {name: odom_origin_xyyaw, value: $(var odom_origin)}
     - {name: output_dir, value: $(var run_dir)}
     - {name: tsdf.voxel_size_m, value: 0.03}   # as the in-process runner
     - {name: tsdf.block_count, value: 30000}

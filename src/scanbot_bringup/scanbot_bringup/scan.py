@@ -95,12 +95,17 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
     return out
 
 
-def _slam_noise() -> dict[str, str]:
-    """The in-process runner's SLAM-mode wheel-odometry noise, as graph arguments."""
+def _slam_args(split: str, seed: int) -> dict[str, str]:
+    """Graph arguments of SLAM poses as the in-process runner has them: its wheel-odometry
+    noise, and the odometry anchored at the scene's start pose (the map frame of the GT)."""
     from scanbot_bringup.core.episode import SLAM_NOISE
+    from scanbot_sim_bridge.core.scene import generate_scene
 
-    return {k: str(getattr(SLAM_NOISE, k))
+    start = generate_scene(split, seed).start
+    args = {k: str(getattr(SLAM_NOISE, k))
             for k in ("odom_linear_sigma", "odom_angular_sigma", "odom_yaw_drift_radps")}  # fmt: skip
+    args["odom_origin"] = f"[{start.x_m}, {start.y_m}, {start.yaw_rad}]"
+    return args
 
 
 def main(argv=None) -> int:
@@ -129,7 +134,7 @@ def main(argv=None) -> int:
         find_pkg_share("scanbot_bringup") / "launch" / "sim.launch.yaml",
         {"split": a.split, "seed": str(a.seed), "run_dir": str(run_dir),
          "pose_mode": a.pose_mode, "real_time_factor": str(a.real_time_factor),
-         **(_slam_noise() if a.pose_mode == "odometry_icp" else {}),
+         **(_slam_args(a.split, a.seed) if a.pose_mode == "odometry_icp" else {}),
          "max_distance_m": str(a.max_distance_m)},
     )  # fmt: skip
     print(f"scan: {a.split} house, seed {a.seed}, run directory {run_dir}", flush=True)

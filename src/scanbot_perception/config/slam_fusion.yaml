@@ -16,6 +16,7 @@ slam_fusion:
     base_frame: "base_link"
     camera_xyz_m: [0.0, 0.0, 1.25]
     camera_rpy_rad: [-1.570796, 0.0, -1.570796]
+    odom_origin_xyyaw: [0.0, 0.0, 0.0]
     max_odom_age_s: 0.2
     instance_sync_tol_s: 0.02
     map_cloud_period_s: 5.0

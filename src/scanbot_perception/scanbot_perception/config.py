@@ -265,6 +265,11 @@ class SlamFusionConfig:
     #: REP-103 optical frame (x right, y down, z forward). Default: 1.25 m up, looking along +x.
     camera_xyz_m: tuple[float, float, float] = (0.0, 0.0, 1.25)
     camera_rpy_rad: tuple[float, float, float] = (-math.pi / 2, 0.0, -math.pi / 2)
+    #: Map-frame pose (x m, y m, yaw rad) of the odometry frame's origin, applied to incoming
+    #: odometry in the odometry modes: where a robot with a known start pose (a prior map; in
+    #: simulation the scene's start) began, so the estimate and the ground truth share a frame.
+    #: (0, 0, 0): the map frame is the odometry frame at the first frame.
+    odom_origin_xyyaw: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: Odometry older than this relative to a depth frame is not used to place it (seconds).
     max_odom_age_s: float = 0.2
     #: An instance image is paired with the depth frame of the same stamp within this (seconds).
@@ -280,6 +285,9 @@ class SlamFusionConfig:
         _non_negative(self, "instance_sync_tol_s", "frame_cloud_voxel_m")
         if len(self.camera_xyz_m) != 3 or len(self.camera_rpy_rad) != 3:
             raise ValueError("SlamFusionConfig.camera_xyz_m/camera_rpy_rad: 3 numbers each")
+        o = self.odom_origin_xyyaw
+        if len(o) != 3 or not all(isinstance(v, int | float) and math.isfinite(v) for v in o):
+            raise ValueError(f"SlamFusionConfig.odom_origin_xyyaw: 3 finite numbers, got {o}")
 
 
 @dataclass(frozen=True)

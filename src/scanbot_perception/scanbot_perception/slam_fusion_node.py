@@ -23,6 +23,7 @@ from std_srvs.srv import Trigger
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.cloud_codec import FLOAT32, UINT32, fields_to_dtype
+from scanbot_common.core.transforms import se2_to_matrix
 from scanbot_common.node_utils import declare_config, run_node
 from scanbot_perception.config import (
     CloudConfig,
@@ -74,6 +75,12 @@ class SlamFusionNode(Node):
         reject_runtime_changes(self)
         cfg = self.cfg
         self.T_base_camera = mount_transform(cfg.camera_xyz_m, cfg.camera_rpy_rad)
+        #: odometry → map in the odometry modes (None: identity, or external poses)
+        self._T_map_odom = (
+            None
+            if self.pose_cfg.mode == "external" or not any(cfg.odom_origin_xyyaw)
+            else se2_to_matrix(*(float(v) for v in cfg.odom_origin_xyyaw))
+        )
         self.pipeline = PerceptionPipeline(self.T_base_camera, self.pose_cfg, self.tsdf_cfg,
                                            self.object_cfg, self.cloud_cfg)  # fmt: skip
         self.estimator = self.pipeline.estimator
@@ -138,7 +145,8 @@ class SlamFusionNode(Node):
         except ValueError as exc:
             self.rejects("bad_odometry", str(exc))
             return
-        if not self.odom.push(st.stamp_ns, st.T):
+        T = st.T if self._T_map_odom is None else self._T_map_odom @ st.T
+        if not self.odom.push(st.stamp_ns, T):
             self.rejects(
                 "odometry_stamp_not_newer",
                 f"stamp {st.stamp_ns} ns ≤ last {self.odom.last_stamp} ns",

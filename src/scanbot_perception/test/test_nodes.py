@@ -370,3 +370,35 @@ def test_invalid_parameters_are_refused(rclpy_context):
         SlamFusionNode(
             context=rclpy_context, parameter_overrides=[Parameter("pose.mode", value="magic")]
         )
+
+
+def test_odometry_origin_puts_the_estimate_in_the_map_frame(rclpy_context, tmp_path):
+    """A known start pose (the scene's, in simulation) anchors odometry in the map frame; the
+    graph's SLAM scans were compared with GT in another frame without it (MC 0.06)."""
+    node = SlamFusionNode(context=rclpy_context, parameter_overrides=[
+        Parameter("tsdf.block_count", value=2000), Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
+        Parameter("pose.mode", value="odometry"), Parameter("output_dir", value=str(tmp_path)),
+        Parameter("odom_origin_xyyaw", value=[2.0, -1.0, 0.5]),
+    ])  # fmt: skip
+    h = Harness(rclpy_context, node)
+    try:
+        depth_pub = h.pub(Image, "/camera/depth/image_raw", qos.SENSOR)
+        info_pub = h.pub(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
+        odom_pub = h.pub(Odometry, "/odom", qos.COMMAND)
+        h.listen(Odometry, "/scanbot/pose", qos.COMMAND)
+        info = cv.intrinsics_to_camera_info(INTR, "camera_depth_optical_frame")
+        assert h.spin_until(
+            lambda: node.intrinsics is not None, resend=lambda: info_pub.publish(info)
+        )
+        T_odom = base_pose(0.3, 0.0, 0.1)
+        odom_pub.publish(_odom(1 * SEC, T_odom))
+        depth, _ = _depth_msg(1 * SEC, base_pose(2.0, -1.0, 0.5) @ T_odom)
+        assert h.spin_until(lambda: node.frames == 1, resend=lambda: depth_pub.publish(depth))
+        assert h.spin_until(lambda: h.got["/scanbot/pose"])
+        T = cv.odometry_to_transform(h.got["/scanbot/pose"][-1]).T
+        np.testing.assert_allclose(T, base_pose(2.0, -1.0, 0.5) @ T_odom, atol=1e-9)
+    finally:
+        h.close()
+    with pytest.raises(ValueError, match="odom_origin_xyyaw"):
+        SlamFusionNode(context=rclpy_context, parameter_overrides=[
+            Parameter("odom_origin_xyyaw", value=[1.0, float("nan"), 0.0])])  # fmt: skip

@@ -13,7 +13,8 @@ use_sim_time node then sees the same sensor-to-map latency of zero sim seconds w
 machine's load, which is what makes a graph run repeatable and comparable with the in-process
 runner; ``real_time_factor`` becomes an upper bound on the pace. Before the first step the
 node waits for the chain to be up (a subscriber on the depth topic and a publisher on the
-lockstep topic).
+lockstep topic), and until the first acknowledgement it re-sends an unacknowledged frame once
+per ``lockstep_timeout_s`` instead of going on without it.
 """
 
 from __future__ import annotations
@@ -135,7 +136,8 @@ class SimBridgeNode(Node):
             self._lock_key = key
         self._lock_acked_ns = -1
         self._lock_frame_ns: int | None = None  # None: not started; -1: free; else held frame
-        self._lock_since_ns = self._steady.now().nanoseconds
+        self._lock_since_ns = self._lock_resent_ns = self._steady.now().nanoseconds
+        self._lock_frame_msgs: tuple = ()
         scene = load_scene(cfg)
         self.cfg = cfg
         self.world = SimWorld(scene, cfg.world)
@@ -195,6 +197,15 @@ class SimBridgeNode(Node):
             waited = (now - self._lock_since_ns) * 1e-9
             if self._lock_acked_ns < self._lock_frame_ns:
                 if waited < c.lockstep_timeout_s:
+                    return True
+                if self._lock_acked_ns < 0 and waited < LOCKSTEP_STARTUP_S:
+                    # nothing acknowledged yet: the chain is still connecting (a consumer that
+                    # matched the depth topic before camera_info drops the frame). Send the same
+                    # frame again, once per timeout, rather than run on without it.
+                    if now - self._lock_resent_ns >= c.lockstep_timeout_s * 1e9:
+                        self._lock_resent_ns = now
+                        for pub, msg in self._lock_frame_msgs:
+                            pub.publish(msg)
                     return True
                 self.lockstep_timeouts += 1
                 self.get_logger().warning(
@@ -307,14 +318,20 @@ class SimBridgeNode(Node):
         if w.steps % self.cam_every == 0:
             frame = w.render()
             # camera_info and instances first: a consumer of the depth image needs both
-            self.pub_info.publish(conv.intrinsics_to_camera_info(w.intrinsics, c.camera_frame, ns))
-            self.pub_inst.publish(
-                conv.ids_to_instance_image(frame.instance_ids, c.camera_frame, ns)
+            msgs = (
+                (self.pub_info, conv.intrinsics_to_camera_info(w.intrinsics, c.camera_frame, ns)),
+                (
+                    self.pub_inst,
+                    conv.ids_to_instance_image(frame.instance_ids, c.camera_frame, ns),
+                ),
+                (self.pub_depth, conv.metres_to_depth_image(frame.depth_m, c.camera_frame, ns)),
             )
-            self.pub_depth.publish(conv.metres_to_depth_image(frame.depth_m, c.camera_frame, ns))
+            for pub, msg in msgs:
+                pub.publish(msg)
             if c.lockstep_topic:  # hold until the chain has digested this frame
                 self._lock_frame_ns = ns
-                self._lock_since_ns = self._steady.now().nanoseconds
+                self._lock_since_ns = self._lock_resent_ns = self._steady.now().nanoseconds
+                self._lock_frame_msgs = msgs
         if w.steps % self.diag_every == 0:
             self._publish_diagnostics(ns)
 

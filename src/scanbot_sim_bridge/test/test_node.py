@@ -224,6 +224,27 @@ def test_lockstep_holds_sim_time_until_each_frame_is_acknowledged(rclpy_context)
         sim.destroy_node()
 
 
+def test_lockstep_resends_the_first_frame_until_the_chain_acknowledges_one(rclpy_context):
+    from nav_msgs.msg import OccupancyGrid
+
+    sim = make_node(rclpy_context, lockstep_topic="/scanbot/occupancy", lockstep_timeout_s=0.4)
+    probe = Probe(rclpy_context)
+    probe.node.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)  # silent
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(sim)
+    ex.add_node(probe.node)
+    try:
+        assert spin_until(ex, lambda: len(probe.got["depth"]) >= 3, wall_limit_s=10.0)
+        stamps = stamps_s(probe.got["depth"])
+        assert np.all(stamps == stamps[0]), "the same frame again, not the next one"
+        assert len(probe.got["info"]) >= 2, "with its camera_info"
+        assert sim.world.time_s == pytest.approx(stamps[0]) and sim.lockstep_timeouts == 0
+    finally:
+        ex.shutdown()
+        probe.node.destroy_node()
+        sim.destroy_node()
+
+
 def test_lockstep_type_is_validated(rclpy_context):
     with pytest.raises(ValueError, match="lockstep_type"):
         make_node(rclpy_context, lockstep_topic="/x", lockstep_type="nav_msgs/msg/Nope")
