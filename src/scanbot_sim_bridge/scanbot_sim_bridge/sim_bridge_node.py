@@ -138,6 +138,7 @@ class SimBridgeNode(Node):
         self._lock_frame_ns: int | None = None  # None: not started; -1: free; else held frame
         self._lock_since_ns = self._lock_resent_ns = self._steady.now().nanoseconds
         self._lock_frame_msgs: tuple = ()
+        self._odom_msgs: tuple = ()  # the latest odometry and ground-truth messages
         scene = load_scene(cfg)
         self.cfg = cfg
         self.world = SimWorld(scene, cfg.world)
@@ -200,8 +201,9 @@ class SimBridgeNode(Node):
                     return True
                 if self._lock_acked_ns < 0 and waited < LOCKSTEP_STARTUP_S:
                     # nothing acknowledged yet: the chain is still connecting (a consumer that
-                    # matched the depth topic before camera_info drops the frame). Send the same
-                    # frame again, once per timeout, rather than run on without it.
+                    # matched the depth topic before camera_info or odometry drops the frame).
+                    # Send the same frame and its odometry again, once per timeout, rather than
+                    # run on without it.
                     if now - self._lock_resent_ns >= c.lockstep_timeout_s * 1e9:
                         self._lock_resent_ns = now
                         for pub, msg in self._lock_frame_msgs:
@@ -305,16 +307,14 @@ class SimBridgeNode(Node):
         self.pub_clock.publish(ClockMsg(clock=conv.ns_to_time(ns)))
         c = self.cfg
         if w.steps % self.odom_every == 0:
-            self.pub_odom.publish(
-                conv.transform_to_odometry(
-                    step.T_odom_base, c.odom_frame, c.base_frame, ns, step.v_mps, step.w_radps
-                )
-            )
-            self.pub_gt.publish(
-                conv.transform_to_odometry(
-                    step.T_map_base, c.map_frame, c.base_frame, ns, step.v_mps, step.w_radps
-                )
-            )
+            self._odom_msgs = (
+                (self.pub_odom, conv.transform_to_odometry(
+                    step.T_odom_base, c.odom_frame, c.base_frame, ns, step.v_mps, step.w_radps)),
+                (self.pub_gt, conv.transform_to_odometry(
+                    step.T_map_base, c.map_frame, c.base_frame, ns, step.v_mps, step.w_radps)),
+            )  # fmt: skip
+            for pub, msg in self._odom_msgs:
+                pub.publish(msg)
         if w.steps % self.cam_every == 0:
             frame = w.render()
             # camera_info and instances first: a consumer of the depth image needs both
@@ -331,7 +331,8 @@ class SimBridgeNode(Node):
             if c.lockstep_topic:  # hold until the chain has digested this frame
                 self._lock_frame_ns = ns
                 self._lock_since_ns = self._lock_resent_ns = self._steady.now().nanoseconds
-                self._lock_frame_msgs = msgs
+                # a re-send (see _lockstep_holding) repeats the odometry the frame needs too
+                self._lock_frame_msgs = self._odom_msgs + msgs
         if w.steps % self.diag_every == 0:
             self._publish_diagnostics(ns)
 

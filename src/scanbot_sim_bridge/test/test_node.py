@@ -238,6 +238,8 @@ def test_lockstep_resends_the_first_frame_until_the_chain_acknowledges_one(rclpy
         stamps = stamps_s(probe.got["depth"])
         assert np.all(stamps == stamps[0]), "the same frame again, not the next one"
         assert len(probe.got["info"]) >= 2, "with its camera_info"
+        odom = stamps_s(probe.got["odom"])  # odometry at 25 Hz: the latest is 20 ms older
+        assert (odom == odom[odom <= stamps[0]].max()).sum() >= 2, "and the latest odometry"
         assert sim.world.time_s == pytest.approx(stamps[0]) and sim.lockstep_timeouts == 0
     finally:
         ex.shutdown()
