@@ -104,19 +104,26 @@ def _map_state(node):
     )
 
 
+def _camera_up(h):
+    """Depth and odometry publishers to the slam_fusion node of ``h``, a listener on its pose,
+    and its camera_info delivered: (depth_pub, odom_pub)."""
+    depth_pub = h.pub(Image, "/camera/depth/image_raw", qos.SENSOR)
+    info_pub = h.pub(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
+    odom_pub = h.pub(Odometry, "/odom", qos.COMMAND)
+    h.listen(Odometry, "/scanbot/pose", qos.COMMAND)
+    info = cv.intrinsics_to_camera_info(INTR, "camera_depth_optical_frame")
+    assert h.spin_until(
+        lambda: h.node.intrinsics is not None, resend=lambda: info_pub.publish(info)
+    )
+    return depth_pub, odom_pub
+
+
 def test_a_depth_frame_ahead_of_its_odometry_waits_for_it(slam):
     """A node busy for a moment finds the depth image before the odometry queued behind it;
     the frame is held (not rejected for want of a pose) and fused when the odometry comes.
     The graph lost a frame this way every 30 s of sim time, stalling the simulator's lockstep."""
     node = slam.node
-    depth_pub = slam.pub(Image, "/camera/depth/image_raw", qos.SENSOR)
-    info_pub = slam.pub(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
-    odom_pub = slam.pub(Odometry, "/odom", qos.COMMAND)
-    slam.listen(Odometry, "/scanbot/pose", qos.COMMAND)
-    info = cv.intrinsics_to_camera_info(INTR, "camera_depth_optical_frame")
-    assert slam.spin_until(
-        lambda: node.intrinsics is not None, resend=lambda: info_pub.publish(info)
-    )
+    depth_pub, odom_pub = _camera_up(slam)
     T0 = base_pose(-1.0, -1.0, 0.4)
     odom_pub.publish(_odom(1 * SEC, T0))  # odometry up to 1 s ...
     depth, _ = _depth_msg(2 * SEC)  # ... and the frame of 2 s (> max_odom_age_s ahead)
@@ -382,14 +389,7 @@ def test_odometry_origin_puts_the_estimate_in_the_map_frame(rclpy_context, tmp_p
     ])  # fmt: skip
     h = Harness(rclpy_context, node)
     try:
-        depth_pub = h.pub(Image, "/camera/depth/image_raw", qos.SENSOR)
-        info_pub = h.pub(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
-        odom_pub = h.pub(Odometry, "/odom", qos.COMMAND)
-        h.listen(Odometry, "/scanbot/pose", qos.COMMAND)
-        info = cv.intrinsics_to_camera_info(INTR, "camera_depth_optical_frame")
-        assert h.spin_until(
-            lambda: node.intrinsics is not None, resend=lambda: info_pub.publish(info)
-        )
+        depth_pub, odom_pub = _camera_up(h)
         T_odom = base_pose(0.3, 0.0, 0.1)
         odom_pub.publish(_odom(1 * SEC, T_odom))
         depth, _ = _depth_msg(1 * SEC, base_pose(2.0, -1.0, 0.5) @ T_odom)
