@@ -175,8 +175,8 @@ class BagRecorder:
 
 def consolidate_bag(path) -> Path:
     """Merge a closed segmented bag into one MCAP file (``<name>.mcap``), for tools that open a
-    single file (Foxglove, ``mcap`` CLI). Ordered to survive an interruption (not kill-tested): the merged file is written aside, moved
-    in, then ``metadata.yaml`` is switched to it atomically, and only then are the segments
+    single file (Foxglove, ``mcap`` CLI). Ordered to survive an interruption (not kill-tested):
+    the merged file is written aside, moved in, then ``metadata.yaml`` is switched to it atomically, and only then are the segments
     removed — interrupted at any point, the directory is a valid bag. Returns the MCAP path; a
     bag that already has one file is left as it is."""
     from rosbags.rosbag2 import Reader
