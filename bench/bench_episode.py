@@ -23,6 +23,8 @@ def main() -> None:
     args = p.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     rows = []
+    cfg = EpisodeConfig(split="small", seed=seeds[0])
+    cam = cfg.world.camera
     for pose in ("gt", "slam"):
         for seed in seeds:
             cfg = EpisodeConfig(
@@ -38,7 +40,8 @@ def main() -> None:
             print(rows[-1], flush=True)
     md = ["## In-process episode runner (`bench/bench_episode.py`)", "",
           f"Small houses, frontier + greedy NBV, episodes capped at {args.distance_m:g} m, camera "
-          "128×128 at 5 Hz, control 10 Hz, TSDF 3 cm. Real-time factor = simulated / wall time "
+          f"{cam.width_px}×{cam.height_px} at {cfg.camera_rate_hz:g} Hz, control {cfg.control_rate_hz:g} "
+          f"Hz, TSDF {100 * cfg.tsdf_voxel_m:g} cm. Real-time factor = simulated / wall time "
           "(excluding the one-off setup: scene ground truth).", "",
           "| pose mode | seed | setup (s) | wall (s) | sim time (s) | frames | ms/frame | RTF |",
           "|---|---|---|---|---|---|---|---|"]  # fmt: skip

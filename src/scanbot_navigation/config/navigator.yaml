@@ -17,6 +17,7 @@ navigator:
     controller:
       heading_tolerance_rad: 0.5235987755982988
       arrival_radius_m: 0.3
+      arrival_hysteresis_m: 0.15
       lookahead_m: 0.4
       max_linear_mps: 0.25
       max_angular_radps: 1.0

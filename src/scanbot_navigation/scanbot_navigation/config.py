@@ -84,6 +84,11 @@ class ControllerConfig:
     heading_tolerance_rad: float = math.radians(30.0)
     #: The goal is reached when the robot is within this distance of it.
     arrival_radius_m: float = 0.3
+    #: Once arrived (turning to the goal's yaw), the robot stays arrived until its pose is
+    #: this much farther than ``arrival_radius_m`` from the goal: the estimated position moves
+    #: a few cm as the robot turns in place (SLAM, an off-centre base frame), and without the
+    #: margin a goal near the radius flips between approach and alignment for minutes.
+    arrival_hysteresis_m: float = 0.15
     #: The controller steers to the point this far along the path past the robot's
     #: projection onto it.
     lookahead_m: float = 0.4
@@ -101,6 +106,7 @@ class ControllerConfig:
         _check(0 < self.heading_tolerance_rad < math.pi, "heading_tolerance_rad",
                "must be in (0, π)", self.heading_tolerance_rad)  # fmt: skip
         _finite_pos("arrival_radius_m", self.arrival_radius_m)
+        _finite_pos("arrival_hysteresis_m", self.arrival_hysteresis_m, allow_zero=True)
         _finite_pos("lookahead_m", self.lookahead_m)
         _finite_pos("max_linear_mps", self.max_linear_mps)
         _finite_pos("max_angular_radps", self.max_angular_radps)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from scanbot_common.core.grid import GridMap
-from scanbot_navigation.config import NavigatorConfig, RecoveryConfig
+from scanbot_navigation.config import ControllerConfig, NavigatorConfig, RecoveryConfig
 from scanbot_navigation.core.navigator import Navigator
 from scanbot_navigation.core.synthetic import house_grid
 
@@ -143,6 +143,47 @@ def test_robot_that_cannot_move_is_aborted_as_stuck():
         t += 0.1
     assert out.results and out.results[0].status == "aborted"
     assert "stuck" in out.results[0].reason
+
+
+def test_pose_that_moves_as_the_robot_turns_does_not_undo_the_arrival():
+    """Regression: an NBV goal ~0.3 m away under SLAM poses flipped between ``align`` (turn to
+    the view's yaw) and ``turn`` (head back to the goal) for minutes (small/100006, 1125 rad of
+    rotation in one episode), because the estimated position moved a few cm with the heading
+    and crossed the arrival radius. Here the pose carries a 5 cm forward lever arm."""
+    nav = Navigator()
+    nav.set_map(GridMap(np.zeros((40, 60), np.int8), RES))
+    goal_yaw = math.pi / 2
+    assert nav.set_goal(1.5, 1.0, goal_yaw, "map", "nbv", 0.0).accepted
+    x, y, yaw, lever, t, dt = 1.18, 1.0, 0.0, 0.05, 0.0, 0.1
+    phases = []
+    while t < 30.0:
+        ex, ey = x + lever * math.cos(yaw), y + lever * math.sin(yaw)
+        out = nav.step(ex, ey, yaw, t)
+        phases.append(out.command.phase)
+        if out.results:
+            break
+        x += out.command.linear_mps * math.cos(yaw) * dt
+        y += out.command.linear_mps * math.sin(yaw) * dt
+        yaw += out.command.angular_radps * dt
+        t += dt
+    assert out.results and out.results[0].status == "succeeded", phases[-12:]
+    assert abs(math.remainder(yaw - goal_yaw, 2 * math.pi)) <= math.radians(10.0)
+    assert "turn" not in phases and t < 5.0  # one quarter turn, no approach/align cycles
+    # With the margin off, the same start cycles until the stuck detector gives up.
+    nav = Navigator(NavigatorConfig(controller=ControllerConfig(arrival_hysteresis_m=0.0)))
+    nav.set_map(GridMap(np.zeros((40, 60), np.int8), RES))
+    nav.set_goal(1.5, 1.0, goal_yaw, "map", "nbv", 0.0)
+    x, y, yaw, t, phases = 1.18, 1.0, 0.0, 0.0, []
+    while t < 30.0:
+        out = nav.step(x + lever * math.cos(yaw), y + lever * math.sin(yaw), yaw, t)
+        phases.append(out.command.phase)
+        if out.results:
+            break
+        yaw += out.command.angular_radps * dt
+        x += out.command.linear_mps * math.cos(yaw) * dt
+        t += dt
+    assert out.results and out.results[0].status == "aborted", out.results
+    assert phases.count("turn") > 20 and phases.count("align") > 20
 
 
 def test_goal_validation_and_preemption():

@@ -69,21 +69,29 @@ class PathFollower:
         return p[-1]
 
     def command(
-        self, x: float, y: float, yaw: float, goal_yaw: float | None = None, goal_xy=None
+        self,
+        x: float,
+        y: float,
+        yaw: float,
+        goal_yaw: float | None = None,
+        goal_xy=None,
+        aligning: bool = False,
     ) -> Command:
         """Velocity towards the path's end; ``goal_yaw`` (rad) to align to after arriving.
 
         Arrival: within ``arrival_radius_m`` of ``goal_xy`` (default: the path's end; the
         navigator passes the true goal when the path ends at a nearby substitute cell), or at
-        the path's end itself.
+        the path's end itself. ``aligning``: the previous command was ``align``; the robot then
+        stays arrived within ``arrival_radius_m + arrival_hysteresis_m``.
         """
         cfg = self.cfg
         if len(self.path) == 0:
             return Command(0.0, 0.0, "arrived")
         ex, ey = self.path[-1]
         gx, gy = (ex, ey) if goal_xy is None else goal_xy
+        radius = cfg.arrival_radius_m + (cfg.arrival_hysteresis_m if aligning else 0.0)
         at_end = math.hypot(ex - x, ey - y) <= min(0.05, cfg.arrival_radius_m)
-        if at_end or math.hypot(gx - x, gy - y) <= cfg.arrival_radius_m:
+        if at_end or math.hypot(gx - x, gy - y) <= radius:
             if goal_yaw is None or not cfg.align_goal_yaw:
                 return Command(0.0, 0.0, "arrived")
             err = wrap_angle(goal_yaw - yaw)

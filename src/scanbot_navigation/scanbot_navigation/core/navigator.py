@@ -258,7 +258,7 @@ class Navigator:
                     path_xy = np.vstack([[x, y], path_xy])
                 self.follower.set_path(path_xy)
                 new_path = path_xy
-        cmd = self.follower.command(x, y, yaw, g.yaw, (g.x, g.y))
+        cmd = self.follower.command(x, y, yaw, g.yaw, (g.x, g.y), aligning=g.phase == "align")
         g.phase = cmd.phase
         g.history.append((t_s, x, y, yaw, cmd.linear_mps != 0.0 or cmd.angular_radps != 0.0))
         if cmd.phase == "arrived":
