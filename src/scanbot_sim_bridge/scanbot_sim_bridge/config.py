@@ -230,9 +230,10 @@ class SimBridgeConfig:
             f"lockstep_type: must be 'package/msg/Type', got {self.lockstep_type!r}",
         )
         _check(
-            self.camera_rate_hz <= self.world.robot.sim_rate_hz
-            and self.odom_rate_hz <= self.world.robot.sim_rate_hz,
-            "camera_rate_hz, odom_rate_hz: must not exceed robot.sim_rate_hz",
+            max(self.camera_rate_hz, self.odom_rate_hz, self.diagnostics_rate_hz)
+            <= self.world.robot.sim_rate_hz,
+            "camera_rate_hz, odom_rate_hz, diagnostics_rate_hz: must not exceed "
+            f"robot.sim_rate_hz {self.world.robot.sim_rate_hz}",
         )
         for n in ("map_frame", "odom_frame", "base_frame", "camera_frame"):
             _check(

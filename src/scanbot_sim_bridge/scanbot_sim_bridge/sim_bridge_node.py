@@ -40,7 +40,7 @@ from scanbot_common.qos import qos_from_name
 from scanbot_sim_bridge.config import SimBridgeConfig
 from scanbot_sim_bridge.core import ground_truth as gt
 from scanbot_sim_bridge.core.scene import Scene, generate_scene
-from scanbot_sim_bridge.core.world import SimWorld, validate_command
+from scanbot_sim_bridge.core.world import SimWorld, publish_due, validate_command
 
 #: Twist components a differential drive cannot execute are ignored above this magnitude.
 PLANAR_TOL = 1e-6
@@ -148,17 +148,13 @@ class SimBridgeNode(Node):
         self.last_diag_steps = 0
         self.wall_start_ns = self._steady.now().nanoseconds  # paces sim time against wall time
         r = cfg.world.robot.sim_rate_hz
-        self.cam_every = max(1, round(r / cfg.camera_rate_hz))
-        self.odom_every = max(1, round(r / cfg.odom_rate_hz))
-        self.diag_every = max(1, round(r / cfg.diagnostics_rate_hz))
-        for name, want, every in (
-            ("camera_rate_hz", cfg.camera_rate_hz, self.cam_every),
-            ("odom_rate_hz", cfg.odom_rate_hz, self.odom_every),
-        ):
-            if abs(r / every - want) > 1e-6 * want:
-                self.get_logger().warning(
+        for name, want in (("camera_rate_hz", cfg.camera_rate_hz),
+                           ("odom_rate_hz", cfg.odom_rate_hz)):  # fmt: skip
+            every = r / want
+            if abs(every - round(every)) > 1e-6:
+                self.get_logger().info(
                     f"{name} {want}: not a divisor of robot.sim_rate_hz {r}; publishing every "
-                    f"{every} steps = {r / every:.3f} Hz of sim time"
+                    f"{math.floor(every)} or {math.ceil(every)} steps ({want} Hz on average)"
                 )
         self.pub_cats.publish(
             String(data=json.dumps({str(k): v for k, v in scene.categories().items()}))
@@ -306,7 +302,8 @@ class SimBridgeNode(Node):
         ns = round(step.time_s * 1e9)
         self.pub_clock.publish(ClockMsg(clock=conv.ns_to_time(ns)))
         c = self.cfg
-        if w.steps % self.odom_every == 0:
+        r = c.world.robot.sim_rate_hz
+        if publish_due(w.steps, c.odom_rate_hz, r):
             self._odom_msgs = (
                 (self.pub_odom, conv.transform_to_odometry(
                     step.T_odom_base, c.odom_frame, c.base_frame, ns, step.v_mps, step.w_radps)),
@@ -315,7 +312,7 @@ class SimBridgeNode(Node):
             )  # fmt: skip
             for pub, msg in self._odom_msgs:
                 pub.publish(msg)
-        if w.steps % self.cam_every == 0:
+        if publish_due(w.steps, c.camera_rate_hz, r):
             frame = w.render()
             # camera_info and instances first: a consumer of the depth image needs both
             msgs = (
@@ -333,7 +330,7 @@ class SimBridgeNode(Node):
                 self._lock_since_ns = self._lock_resent_ns = self._steady.now().nanoseconds
                 # a re-send (see _lockstep_holding) repeats the odometry the frame needs too
                 self._lock_frame_msgs = self._odom_msgs + msgs
-        if w.steps % self.diag_every == 0:
+        if publish_due(w.steps, c.diagnostics_rate_hz, r):
             self._publish_diagnostics(ns)
 
     def _publish_diagnostics(self, ns: int) -> None:

@@ -108,6 +108,29 @@ def test_publishes_every_stream_at_its_configured_sim_rate(graph):
     assert values["scene"] == "small/2"
 
 
+def test_a_camera_rate_that_does_not_divide_the_sim_rate_is_kept_on_average(rclpy_context):
+    # Regression: 4 Hz at the 50 Hz sim rate was rounded to every 12 steps = 4.17 Hz.
+    sim = make_node(rclpy_context, camera_rate_hz=4.0, real_time_factor=8.0)
+    probe = Probe(rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(sim)
+    ex.add_node(probe.node)
+    try:
+        assert spin_until(ex, lambda: len(probe.got["depth"]) >= 10)
+        d = np.diff(stamps_s(probe.got["depth"]))
+        gaps = set(np.round(d / 0.02).astype(int).tolist())
+        assert gaps <= {12, 13, 24, 25, 26}, gaps  # 12/13 steps (a dropped frame: two gaps)
+        assert {12, 13} <= gaps
+        # each frame is the first 20 ms step at or after a multiple of 0.25 s of sim time
+        t = stamps_s(probe.got["depth"])
+        late = t - np.floor(t / 0.25 + 1e-6) * 0.25
+        assert ((late > -1e-6) & (late < 0.02 - 1e-6)).all(), late
+    finally:
+        ex.shutdown()
+        probe.node.destroy_node()
+        sim.destroy_node()
+
+
 def test_bad_commands_are_rejected_and_good_ones_drive(graph):
     sim, probe, ex = graph
     assert spin_until(ex, lambda: len(probe.got["gt"]) >= 2)

@@ -5,6 +5,8 @@ import math
 import numpy as np
 import pytest
 from _scenes import box_room
+from hypothesis import given
+from hypothesis import strategies as st
 
 from scanbot_common.core.transforms import invert, matrix_to_se2
 from scanbot_sim_bridge.config import (
@@ -15,7 +17,7 @@ from scanbot_sim_bridge.config import (
     WorldConfig,
 )
 from scanbot_sim_bridge.core.scene import generate_scene
-from scanbot_sim_bridge.core.world import SimWorld, validate_command
+from scanbot_sim_bridge.core.world import SimWorld, publish_due, validate_command
 
 SMALL_CAM = CameraConfig(width_px=32, height_px=24)
 
@@ -141,6 +143,7 @@ def test_pybullet_renderer_option_matches_the_ray_caster():
         (lambda: SimBridgeConfig(split="huge"), "split"),
         (lambda: SimBridgeConfig(real_time_factor=0.0), "real_time_factor"),
         (lambda: SimBridgeConfig(camera_rate_hz=100.0), "camera_rate_hz"),
+        (lambda: SimBridgeConfig(diagnostics_rate_hz=60.0), "diagnostics_rate_hz"),
         (lambda: SimBridgeConfig.from_flat({"camera.colour": 1}), "colour"),
         (lambda: SimBridgeConfig.from_flat({"bogus": 1}), "bogus"),
     ],
@@ -176,3 +179,30 @@ def test_set_pose_checks_the_footprint():
         with pytest.raises(ValueError, match="set_pose"):
             world.set_pose(*bad)
     assert (world.x, world.y) == (3.5, 2.5)
+
+
+def test_publish_due_keeps_the_mean_rate_when_it_does_not_divide_the_sim_rate():
+    due = [n for n in range(1, 101) if publish_due(n, 4.0, 50.0)]
+    assert due == [13, 25, 38, 50, 63, 75, 88, 100]  # 4 Hz exactly, not every 12 (4.17 Hz)
+    assert [n for n in range(1, 21) if publish_due(n, 10.0, 50.0)] == [5, 10, 15, 20]
+    assert all(publish_due(n, 50.0, 50.0) for n in range(1, 10))
+    for bad in ((0, 4.0, 50.0), (1, 0.0, 50.0), (1, 60.0, 50.0)):
+        with pytest.raises(ValueError):
+            publish_due(*bad)
+
+
+@given(
+    st.floats(0.1, 100.0, allow_nan=False),
+    st.sampled_from([20.0, 50.0, 100.0, 120.0]),
+    st.integers(1, 3000),
+)
+def test_publish_due_count_and_spacing(rate, sim_rate, n_steps):
+    rate = min(rate, sim_rate)
+    due = np.array([n for n in range(1, n_steps + 1) if publish_due(n, rate, sim_rate)])
+    expected = n_steps * rate / sim_rate
+    assert abs(len(due) - expected) <= 1.0  # the mean rate is the configured one
+    if len(due) > 1:  # intervals are the two integers around sim_rate / rate
+        gaps = np.diff(due)
+        assert gaps.max() - gaps.min() <= 1
+        assert math.floor(sim_rate / rate + 1e-6) <= gaps.min() + 1e-9
+        assert gaps.max() <= math.ceil(sim_rate / rate - 1e-6)

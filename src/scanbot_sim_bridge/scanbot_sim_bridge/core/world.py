@@ -27,6 +27,19 @@ from scanbot_sim_bridge.core.robot import DiffDriveBase, penetration_m
 from scanbot_sim_bridge.core.scene import Scene
 
 
+def publish_due(step: int, rate_hz: float, sim_rate_hz: float) -> bool:
+    """Whether a stream at ``rate_hz`` publishes at sim step ``step`` (1, 2, …) of a world
+    stepped at ``sim_rate_hz``: at the first step at or after each multiple of 1/rate, so the
+    mean rate is exact even when the rate does not divide the sim rate (4 Hz at 50 Hz: every
+    13, 12, 13, 12 … steps, not every 12 = 4.17 Hz)."""
+    if step < 1:
+        raise ValueError(f"step: must be ≥ 1, got {step}")
+    if not (0 < rate_hz <= sim_rate_hz and math.isfinite(sim_rate_hz)):
+        raise ValueError(f"rate_hz: need 0 < rate_hz ≤ sim_rate_hz, got {rate_hz}, {sim_rate_hz}")
+    ratio = rate_hz / sim_rate_hz
+    return math.floor(step * ratio + 1e-9) > math.floor((step - 1) * ratio + 1e-9)
+
+
 def camera_poses(base_poses: np.ndarray, camera: CameraConfig) -> np.ndarray:
     """(N, 3) base poses (x, y, yaw) in map → (N, 4, 4) ``T_map_camera`` for the ray caster."""
     p = np.asarray(base_poses, dtype=np.float64).reshape(-1, 3)
