@@ -12,6 +12,7 @@ mission:
     use_local_policy: true
     look_around_steps: 3
     startup_timeout_s: 120.0
+    input_wait_s: 10.0
     goal_timeout_s: 300.0
     progress_period_s: 2.0
     mission.max_rois: 100

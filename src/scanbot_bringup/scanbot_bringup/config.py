@@ -24,11 +24,14 @@ class MissionNodeConfig:
     """Wall time to wait for the planners' services, a pose and a map."""
     goal_timeout_s: float = 300.0
     """A navigation goal without a result after this long (node clock) is abandoned."""
+    input_wait_s: float = 10.0
+    """A planner that answers "no grid/pose yet" or "pose is stale" is asked again for this
+    long (wall time) before the answer counts as no goal."""
     progress_period_s: float = 2.0
 
     def __post_init__(self):
         if self.look_around_steps < 0:
             raise ValueError("look_around_steps: must be ≥ 0")
-        for n in ("startup_timeout_s", "goal_timeout_s", "progress_period_s"):
+        for n in ("startup_timeout_s", "goal_timeout_s", "progress_period_s", "input_wait_s"):
             if not getattr(self, n) > 0:
                 raise ValueError(f"{n}: must be > 0")

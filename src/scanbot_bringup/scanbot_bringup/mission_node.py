@@ -30,6 +30,7 @@ from scanbot_bringup.config import MissionNodeConfig
 from scanbot_bringup.core.mission import CommandKind, Mission, MissionConfig
 from scanbot_common import conversions as cv
 from scanbot_common import qos
+from scanbot_common.core.select_protocol import is_not_ready
 from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix, wrap_angle
 from scanbot_common.node_utils import declare_config
 
@@ -142,6 +143,25 @@ class MissionRunner:
             self.spin()
         return fut.result() if fut.done() else None
 
+    def select(self, client, name: str) -> Trigger.Response | None:
+        """A planner's select answer; a refusal for inputs it has not received yet is asked
+        again every 0.25 s for ``input_wait_s`` (wall time) before it counts."""
+        n = self.node
+        end = time.monotonic() + n.cfg.input_wait_s
+        while True:
+            resp = self.call(client)
+            if resp is None or not is_not_ready(resp.success, resp.message):
+                return resp
+            if time.monotonic() >= end or not rclpy.ok(context=n.context):
+                n.get_logger().warning(f"{name}: still '{resp.message}' after "
+                                       f"{n.cfg.input_wait_s:.1f} s")  # fmt: skip
+                return resp
+            n.get_logger().info(f"{name}: {resp.message}; asking again",
+                                throttle_duration_sec=2.0)  # fmt: skip
+            pause = time.monotonic() + 0.25
+            while time.monotonic() < pause:
+                self.spin()
+
     def wait_result(self, source: str, since: int) -> tuple[bool, str, tuple | None]:
         """The first navigation result for ``source`` goals after result number ``since``
         (counted before the goal was requested: a fast result may arrive while the planner's
@@ -194,7 +214,7 @@ class MissionRunner:
                 cmd = n.mission.on_look_around_done()
             elif cmd.kind is CommandKind.REQUEST_ROI:
                 mark = len(n.results)
-                resp = self.call(n.global_cli)
+                resp = self.select(n.global_cli, "global policy")
                 goal = None
                 if resp is not None and resp.success:
                     g = json.loads(resp.message)
@@ -206,7 +226,7 @@ class MissionRunner:
                 view = None
                 mark = len(n.results)
                 if n.cfg.use_local_policy:
-                    resp = self.call(n.local_cli)
+                    resp = self.select(n.local_cli, "local policy")
                     if resp is not None and resp.success:
                         v = json.loads(resp.message)
                         view = (v["x"], v["y"], v["yaw"])

@@ -2,6 +2,7 @@
 (pose, map, the global policy's Trigger service, the navigator's results, a save service)."""
 
 import json
+import time
 
 import numpy as np
 import rclpy
@@ -15,6 +16,7 @@ from scanbot_bringup.mission_node import MissionNode, MissionRunner
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.grid import GridMap
+from scanbot_common.core.select_protocol import GLOBAL_NOT_READY
 from scanbot_common.core.transforms import se2_to_matrix
 
 
@@ -46,6 +48,9 @@ class Graph:
     def _select(self, request, response):
         self.calls += 1
         goal = self.answers.pop(0) if self.answers else None
+        if goal == "not ready":  # the planner has not received the first grid yet
+            response.success, response.message = False, GLOBAL_NOT_READY
+            return response
         if goal is None:
             response.success, response.message = False, "no goal left"
             return response
@@ -104,3 +109,39 @@ def test_mission_without_planners_aborts_at_startup(rclpy_context):
         node.destroy_node()
     assert node.mission.termination.value == "aborted"
     assert "startup" in node.mission.detail
+
+
+def test_a_planner_without_inputs_yet_is_asked_again(rclpy_context):
+    """Regression: at startup the global policy answered "no occupancy grid or pose yet" (it
+    got the first grid a moment after the mission did) and the mission ended at once with
+    "no goal left"."""
+    graph = Graph(rclpy_context, ["not ready", "not ready", (1.5, 1.0, "succeeded")])
+    node = _mission(rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(graph.node)
+    try:
+        assert MissionRunner(node, ex).run() == 0
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        graph.node.destroy_node()
+    assert graph.calls == 4  # two refusals, the ROI, then "no goal left"
+    assert node.mission.stats.rois == 1 and node.mission.termination.value == "no_reachable_goal"
+
+
+def test_a_planner_that_never_gets_inputs_counts_as_no_goal_after_input_wait_s(rclpy_context):
+    graph = Graph(rclpy_context, ["not ready"] * 100)
+    node = _mission(rclpy_context, input_wait_s=1.0)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(graph.node)
+    t0 = time.monotonic()
+    try:
+        assert MissionRunner(node, ex).run() == 0
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        graph.node.destroy_node()
+    assert 1.0 <= time.monotonic() - t0 < 15.0 and 3 <= graph.calls <= 10
+    assert node.mission.termination.value == "no_reachable_goal" and node.mission.stats.rois == 0

@@ -22,6 +22,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
+from scanbot_common.core.select_protocol import GLOBAL_NOT_READY, GLOBAL_POSE_STALE
 from scanbot_common.core.transforms import matrix_to_se2
 from scanbot_common.node_utils import declare_config, run_node
 from scanbot_global_planner.config import GlobalPolicyNodeConfig
@@ -99,9 +100,9 @@ class GlobalPolicyNode(Node):
     def _on_select(self, request, response):
         del request
         if self.grid is None or self.pose is None:
-            response.success, response.message = False, "no occupancy grid or pose yet"
+            response.success, response.message = False, GLOBAL_NOT_READY
         elif self._now_s() - self.pose_time_s > self.cfg.pose_timeout_s:
-            response.success, response.message = False, "pose is stale"
+            response.success, response.message = False, GLOBAL_POSE_STALE
         else:
             obs = GlobalObservation(self.grid, self.pose, self.quality, self.channel_names,
                                     tuple(self.failed))  # fmt: skip

@@ -25,6 +25,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
+from scanbot_common.core.select_protocol import LOCAL_NOT_READY, LOCAL_POSE_STALE
 from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix
 from scanbot_common.node_utils import declare_config, run_node
 from scanbot_local_planner.config import LocalPolicyNodeConfig
@@ -110,9 +111,9 @@ class LocalPolicyNode(Node):
     def _on_select(self, request, response):
         del request
         if self.grid is None or self.pose is None or self.roi is None:
-            response.success, response.message = False, "STOP: no occupancy grid, pose or ROI yet"
+            response.success, response.message = False, LOCAL_NOT_READY
         elif self._now_s() - self.pose_time_s > self.cfg.pose_timeout_s:
-            response.success, response.message = False, "STOP: pose is stale"
+            response.success, response.message = False, LOCAL_POSE_STALE
         else:
             obs = LocalObservation(self.objects, self.grid, self.pose, self.roi)
             d = self.policy.select(obs)

@@ -39,6 +39,7 @@ navigator:
       goal_timeout_s: 300.0
       pose_timeout_s: 1.0
       pose_lost_abort_s: 10.0
+      map_wait_s: 5.0
     node:
       map_frame: "map"
       control_rate_hz: 10.0

@@ -160,6 +160,10 @@ class RecoveryConfig:
     #: Abort the goal when the pose stays missing this long (a perception hiccup on a loaded
     #: machine is waited out; a dead pose source is not).
     pose_lost_abort_s: float = 10.0
+    #: A goal that arrives before the first occupancy grid is held this long (wall time) for
+    #: the grid, then rejected (0 = reject at once): at startup the mission's first goal can
+    #: overtake the first grid, which every node receives at a slightly different moment.
+    map_wait_s: float = 5.0
 
     def __post_init__(self):
         _finite_pos("stuck_window_s", self.stuck_window_s)
@@ -174,6 +178,7 @@ class RecoveryConfig:
         _finite_pos("goal_timeout_s", self.goal_timeout_s, allow_zero=True)
         _finite_pos("pose_timeout_s", self.pose_timeout_s)
         _finite_pos("pose_lost_abort_s", self.pose_lost_abort_s)
+        _finite_pos("map_wait_s", self.map_wait_s, allow_zero=True)
         _check(self.pose_lost_abort_s >= self.pose_timeout_s, "pose_lost_abort_s",
                "must be ≥ pose_timeout_s", self.pose_lost_abort_s)  # fmt: skip
 

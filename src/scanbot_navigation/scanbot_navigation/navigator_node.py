@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
@@ -67,6 +68,8 @@ class NavigatorNode(Node):
         self._pose_time_s = -math.inf
         self._stopped = True
         self._last_level = DiagnosticStatus.OK
+        #: a goal received before the first grid: (x, y, yaw, frame, source, wall time)
+        self._pending: tuple | None = None
         self.create_timer(1.0 / nc.control_rate_hz, self._on_control)
         self.create_timer(1.0 / nc.diagnostics_rate_hz, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -99,6 +102,11 @@ class NavigatorNode(Node):
             self.nav.set_map(grid)
         except ValueError as e:
             self.get_logger().warning(f"occupancy grid ignored: {e}", throttle_duration_sec=5.0)
+            return
+        if self._pending is not None:
+            x, y, yaw, frame, source, _ = self._pending
+            self._pending = None
+            self._start_goal(x, y, yaw, frame, source)
 
     def _on_pose(self, msg: Odometry) -> None:
         try:
@@ -116,7 +124,6 @@ class NavigatorNode(Node):
         self._pose_time_s = self._now_s()
 
     def _on_goal(self, msg: PoseStamped, source: str) -> None:
-        now = self._now_s()
         q = msg.pose.orientation
         try:
             if (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 0.0):  # "any heading" (a common idiom)
@@ -128,7 +135,20 @@ class NavigatorNode(Node):
         except ValueError as e:
             self._reject(source, f"invalid goal: {e}")
             return
-        decision = self.nav.set_goal(x, y, yaw, msg.header.frame_id, source, now)
+        if self.nav.costmap is None and self.cfg.recovery.map_wait_s > 0:
+            if self._pending is not None:
+                self._reject(self._pending[4], "replaced by a newer goal before the first "
+                             "occupancy grid", xy=self._pending[:2])  # fmt: skip
+            self._pending = (x, y, yaw, msg.header.frame_id, source, time.monotonic())
+            self.get_logger().info(
+                f"goal from {source} ({x:.2f}, {y:.2f}) held until the first occupancy grid"
+            )
+            return
+        self._start_goal(x, y, yaw, msg.header.frame_id, source)
+
+    def _start_goal(self, x, y, yaw, frame: str, source: str) -> None:
+        now = self._now_s()
+        decision = self.nav.set_goal(x, y, yaw, frame, source, now)
         if decision.preempted is not None:
             self._publish_result(decision.preempted)
         if not decision.accepted:
@@ -145,6 +165,11 @@ class NavigatorNode(Node):
 
     def _on_control(self) -> None:
         now = self._now_s()
+        wait = self.cfg.recovery.map_wait_s
+        if self._pending is not None and time.monotonic() - self._pending[5] > wait:
+            source, xy = self._pending[4], self._pending[:2]
+            self._pending = None
+            self._reject(source, f"no occupancy grid received in {wait:.1f} s", xy=xy)
         if self.nav.goal is None:
             if not self._stopped:
                 self.cmd_pub.publish(Twist())

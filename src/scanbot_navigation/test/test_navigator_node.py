@@ -38,7 +38,8 @@ def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
                               lambda m: results.append(json.loads(m.data)), COMMAND)  # fmt: skip
     probe.create_subscription(Path, "/scanbot/path", paths.append, COMMAND)
     node.set_parameters([Parameter("costmap.robot_radius_m", value=0.2),
-                         Parameter("recovery.pose_lost_abort_s", value=3.0)])  # fmt: skip
+                         Parameter("recovery.pose_lost_abort_s", value=3.0),
+                         Parameter("recovery.map_wait_s", value=1.0)])  # fmt: skip
     probe.create_subscription(Twist, "/cmd_vel", cmds.append, COMMAND)
     map_pub = probe.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
     pose_pub = probe.create_publisher(Odometry, "/scanbot/pose", COMMAND)
@@ -52,10 +53,12 @@ def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
         return cond()
 
     try:
-        # Before any map: rejected with a reason.
+        # Before any map: held for recovery.map_wait_s (1 s here), then rejected with a reason.
         assert spin_until(lambda: roi_pub.get_subscription_count() > 0)
+        t0 = time.monotonic()
         roi_pub.publish(goal_msg(1.0, 1.0))
         assert spin_until(lambda: len(results) == 1)
+        assert time.monotonic() - t0 >= 0.9, "rejected before map_wait_s"
         assert results[0]["status"] == "rejected" and "no occupancy grid" in results[0]["reason"]
 
         data = np.zeros((60, 80), np.int8)
@@ -108,6 +111,47 @@ def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
         assert res[0].successful and node.nav.cfg.controller.arrival_radius_m == 0.25
         res = node.set_parameters([Parameter("costmap.robot_radius_m", value=0.25)])
         assert res[0].successful and node.nav.costmap.cfg.robot_radius_m == 0.25
+    finally:
+        ex.shutdown()
+        probe.destroy_node()
+        node.destroy_node()
+
+
+def test_a_goal_that_overtakes_the_first_grid_is_started_when_the_grid_arrives(rclpy_context):
+    """Regression: at startup the mission's first look-around goal reached the navigator
+    before the first occupancy grid did and was rejected; the scan then ended at once."""
+    node = NavigatorNode(context=rclpy_context)
+    probe = rclpy.create_node("probe", context=rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(probe)
+    results, paths = [], []
+    probe.create_subscription(String, "/scanbot/navigation_result",
+                              lambda m: results.append(json.loads(m.data)), COMMAND)  # fmt: skip
+    probe.create_subscription(Path, "/scanbot/path", paths.append, COMMAND)
+    map_pub = probe.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
+    pose_pub = probe.create_publisher(Odometry, "/scanbot/pose", COMMAND)
+    nbv_pub = probe.create_publisher(PoseStamped, "/scanbot/nbv_goal", COMMAND)
+
+    def spin_until(cond, timeout=10.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            ex.spin_once(timeout_sec=0.05)
+        return cond()
+
+    try:
+        assert spin_until(lambda: nbv_pub.get_subscription_count() > 0)
+        nbv_pub.publish(goal_msg(1.0, 2.0))  # superseded by the next one: reported
+        nbv_pub.publish(goal_msg(1.5, 1.0, yaw=0.5))
+        assert spin_until(lambda: len(results) == 1)
+        assert results[0]["status"] == "rejected" and "replaced" in results[0]["reason"]
+        spin_until(lambda: False, 0.5)
+        assert len(results) == 1 and node.nav.goal is None  # held, not rejected
+        pose_pub.publish(transform_to_odometry(se2_to_matrix(0.5, 0.5, 0.0), "map", "base_link"))
+        map_pub.publish(grid_to_occupancy(GridMap(np.zeros((60, 80), np.int8), 0.05)))
+        assert spin_until(lambda: node.nav.goal is not None and len(paths) > 0)
+        assert (node.nav.goal.x, node.nav.goal.y) == (1.5, 1.0) and node.nav.goal.source == "nbv"
+        assert len(results) == 1
     finally:
         ex.shutdown()
         probe.destroy_node()

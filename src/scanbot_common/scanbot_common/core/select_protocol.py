@@ -1,0 +1,19 @@
+"""The planners' ``select`` service answers (std_srvs/Trigger), shared by the policy nodes and
+the mission node: ``success: true`` carries the goal as JSON; ``success: false`` carries the
+reason, and the reasons below mean "my inputs are not there yet" — ask again — rather than
+"nothing left to do". At startup the mission can see the first occupancy grid a moment before a
+planner does (each subscriber receives it at its own time)."""
+
+from __future__ import annotations
+
+GLOBAL_NOT_READY = "no occupancy grid or pose yet"
+GLOBAL_POSE_STALE = "pose is stale"
+LOCAL_NOT_READY = "STOP: no occupancy grid, pose or ROI yet"
+LOCAL_POSE_STALE = "STOP: pose is stale"
+
+NOT_READY = frozenset({GLOBAL_NOT_READY, GLOBAL_POSE_STALE, LOCAL_NOT_READY, LOCAL_POSE_STALE})
+
+
+def is_not_ready(success: bool, message: str) -> bool:
+    """Whether a select answer is a refusal for missing or stale inputs (worth retrying)."""
+    return not success and message in NOT_READY
