@@ -49,7 +49,10 @@ def main() -> None:
         md.append(f"| {r['pose']} | {r['seed']} | {r['setup_s']:.1f} | {r['wall_s']:.1f} | "
                   f"{r['sim_s']:.0f} | {r['frames']} | {1000 * r['wall_s'] / r['frames']:.0f} | "
                   f"{r['rtf']:.1f} |")  # fmt: skip
-    _report.write("episode", {"rows": rows}, "\n".join(md), "python bench/bench_episode.py")
+    command = (
+        f"python bench/bench_episode.py --distance-m {args.distance_m:g} --seeds {args.seeds}"
+    )
+    _report.write("episode", {"rows": rows}, "\n".join(md), command)
     print("\n".join(md))
 
 

@@ -75,20 +75,28 @@ def _mission(ctx, **params):
                        parameter_overrides=[Parameter(k, value=v) for k, v in base.items()])  # fmt: skip
 
 
-def test_mission_runs_rois_until_none_is_left_then_saves_and_reports(rclpy_context):
-    graph = Graph(rclpy_context, [(1.5, 1.0, "succeeded"), (0.5, 1.5, "unreachable")])
-    node = _mission(rclpy_context)
-    ex = SingleThreadedExecutor(context=rclpy_context)
+def _run(node, graph=None) -> int:
+    """Run the mission to its end beside ``graph``; returns its exit code."""
+    ex = SingleThreadedExecutor(context=node.context)
     ex.add_node(node)
-    ex.add_node(graph.node)
+    if graph is not None:
+        ex.add_node(graph.node)
     try:
-        assert MissionRunner(node, ex).run() == 0
+        code = MissionRunner(node, ex).run()
         for _ in range(20):  # let the latched final state arrive
             ex.spin_once(timeout_sec=0.05)
+        return code
     finally:
         ex.shutdown()
         node.destroy_node()
-        graph.node.destroy_node()
+        if graph is not None:
+            graph.node.destroy_node()
+
+
+def test_mission_runs_rois_until_none_is_left_then_saves_and_reports(rclpy_context):
+    graph = Graph(rclpy_context, [(1.5, 1.0, "succeeded"), (0.5, 1.5, "unreachable")])
+    node = _mission(rclpy_context)
+    assert _run(node, graph) == 0
     assert graph.calls == 3 and graph.saved == 1
     final = graph.states[-1]
     assert final["state"] == "finished" and final["termination"] == "no_reachable_goal"
@@ -100,13 +108,7 @@ def test_mission_runs_rois_until_none_is_left_then_saves_and_reports(rclpy_conte
 def test_mission_without_planners_aborts_at_startup(rclpy_context):
     node = _mission(rclpy_context, startup_timeout_s=1.0,
                     global_select_service="/nobody/select")  # fmt: skip
-    ex = SingleThreadedExecutor(context=rclpy_context)
-    ex.add_node(node)
-    try:
-        assert MissionRunner(node, ex).run() == 1
-    finally:
-        ex.shutdown()
-        node.destroy_node()
+    assert _run(node) == 1
     assert node.mission.termination.value == "aborted"
     assert "startup" in node.mission.detail
 
@@ -117,15 +119,7 @@ def test_a_planner_without_inputs_yet_is_asked_again(rclpy_context):
     "no goal left"."""
     graph = Graph(rclpy_context, ["not ready", "not ready", (1.5, 1.0, "succeeded")])
     node = _mission(rclpy_context)
-    ex = SingleThreadedExecutor(context=rclpy_context)
-    ex.add_node(node)
-    ex.add_node(graph.node)
-    try:
-        assert MissionRunner(node, ex).run() == 0
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        graph.node.destroy_node()
+    assert _run(node, graph) == 0
     assert graph.calls == 4  # two refusals, the ROI, then "no goal left"
     assert node.mission.stats.rois == 1 and node.mission.termination.value == "no_reachable_goal"
 
@@ -133,15 +127,7 @@ def test_a_planner_without_inputs_yet_is_asked_again(rclpy_context):
 def test_a_planner_that_never_gets_inputs_counts_as_no_goal_after_input_wait_s(rclpy_context):
     graph = Graph(rclpy_context, ["not ready"] * 100)
     node = _mission(rclpy_context, input_wait_s=1.0)
-    ex = SingleThreadedExecutor(context=rclpy_context)
-    ex.add_node(node)
-    ex.add_node(graph.node)
     t0 = time.monotonic()
-    try:
-        assert MissionRunner(node, ex).run() == 0
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        graph.node.destroy_node()
+    assert _run(node, graph) == 0
     assert 1.0 <= time.monotonic() - t0 < 15.0 and 3 <= graph.calls <= 10
     assert node.mission.termination.value == "no_reachable_goal" and node.mission.stats.rois == 0

@@ -27,31 +27,45 @@ def goal_msg(x, y, frame="map", yaw=0.0):
     return m
 
 
+class Harness:
+    """The navigator node and a probe node that feeds it and records what it publishes."""
+
+    def __init__(self, ctx):
+        self.node = NavigatorNode(context=ctx)
+        self.probe = probe = rclpy.create_node("probe", context=ctx)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+        self.ex.add_node(probe)
+        self.results, self.paths, self.cmds = [], [], []
+        probe.create_subscription(String, "/scanbot/navigation_result",
+                                  lambda m: self.results.append(json.loads(m.data)), COMMAND)  # fmt: skip
+        probe.create_subscription(Path, "/scanbot/path", self.paths.append, COMMAND)
+        probe.create_subscription(Twist, "/cmd_vel", self.cmds.append, COMMAND)
+        self.map_pub = probe.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
+        self.pose_pub = probe.create_publisher(Odometry, "/scanbot/pose", COMMAND)
+        self.roi_pub = probe.create_publisher(PoseStamped, "/scanbot/roi_goal", COMMAND)
+        self.nbv_pub = probe.create_publisher(PoseStamped, "/scanbot/nbv_goal", COMMAND)
+
+    def spin_until(self, cond, timeout=10.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            self.ex.spin_once(timeout_sec=0.05)
+        return cond()
+
+    def close(self):
+        self.ex.shutdown()
+        self.probe.destroy_node()
+        self.node.destroy_node()
+
+
 def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
-    node = NavigatorNode(context=rclpy_context)
-    probe = rclpy.create_node("probe", context=rclpy_context)
-    ex = SingleThreadedExecutor(context=rclpy_context)
-    ex.add_node(node)
-    ex.add_node(probe)
-    results, paths, cmds = [], [], []
-    probe.create_subscription(String, "/scanbot/navigation_result",
-                              lambda m: results.append(json.loads(m.data)), COMMAND)  # fmt: skip
-    probe.create_subscription(Path, "/scanbot/path", paths.append, COMMAND)
+    h = Harness(rclpy_context)
+    node, results, paths, cmds = h.node, h.results, h.paths, h.cmds
+    map_pub, pose_pub, roi_pub, nbv_pub = h.map_pub, h.pose_pub, h.roi_pub, h.nbv_pub
+    spin_until = h.spin_until
     node.set_parameters([Parameter("costmap.robot_radius_m", value=0.2),
                          Parameter("recovery.pose_lost_abort_s", value=3.0),
                          Parameter("recovery.map_wait_s", value=1.0)])  # fmt: skip
-    probe.create_subscription(Twist, "/cmd_vel", cmds.append, COMMAND)
-    map_pub = probe.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
-    pose_pub = probe.create_publisher(Odometry, "/scanbot/pose", COMMAND)
-    roi_pub = probe.create_publisher(PoseStamped, "/scanbot/roi_goal", COMMAND)
-    nbv_pub = probe.create_publisher(PoseStamped, "/scanbot/nbv_goal", COMMAND)
-
-    def spin_until(cond, timeout=10.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not cond():
-            ex.spin_once(timeout_sec=0.05)
-        return cond()
-
     try:
         # Before any map: held for recovery.map_wait_s (1 s here), then rejected with a reason.
         assert spin_until(lambda: roi_pub.get_subscription_count() > 0)
@@ -112,33 +126,15 @@ def test_node_rejects_bad_goals_survives_and_publishes_a_path(rclpy_context):
         res = node.set_parameters([Parameter("costmap.robot_radius_m", value=0.25)])
         assert res[0].successful and node.nav.costmap.cfg.robot_radius_m == 0.25
     finally:
-        ex.shutdown()
-        probe.destroy_node()
-        node.destroy_node()
+        h.close()
 
 
 def test_a_goal_that_overtakes_the_first_grid_is_started_when_the_grid_arrives(rclpy_context):
     """Regression: at startup the mission's first look-around goal reached the navigator
     before the first occupancy grid did and was rejected; the scan then ended at once."""
-    node = NavigatorNode(context=rclpy_context)
-    probe = rclpy.create_node("probe", context=rclpy_context)
-    ex = SingleThreadedExecutor(context=rclpy_context)
-    ex.add_node(node)
-    ex.add_node(probe)
-    results, paths = [], []
-    probe.create_subscription(String, "/scanbot/navigation_result",
-                              lambda m: results.append(json.loads(m.data)), COMMAND)  # fmt: skip
-    probe.create_subscription(Path, "/scanbot/path", paths.append, COMMAND)
-    map_pub = probe.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
-    pose_pub = probe.create_publisher(Odometry, "/scanbot/pose", COMMAND)
-    nbv_pub = probe.create_publisher(PoseStamped, "/scanbot/nbv_goal", COMMAND)
-
-    def spin_until(cond, timeout=10.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not cond():
-            ex.spin_once(timeout_sec=0.05)
-        return cond()
-
+    h = Harness(rclpy_context)
+    node, results, paths = h.node, h.results, h.paths
+    map_pub, pose_pub, nbv_pub, spin_until = h.map_pub, h.pose_pub, h.nbv_pub, h.spin_until
     try:
         assert spin_until(lambda: nbv_pub.get_subscription_count() > 0)
         nbv_pub.publish(goal_msg(1.0, 2.0))  # superseded by the next one: reported
@@ -153,6 +149,4 @@ def test_a_goal_that_overtakes_the_first_grid_is_started_when_the_grid_arrives(r
         assert (node.nav.goal.x, node.nav.goal.y) == (1.5, 1.0) and node.nav.goal.source == "nbv"
         assert len(results) == 1
     finally:
-        ex.shutdown()
-        probe.destroy_node()
-        node.destroy_node()
+        h.close()
