@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from typing import NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
@@ -30,6 +31,17 @@ from scanbot_common.node_utils import run_node
 from scanbot_common.qos import qos_from_name
 from scanbot_navigation.config import NavigatorConfig
 from scanbot_navigation.core.navigator import Navigator, NavResult
+
+
+class _PendingGoal(NamedTuple):
+    """A goal received before the first occupancy grid (``recovery.map_wait_s``)."""
+
+    x: float
+    y: float
+    yaw: float | None
+    frame: str
+    source: str
+    wall_s: float  # time.monotonic() when it arrived
 
 
 class NavigatorNode(Node):
@@ -68,8 +80,7 @@ class NavigatorNode(Node):
         self._pose_time_s = -math.inf
         self._stopped = True
         self._last_level = DiagnosticStatus.OK
-        #: a goal received before the first grid: (x, y, yaw, frame, source, wall time)
-        self._pending: tuple | None = None
+        self._pending: _PendingGoal | None = None
         self.create_timer(1.0 / nc.control_rate_hz, self._on_control)
         self.create_timer(1.0 / nc.diagnostics_rate_hz, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -104,9 +115,8 @@ class NavigatorNode(Node):
             self.get_logger().warning(f"occupancy grid ignored: {e}", throttle_duration_sec=5.0)
             return
         if self._pending is not None:
-            x, y, yaw, frame, source, _ = self._pending
-            self._pending = None
-            self._start_goal(x, y, yaw, frame, source)
+            p, self._pending = self._pending, None
+            self._start_goal(p.x, p.y, p.yaw, p.frame, p.source)
 
     def _on_pose(self, msg: Odometry) -> None:
         try:
@@ -136,10 +146,11 @@ class NavigatorNode(Node):
             self._reject(source, f"invalid goal: {e}")
             return
         if self.nav.costmap is None and self.cfg.recovery.map_wait_s > 0:
-            if self._pending is not None:
-                self._reject(self._pending[4], "replaced by a newer goal before the first "
-                             "occupancy grid", xy=self._pending[:2])  # fmt: skip
-            self._pending = (x, y, yaw, msg.header.frame_id, source, time.monotonic())
+            p = self._pending
+            if p is not None:
+                self._reject(p.source, "replaced by a newer goal before the first occupancy "
+                             "grid", xy=(p.x, p.y))  # fmt: skip
+            self._pending = _PendingGoal(x, y, yaw, msg.header.frame_id, source, time.monotonic())
             self.get_logger().info(
                 f"goal from {source} ({x:.2f}, {y:.2f}) held until the first occupancy grid"
             )
@@ -166,10 +177,10 @@ class NavigatorNode(Node):
     def _on_control(self) -> None:
         now = self._now_s()
         wait = self.cfg.recovery.map_wait_s
-        if self._pending is not None and time.monotonic() - self._pending[5] > wait:
-            source, xy = self._pending[4], self._pending[:2]
+        p = self._pending
+        if p is not None and time.monotonic() - p.wall_s > wait:
             self._pending = None
-            self._reject(source, f"no occupancy grid received in {wait:.1f} s", xy=xy)
+            self._reject(p.source, f"no occupancy grid received in {wait:.1f} s", xy=(p.x, p.y))
         if self.nav.goal is None:
             if not self._stopped:
                 self.cmd_pub.publish(Twist())
