@@ -1,7 +1,10 @@
 """Perception cost per frame at the default camera, and the end-to-end rate of the two nodes.
 
 1. Drives the simulated robot through a generated house (scanbot_sim_bridge core, default
-   128×128 90° camera at 10 Hz, noisy odometry and depth) and times each core per frame:
+   128×128 90° camera at 10 Hz, with exactly the evaluation's sensor model
+   ``sensor_preset("realistic")``: 0.35–4 m range, Kinect-class depth noise, grazing-angle and
+   edge dropouts, wheel odometry with 1 % / 2 % distance / turn bias; docs/sim.md, "Sensor
+   models") and times each core per frame:
    back-projection (+ normals), pose (KISS-ICP on odometry), TSDF integration, object map,
    quality map update and policy observation.
 2. Starts ``slam_fusion`` and ``quality_map`` as separate processes (the installed
@@ -18,7 +21,7 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,20 +32,22 @@ sys.path.insert(0, str(HERE))
 from _report import write  # noqa: E402
 
 from scanbot_common.core import transforms  # noqa: E402
-from scanbot_sim_bridge.config import NoiseConfig, WorldConfig  # noqa: E402
+from scanbot_sim_bridge.config import WorldConfig, sensor_preset  # noqa: E402
 from scanbot_sim_bridge.core import ground_truth as gt  # noqa: E402
 from scanbot_sim_bridge.core.scene import generate_scene  # noqa: E402
 from scanbot_sim_bridge.core.world import SimWorld  # noqa: E402
 
-#: Odometry and depth noise of the benchmark runs (per 50 Hz step; see NoiseConfig).
-NOISE = dict(
-    depth_sigma_base_m=0.002,
-    depth_sigma_quadratic_per_m=0.002,
-    depth_dropout=0.01,
-    odom_linear_sigma=0.3,
-    odom_angular_sigma=0.3,
-    odom_yaw_drift_radps=0.01,
-)
+#: The sensor model of the benchmark runs: the evaluation's default (see sensor_preset).
+SENSOR = "realistic"
+_CAMERA, _NOISE = sensor_preset(SENSOR)
+#: Every parameter of that model as recorded with the results (camera range, noise fields;
+#: the noise seed of each drive is its scene seed).
+NOISE = {
+    "sensor": SENSOR,
+    "camera.min_range_m": _CAMERA.min_range_m,
+    "camera.max_range_m": _CAMERA.max_range_m,
+    **{f"noise.{k}": v for k, v in asdict(_NOISE).items() if k != "seed"},
+}
 CAMERA_RATE_HZ = 10.0
 
 
@@ -90,11 +95,14 @@ def _path(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> li
 def drive(split: str, seed: int, length_m: float, max_frames: int | None = None):
     """Drive between random reachable goals until ``length_m`` (GT) is travelled.
 
-    Returns (scene, world, frames). The driver steers on ground truth (it stands in for the
-    navigator); the recorded odometry is the noisy one.
+    Returns (scene, world, frames). The world has the camera and noise of
+    ``sensor_preset(SENSOR, seed)`` (the evaluation's realistic sensor). The driver steers on
+    ground truth (it stands in for the navigator); the recorded odometry and depth are the
+    noisy ones.
     """
     scene = generate_scene(split, seed)
-    world = SimWorld(scene, WorldConfig(noise=NoiseConfig(seed=seed, **NOISE)))
+    camera, noise = sensor_preset(SENSOR, seed=seed)
+    world = SimWorld(scene, WorldConfig(camera=camera, noise=noise))
     rc = world.config.robot
     reach = gt.reachable_grid(scene, rc.radius_m + 0.1)
     free = reach.data == 0
@@ -358,7 +366,8 @@ def main():
     md = f"""### Perception (scanbot_perception)
 
 Per frame at the default camera ({cam.width_px}×{cam.height_px}, {cam.hfov_deg:.0f}° HFOV), {len(frames)}
-frames of a drive through generated house medium/900 (depth and odometry noise on), one process:
+frames of a drive through generated house medium/900 (the evaluation's realistic sensor,
+`sensor_preset("realistic")`: depth noise, dropouts, 0.35–4 m range, biased odometry), one process:
 
 | stage | mean ms | p95 ms |
 |---|---|---|

@@ -17,8 +17,26 @@ launch:
 - arg: {name: odom_linear_sigma, default: "0.0"}
 - arg: {name: odom_angular_sigma, default: "0.0"}
 - arg: {name: odom_yaw_drift_radps, default: "0.0"}
+# the depth sensor model (scan --sensor sets the preset's values; defaults: ideal)
+- arg: {name: depth_sigma_base_m, default: "0.0"}
+- arg: {name: depth_sigma_quadratic_per_m, default: "0.0"}
+- arg: {name: depth_sigma_offset_m, default: "0.0"}
+- arg: {name: depth_dropout, default: "0.0"}
+- arg: {name: grazing_dropout_start_deg, default: "90.0"}
+- arg: {name: grazing_dropout_full_deg, default: "90.0"}
+- arg: {name: edge_dropout_m, default: "0.0"}
+- arg: {name: edge_dropout_prob, default: "1.0"}
+- arg: {name: odom_linear_bias, default: "0.0"}
+- arg: {name: odom_turn_bias, default: "0.0"}
+- arg: {name: camera_min_range_m, default: "0.1"}
+- arg: {name: camera_max_range_m, default: "10.0"}
 # SLAM poses: the map-frame start pose of the robot (the odometry origin), "[x, y, yaw]"
 - arg: {name: odom_origin, default: "[0.0, 0.0, 0.0]"}
+# the quality map's side (metres, a 12 m multiple, centred on the start) and its matching
+# global_pool = side / 0.05 / 80 (the policy observation stays 80 x 80): set both, as
+# `scanbot scan` does from the scene (QualityMapConfig().sized(map_size_for_scene(scene)))
+- arg: {name: map_size_m, default: "36.0"}
+- arg: {name: map_global_pool, default: "9"}
 - node:
     pkg: scanbot_sim_bridge
     exec: sim_bridge
@@ -34,6 +52,18 @@ launch:
     - {name: noise.odom_angular_sigma, value: $(var odom_angular_sigma)}
     - {name: noise.odom_yaw_drift_radps, value: $(var odom_yaw_drift_radps)}
     - {name: noise.seed, value: $(var seed)}
+    - {name: noise.depth_sigma_base_m, value: $(var depth_sigma_base_m)}
+    - {name: noise.depth_sigma_quadratic_per_m, value: $(var depth_sigma_quadratic_per_m)}
+    - {name: noise.depth_sigma_offset_m, value: $(var depth_sigma_offset_m)}
+    - {name: noise.depth_dropout, value: $(var depth_dropout)}
+    - {name: noise.grazing_dropout_start_deg, value: $(var grazing_dropout_start_deg)}
+    - {name: noise.grazing_dropout_full_deg, value: $(var grazing_dropout_full_deg)}
+    - {name: noise.edge_dropout_m, value: $(var edge_dropout_m)}
+    - {name: noise.edge_dropout_prob, value: $(var edge_dropout_prob)}
+    - {name: noise.odom_linear_bias, value: $(var odom_linear_bias)}
+    - {name: noise.odom_turn_bias, value: $(var odom_turn_bias)}
+    - {name: camera.min_range_m, value: $(var camera_min_range_m)}
+    - {name: camera.max_range_m, value: $(var camera_max_range_m)}
 - node:
     pkg: scanbot_perception
     exec: slam_fusion
@@ -52,6 +82,8 @@ launch:
     param:
     - {from: "$(find-pkg-share scanbot_perception)/config/quality_map.yaml"}
     - {name: output_dir, value: $(var run_dir)}
+    - {name: map.map_size_m, value: $(var map_size_m)}
+    - {name: map.global_pool, value: $(var map_global_pool)}
 - node:
     pkg: scanbot_navigation
     exec: navigator

@@ -2,12 +2,14 @@
 
 scanbot evaluate ...   methods × scenes × seeds in the in-process runner (see --help)
 scanbot launch GRAPH   start a graph file's nodes with the launcher
+scanbot compare RUN... paired comparison of methods against a baseline (see --help)
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def _launch(argv) -> int:
@@ -36,9 +38,76 @@ def _launch(argv) -> int:
     return 0 if res.ok else 1
 
 
+def _compare(argv) -> int:
+    from scanbot_bringup.paired import DEFAULT_METRICS, METRICS, compare_episodes, method_of
+    from scanbot_bringup.report import HOW_TO_READ, load_runs, paired_tables
+
+    p = argparse.ArgumentParser(
+        prog="scanbot compare",
+        description="paired comparison (per scene) of methods against a baseline, as markdown",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR",
+                   help="run directories (episodes/*.json); a later one's episode replaces an "
+                   "earlier one's of the same method and scene")  # fmt: skip
+    p.add_argument("--baseline", default="frontier", help="the method compared against")
+    p.add_argument("--methods", default="", help="comma-separated (default: every other one)")
+    p.add_argument("--metrics", default=",".join(DEFAULT_METRICS),
+                   help=f"comma-separated, from {', '.join(METRICS)}")  # fmt: skip
+    p.add_argument("--out", default="", help="also write the tables to this file")
+    a = p.parse_args(argv)
+    for r in a.runs:
+        if not Path(r, "episodes").is_dir():
+            p.error(f"{r}: not a run directory (no episodes/ folder)")
+    try:
+        eps, replaced = load_runs(a.runs)
+    except (OSError, ValueError, KeyError) as exc:
+        p.error(f"reading episodes: {exc!r}")
+    if not eps:
+        p.error(f"no episodes in {', '.join(f'{r}/episodes/' for r in a.runs)}")
+    present = sorted({method_of(e) for e in eps})
+    metrics = [m.strip() for m in a.metrics.split(",") if m.strip()]
+    for m in metrics:
+        if m not in METRICS:
+            p.error(f"--metrics: unknown metric {m!r}; choose from {', '.join(METRICS)}")
+    if not metrics:
+        p.error("--metrics: none given")
+    methods = [m.strip() for m in a.methods.split(",") if m.strip()]
+    for m in [a.baseline, *methods]:
+        if m not in present:
+            p.error(f"unknown method {m!r}: the episodes have {', '.join(present)}")
+    if not methods:
+        methods = [m for m in present if m != a.baseline]
+        if not methods:
+            p.error(f"only the baseline {a.baseline!r} is in the episodes: nothing to compare")
+    comps = compare_episodes(eps, a.baseline, methods, metrics)
+    if a.methods:
+        for m in methods:
+            if not any(c.method == m for c in comps):
+                p.error(f"no common scenes: {m!r} and {a.baseline!r} share no (split, seed, "
+                        "pose mode, sensor)")  # fmt: skip
+    if not comps:
+        p.error(f"no common scenes: no method shares a scene with {a.baseline!r}")
+    for m in methods:
+        if not any(c.method == m for c in comps):
+            print(f"note: {m!r} shares no scene with {a.baseline!r}: left out", file=sys.stderr)
+    if replaced:
+        print(
+            f"note: {replaced} episodes replaced by a later run directory's (same method, scene)",
+            file=sys.stderr,
+        )
+    text = "\n".join([f"## Paired comparison against {a.baseline}", "", HOW_TO_READ, "",
+                      *paired_tables(comps)])  # fmt: skip
+    print(text)
+    if a.out:
+        Path(a.out).write_text(text + "\n")
+        print(f"written: {a.out}", file=sys.stderr)
+    return 0
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    commands = {"evaluate": None, "scan": None, "replay": None, "launch": _launch}
+    commands = {"evaluate": None, "scan": None, "replay": None, "launch": _launch,
+                "compare": _compare}  # fmt: skip
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in commands:
         print(__doc__.strip(), file=sys.stderr)
         return 0 if argv and argv[0] in ("-h", "--help") else 2

@@ -2,7 +2,8 @@
 
 Writes into the run directory::
 
-    episodes/<split>_<seed>_<method>_<pose>.json   one file per episode (resumable: existing
+    episodes/<split>_<seed>_<method>_<pose>_<sensor>.json
+                                                   one file per episode (resumable: existing
                                                    files are kept, only missing ones run)
     results.md                                      mean ± std per split, method and pose mode
     curves_<split>.png                              SC, MC, OQ against distance (mean ± std)
@@ -17,14 +18,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-#: Seeds ≥ this are the evaluation split; training uses seeds below it (never evaluated on).
-EVAL_SEED_BASE = 100_000
+from scanbot_common.core.seeds import EVAL_SEED_BASE, VALIDATION_SEEDS, seed_role  # noqa: F401
+
 #: Distance budget per split (m): the curves and the area under them are taken up to it.
 BUDGET_M = {"small": 60.0, "medium": 120.0, "large": 200.0, "xlarge": 400.0}
 METHODS = ("frontier+greedy", "frontier", "random", "random+greedy", "oracle")
@@ -50,21 +52,55 @@ def parse_seeds(text: str) -> list[int]:
     return sorted(out)
 
 
-def episode_id(split: str, seed: int, method: str, pose: str) -> str:
-    return f"{split}_{seed}_{method.replace('+', '-')}_{pose}"
+def episode_id(split: str, scene: int | str, method: str, pose: str, sensor: str) -> str:
+    """``<split>_<seed or scene file stem>_<method>_<pose>_<sensor>``."""
+    return f"{split}_{scene}_{method.replace('+', '-')}_{pose}_{sensor}"
 
 
-def _episode_config(split, seed, method, pose, max_distance_m):
+def split_of_area(area_m2: float) -> str:
+    """The split of a navigable area (m²): the paper's ranges, the gaps between them split at
+    their midpoints (a user's floor plan of 98 m² is small, of 250 m² large)."""
+    from scanbot_sim_bridge.core.scene import SPLITS
+
+    if not (math.isfinite(area_m2) and area_m2 > 0):
+        raise ValueError(f"navigable area: must be > 0, got {area_m2}")
+    names = list(SPLITS)
+    for a, b in zip(names, names[1:], strict=False):
+        if area_m2 <= (SPLITS[a][1] + SPLITS[b][0]) / 2:
+            return a
+    return names[-1]
+
+
+def scene_files(pattern: str) -> list[Path]:
+    """A directory (its ``*.json``) or a glob → sorted scene files; ValueError when none."""
+    import glob
+
+    p = Path(pattern)
+    files = sorted(p.glob("*.json")) if p.is_dir() else sorted(Path(f) for f in glob.glob(pattern))
+    files = [f for f in files if f.is_file()]
+    if not files:
+        raise ValueError(f"--scene-files: no scene file matches {pattern!r}")
+    return files
+
+
+def _episode_config(job: dict):
+    from dataclasses import replace
+
     from scanbot_bringup.core.episode import EpisodeConfig
 
+    method = job["method"]
     if method == "oracle":
         gp, lp = "oracle", "none"
     elif "+" in method:
         gp, lp = method.split("+", 1)
     else:
         gp, lp = method, "none"
-    return EpisodeConfig(split=split, seed=seed, pose_mode=pose, global_policy=gp,
-                         local_policy=lp, max_distance_m=max_distance_m)  # fmt: skip
+    cfg = EpisodeConfig(split=job["split"], seed=job["seed"], scene_file=job.get("scene_file", ""),
+                        pose_mode=job["pose"], sensor=job["sensor"], global_policy=gp,
+                        local_policy=lp, max_distance_m=job["budget"])  # fmt: skip
+    if job.get("frontier"):
+        cfg = replace(cfg, frontier=replace(cfg.frontier, **job["frontier"]))
+    return cfg
 
 
 def run_one(job: dict) -> dict:
@@ -73,11 +109,12 @@ def run_one(job: dict) -> dict:
     from scanbot_bringup.report import plot_trajectory
 
     out = Path(job["out"])
-    cfg = _episode_config(job["split"], job["seed"], job["method"], job["pose"], job["budget"])
-    res = run_episode(cfg)
+    res = run_episode(_episode_config(job))
     data = res.to_json()
     data["episode"] = job["id"]
     data["method"] = job["method"]
+    if job.get("scene_file"):
+        data["scene"].update(seed=job["scene"], file=job["scene_file"])
     tmp = out / "episodes" / (job["id"] + ".json.tmp")
     tmp.write_text(json.dumps(data))
     os.replace(tmp, out / "episodes" / (job["id"] + ".json"))
@@ -98,7 +135,25 @@ def main(argv=None) -> int:
         default=f"{EVAL_SEED_BASE}-{EVAL_SEED_BASE + 9}",
         help="scene seeds, e.g. 100000-100009 (evaluation seeds are ≥ 100000)",
     )
+    p.add_argument(
+        "--scene-files",
+        default="",
+        help="evaluate on scene files instead of generated houses: a directory of *.json or a "
+        "glob; each file's split comes from its navigable area (--splits and --seeds ignored)",
+    )
     p.add_argument("--pose-modes", default="gt", help="comma-separated: gt,slam")
+    p.add_argument(
+        "--sensors",
+        default="realistic",
+        help="comma-separated sensor models: realistic (structured-light noise, missing "
+        "returns, odometry drift), ideal",
+    )
+    p.add_argument(
+        "--frontier",
+        default="",
+        help="FrontierConfig overrides as JSON, e.g. '{\"potential_scale\": 2.0}' (tuning "
+        "runs; recorded in every episode's config)",
+    )
     p.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
     p.add_argument("--out", default="", help="run directory (default runs/eval_<time>)")
     p.add_argument(
@@ -127,29 +182,70 @@ def main(argv=None) -> int:
     for s in poses:
         if s not in ("gt", "slam"):
             p.error(f"--pose-modes: unknown pose mode {s!r}")
+    sensors = [s.strip() for s in args.sensors.split(",") if s.strip()]
+    for s in sensors:
+        if s not in ("realistic", "ideal"):
+            p.error(f"--sensors: unknown sensor {s!r}; choose from realistic, ideal")
+    frontier = {}
+    if args.frontier:
+        from dataclasses import fields
+
+        from scanbot_global_planner.core.frontier import FrontierConfig
+
+        try:
+            frontier = json.loads(args.frontier)
+            if not isinstance(frontier, dict):
+                raise ValueError("expected a JSON object")
+            FrontierConfig(**frontier)
+        except (ValueError, TypeError) as exc:
+            names = ", ".join(f.name for f in fields(FrontierConfig))
+            p.error(f"--frontier: {exc} (fields: {names})")
     try:
         seeds = parse_seeds(args.seeds)
     except ValueError as exc:
         p.error(str(exc))
-    if min(seeds) < EVAL_SEED_BASE and not args.allow_training_seeds:
-        p.error(f"--seeds: {min(seeds)} is a training seed (< {EVAL_SEED_BASE})")
+    if not args.scene_files and min(seeds) < EVAL_SEED_BASE and not args.allow_training_seeds:
+        p.error(
+            f"--seeds: {min(seeds)} is a {seed_role(min(seeds))} seed (< {EVAL_SEED_BASE}); "
+            "pass --allow-training-seeds to run it"
+        )
+    scenes = []  # (split, scene key, seed, scene file)
+    if args.scene_files:
+        from scanbot_sim_bridge.core import ground_truth as gt
+        from scanbot_sim_bridge.core.scene import Scene
+
+        try:
+            for f in scene_files(args.scene_files):
+                sc = Scene.load(f)
+                split = split_of_area(gt.navigable_area_m2(sc))
+                scenes.append((split, f.stem, 0, str(f.resolve())))
+        except ValueError as exc:
+            p.error(str(exc))
+        splits = [s for s in BUDGET_M if any(x[0] == s for x in scenes)]
+    else:
+        scenes = [(split, seed, seed, "") for split in splits for seed in seeds]
     out = Path(args.out or f"runs/eval_{time.strftime('%Y%m%d_%H%M%S')}")
     (out / "episodes").mkdir(parents=True, exist_ok=True)
     (out / "trajectories").mkdir(exist_ok=True)
 
     jobs = []
-    for split in splits:
+    for split, key, seed, sfile in scenes:
         budget = args.budget_m or BUDGET_M[split]
-        for seed in seeds:
-            for method in methods:
-                for pose in poses:
-                    eid = episode_id(split, seed, method, pose)
+        for method in methods:
+            for pose in poses:
+                for sensor in sensors:
+                    eid = episode_id(split, key, method, pose, sensor)
                     if (out / "episodes" / f"{eid}.json").exists():
                         continue
-                    jobs.append({"id": eid, "split": split, "seed": seed, "method": method,
-                                 "pose": pose, "budget": budget, "out": str(out)})  # fmt: skip
-    # cheapest and most-used first: GT before SLAM, small before medium, then by seed
-    jobs.sort(key=lambda j: (poses.index(j["pose"]), splits.index(j["split"]), j["seed"],
+                    job = {"id": eid, "split": split, "seed": seed, "scene": key,
+                           "scene_file": sfile, "method": method, "pose": pose,
+                           "sensor": sensor, "budget": budget, "out": str(out)}  # fmt: skip
+                    if frontier:
+                        job["frontier"] = frontier
+                    jobs.append(job)
+    # cheapest and most-used first: GT before SLAM, small before medium, then by scene
+    jobs.sort(key=lambda j: (poses.index(j["pose"]), sensors.index(j["sensor"]),
+                             splits.index(j["split"]), str(j["scene"]),
                              methods.index(j["method"])))  # fmt: skip
     meta_path = out / "run.json"
     run_meta = json.loads(meta_path.read_text()) if meta_path.exists() else {"commands": []}
@@ -158,6 +254,7 @@ def main(argv=None) -> int:
             "scanbot evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
         )
         run_meta.setdefault("code", []).append(_code_version())
+        run_meta["sensors"] = _sensor_parameters(sensors)
         meta_path.write_text(json.dumps(run_meta, indent=2))
     if not args.report_only and jobs:
         _run_jobs(jobs, args.workers)
@@ -166,6 +263,22 @@ def main(argv=None) -> int:
     path = write_report(out)
     print(f"report: {path}")
     return 0
+
+
+def _sensor_parameters(sensors: list[str]) -> dict:
+    """Every parameter of each sensor model (camera ranges, depth and odometry noise)."""
+    from dataclasses import asdict
+
+    from scanbot_sim_bridge.config import sensor_preset
+
+    out = {}
+    for name in sensors:
+        cam, noise = sensor_preset(name)
+        d = asdict(noise)
+        d.pop("seed")
+        out[name] = {"camera_min_range_m": cam.min_range_m, "camera_max_range_m": cam.max_range_m,
+                     **d, "seed": "the scene seed"}  # fmt: skip
+    return out
 
 
 def _code_version() -> str:

@@ -50,7 +50,7 @@ def replay(bag: Path, pose_mode: str = "gt", tol_s: float = 0.05) -> dict:
 
     from scanbot_bringup.core import metrics
     from scanbot_bringup.core.bag import TYPESTORE, read_bag
-    from scanbot_bringup.core.fusion import Fusion
+    from scanbot_bringup.core.fusion import Fusion, map_size_for_scene
     from scanbot_common import conversions as cv
     from scanbot_common.core import transforms
 
@@ -93,7 +93,9 @@ def replay(bag: Path, pose_mode: str = "gt", tol_s: float = 0.05) -> dict:
     if pose_mode == "gt" and not gt_track.stamps:
         raise ValueError(f"{bag}: no /sim/ground_truth/odom: replay with --pose-mode slam")
     start = (gt_track.poses[0] if gt_track.stamps else np.eye(4))[:2, 3]
-    fusion = Fusion(pose_mode, T_base_camera, (float(start[0]), float(start[1])), categories)
+    map_size = None if scene is None else map_size_for_scene(scene)
+    fusion = Fusion(pose_mode, T_base_camera, (float(start[0]), float(start[1])), categories,
+                    map_size_m=map_size)  # fmt: skip
     tol = int(tol_s * 1e9)
     # with ground truth in the bag, SLAM runs in the GT map frame (odometry anchored at the
     # first GT pose) so its maps can be scored; without, the map frame is the odometry's

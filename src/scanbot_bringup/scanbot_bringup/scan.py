@@ -96,16 +96,39 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
 
 
 def _slam_args(split: str, seed: int) -> dict[str, str]:
-    """Graph arguments of SLAM poses as the in-process runner has them: its wheel-odometry
-    noise, and the odometry anchored at the scene's start pose (the map frame of the GT)."""
-    from scanbot_bringup.core.episode import SLAM_NOISE
+    """Graph arguments of SLAM poses as the in-process runner has them: the odometry anchored
+    at the scene's start pose (the map frame of the GT)."""
     from scanbot_sim_bridge.core.scene import generate_scene
 
     start = generate_scene(split, seed).start
-    args = {k: str(getattr(SLAM_NOISE, k))
-            for k in ("odom_linear_sigma", "odom_angular_sigma", "odom_yaw_drift_radps")}  # fmt: skip
-    args["odom_origin"] = f"[{start.x_m}, {start.y_m}, {start.yaw_rad}]"
+    return {"odom_origin": f"[{start.x_m}, {start.y_m}, {start.yaw_rad}]"}
+
+
+def _sensor_args(split: str, seed: int, sensor: str, pose_mode: str) -> dict[str, str]:
+    """Graph arguments of the sensor model exactly as the in-process runner applies it
+    (``episode.sensor_world``): every depth and odometry noise parameter and the camera's
+    range; the noise seeded by the scene seed."""
+    from dataclasses import asdict
+
+    from scanbot_bringup.core.episode import EpisodeConfig, sensor_world
+
+    world = sensor_world(EpisodeConfig(split=split, seed=seed, sensor=sensor,
+                                       pose_mode="gt" if pose_mode == "external" else "slam"))  # fmt: skip
+    args = {k: str(v) for k, v in asdict(world.noise).items() if k != "seed"}
+    args["camera_min_range_m"] = str(world.camera.min_range_m)
+    args["camera_max_range_m"] = str(world.camera.max_range_m)
     return args
+
+
+def _map_args(split: str, seed: int) -> dict[str, str]:
+    """Graph arguments of the quality map's size for the scene (the in-process runner's): the
+    smallest 12 m multiple ≥ 36 m that covers the house from its start, and its global_pool."""
+    from scanbot_bringup.core.fusion import map_size_for_scene
+    from scanbot_perception.config import QualityMapConfig
+    from scanbot_sim_bridge.core.scene import generate_scene
+
+    cfg = QualityMapConfig().sized(map_size_for_scene(generate_scene(split, seed)))
+    return {"map_size_m": f"{cfg.map_size_m:.1f}", "map_global_pool": str(cfg.global_pool)}
 
 
 def main(argv=None) -> int:
@@ -116,6 +139,8 @@ def main(argv=None) -> int:
     p.add_argument("--pose-mode", default="external", choices=["external", "odometry_icp"],
                    help="external = ground-truth pose; odometry_icp = KISS-ICP on odometry "
                         "(with the in-process SLAM mode's odometry noise)")  # fmt: skip
+    p.add_argument("--sensor", default="realistic", choices=["realistic", "ideal"],
+                   help="depth and odometry noise model (scanbot_sim_bridge sensor_preset)")  # fmt: skip
     p.add_argument("--real-time-factor", type=float, default=1.0)
     p.add_argument("--max-distance-m", type=float, default=60.0)
     p.add_argument("--timeout-s", type=float, default=3600.0, help="wall-clock limit")
@@ -135,6 +160,8 @@ def main(argv=None) -> int:
         {"split": a.split, "seed": str(a.seed), "run_dir": str(run_dir),
          "pose_mode": a.pose_mode, "real_time_factor": str(a.real_time_factor),
          **(_slam_args(a.split, a.seed) if a.pose_mode == "odometry_icp" else {}),
+         **_sensor_args(a.split, a.seed, a.sensor, a.pose_mode),
+         **_map_args(a.split, a.seed),
          "max_distance_m": str(a.max_distance_m)},
     )  # fmt: skip
     print(f"scan: {a.split} house, seed {a.seed}, run directory {run_dir}", flush=True)
@@ -154,7 +181,8 @@ def main(argv=None) -> int:
     m = run_metrics(run_dir, a.split, a.seed)
     tg, te = m.pop("_trajectories")
     ep = {"episode": run_dir.name, "scene": {"split": a.split, "seed": a.seed},
-          "config": {"pose_mode": "gt" if a.pose_mode == "external" else "slam"},
+          "config": {"pose_mode": "gt" if a.pose_mode == "external" else "slam",
+                     "sensor": a.sensor},
           "trajectory_gt": tg.tolist(), "trajectory_est": te.tolist(),
           "final": {"sc": m.get("sc", {"0.05": float("nan")}), "mc": m.get("mc", float("nan")),
                     "distance_m": m.get("distance_m", 0.0)},

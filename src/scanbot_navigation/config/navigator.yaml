@@ -10,6 +10,7 @@ navigator:
       unknown_cost: 1.0
       occupied_threshold: 50
       unknown_is_blocked: false
+      map_edge_is_obstacle: true
     planner:
       max_expansions_per_cell: 8.0
       escape_radius_m: 0.5

@@ -43,6 +43,10 @@ class CostmapConfig:
     occupied_threshold: int = 50
     #: Treat unknown cells as blocked instead (for a "known space only" mode).
     unknown_is_blocked: bool = False
+    #: Treat the space just outside the grid as an obstacle, so the robot keeps its radius +
+    #: margin inside the map: the map builder drops points beyond its edge, so a wall there is
+    #: never marked (a house reaching past the quality map's 18 m half side).
+    map_edge_is_obstacle: bool = True
 
     def __post_init__(self):
         _finite_pos("robot_radius_m", self.robot_radius_m, allow_zero=True)

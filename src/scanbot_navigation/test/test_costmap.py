@@ -1,6 +1,7 @@
 """Costmap: hard inflation, soft band, unknown cost, and local updates equal a full rebuild."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,7 +17,11 @@ def test_inflation_blocks_robot_radius_and_decays_over_the_band():
     data = np.zeros((61, 61), np.int8)
     data[30, 30] = 100
     cfg = CostmapConfig(
-        robot_radius_m=0.2, safety_margin_m=0.05, inflation_band_m=0.3, inflation_cost=4.0
+        robot_radius_m=0.2,
+        safety_margin_m=0.05,
+        inflation_band_m=0.3,
+        inflation_cost=4.0,
+        map_edge_is_obstacle=False,
     )
     pen = Costmap(cfg, GridMap(data, RES)).pen
     blocked_m = 0.2 + 0.05 + RES / 2
@@ -37,15 +42,17 @@ def test_inflation_blocks_robot_radius_and_decays_over_the_band():
 def test_unknown_is_traversable_at_its_cost_or_blocked_when_asked():
     data = np.full((20, 20), -1, np.int8)
     data[:, :10] = 0
-    pen = Costmap(CostmapConfig(unknown_cost=2.5), GridMap(data, RES)).pen
+    no_edge = CostmapConfig(map_edge_is_obstacle=False)
+    pen = Costmap(replace(no_edge, unknown_cost=2.5), GridMap(data, RES)).pen
     assert (pen[:, :10] == 0).all() and (pen[:, 10:] == 2.5).all()
-    pen = Costmap(CostmapConfig(unknown_is_blocked=True), GridMap(data, RES)).pen
+    pen = Costmap(replace(no_edge, unknown_is_blocked=True), GridMap(data, RES)).pen
     assert np.isinf(pen[:, 10:]).all()
 
 
-def test_local_updates_equal_a_full_rebuild():
+@pytest.mark.parametrize("edge", [True, False])
+def test_local_updates_equal_a_full_rebuild(edge):
     rng = np.random.default_rng(5)
-    cfg = CostmapConfig()
+    cfg = CostmapConfig(map_edge_is_obstacle=edge)
     data = np.full((150, 170), -1, np.int8)
     cm = Costmap(cfg, GridMap(data.copy(), RES))
     for _ in range(60):
@@ -63,7 +70,7 @@ def test_local_updates_equal_a_full_rebuild():
 
 def test_recovery_obstacles_are_added_and_cleared():
     data = np.zeros((40, 40), np.int8)
-    cm = Costmap(CostmapConfig(), GridMap(data, RES))
+    cm = Costmap(CostmapConfig(map_edge_is_obstacle=False), GridMap(data, RES))
     rows, cols = cm.add_obstacles(np.array([20]), np.array([20]))
     assert len(rows) > 0 and np.isinf(cm.pen[20, 20])
     rows2, _ = cm.clear_obstacles()
@@ -74,3 +81,20 @@ def test_geometry_change_is_refused():
     cm = Costmap(CostmapConfig(), GridMap(np.zeros((10, 10), np.int8), RES))
     with pytest.raises(ValueError, match="geometry"):
         cm.update(GridMap(np.zeros((10, 11), np.int8), RES))
+
+
+def test_map_edge_is_an_obstacle_beyond_which_nothing_is_mapped():
+    # medium house 100009: the 36 m quality map, centred on the start, ended 8 cm inside a
+    # corridor wall's end (the map drops points beyond its edge), so the wall was never marked
+    # and the robot, passing the door next to it, ran into it (29 collision steps).
+    data = np.zeros((40, 60), np.int8)
+    pen = Costmap(CostmapConfig(), GridMap(data, RES)).pen
+    blocked_m = 0.3 + 0.05 + RES / 2
+    for k in range(12):
+        d = (k + 1) * RES  # cell k's centre lies (k + 1) cells from the ring outside the grid
+        blocked = d <= blocked_m
+        for value in (pen[20, k], pen[20, -1 - k], pen[k, 30], pen[-1 - k, 30]):
+            assert (value == math.inf) == blocked, f"cell {k} from the edge"
+    assert pen[20, 30] == 0.0
+    off = Costmap(CostmapConfig(map_edge_is_obstacle=False), GridMap(data, RES)).pen
+    assert (off == 0).all()

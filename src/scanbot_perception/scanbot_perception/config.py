@@ -7,7 +7,7 @@ ROS parameters and YAML keys are the field names one-for-one (see ``config/*.yam
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 
 def _positive(obj, *names: str) -> None:
@@ -166,6 +166,26 @@ DEFAULT_CATEGORIES = (
 #: Categories that are building structure, not objects: no semantic or quality channel.
 DEFAULT_STRUCTURAL = ("wall", "floor", "ceiling", "door", "window")
 
+#: The policy observation's side in cells (global view and egocentric crop), fixed for a
+#: learned policy whatever the map size.
+OBSERVATION_CELLS = 80
+#: The default (smallest) map side and the step of larger ones (metres): at 5 cm cells and
+#: crop_pool 3 a map is a whole number of 12 m crops (240 cells), so that
+#: global_pool = map_cells / OBSERVATION_CELLS is a whole multiple of crop_pool.
+MIN_MAP_SIZE_M = 36.0
+MAP_SIZE_STEP_M = 12.0
+
+
+def map_size_for_extent(max_abs_offset_m: float, margin_m: float = 1.0) -> float:
+    """Smallest map side (metres; a multiple of 12 m, at least 36 m) whose half covers
+    ``max_abs_offset_m + margin_m``: the farthest point of the house from the start along x or
+    y (the map is centred on the start), plus a margin."""
+    for name, v in (("max_abs_offset_m", max_abs_offset_m), ("margin_m", margin_m)):
+        if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+            raise ValueError(f"map_size_for_extent: {name} must be finite and ≥ 0, got {v!r}")
+    steps = math.ceil(round(2.0 * (max_abs_offset_m + margin_m) / MAP_SIZE_STEP_M, 9))
+    return max(MIN_MAP_SIZE_M, steps * MAP_SIZE_STEP_M)
+
 
 @dataclass(frozen=True)
 class QualityMapConfig:
@@ -178,10 +198,16 @@ class QualityMapConfig:
     #: where depth is known (the frame-cloud producer, :func:`project_depth`).
     min_depth_m: float = 0.1
     max_depth_m: float = 3.0
-    #: Height band above the floor for obstacle, quality and semantic channels (metres). The
-    #: reference's CUDA path uses the camera height as the top.
+    #: Height band above the floor for the quality and semantic channels (metres), and the
+    #: bottom of the obstacle band. The reference's CUDA path uses the camera height as the top.
     min_height_m: float = 0.2
     max_height_m: float = 1.25
+    #: Top of the obstacle band (obstacle channel, occupancy grid): the robot's height (the
+    #: simulated base collides with every box whose bottom is below RobotConfig.height_m =
+    #: 1.3 m) plus a margin, so an overhang between the camera and the top of the robot (a
+    #: lamp shade at 1.28 m) is an obstacle. The level camera at 1.25 m sees up to 1.25 + r at
+    #: horizontal distance r, so 1.35 m is in view from 0.1 m on.
+    obstacle_max_height_m: float = 1.35
     #: q = (d_max − |d − d_best|)/d_max with d_max = max(max_depth − d_best, d_best).
     best_distance_m: float = 1.5
     num_direction_bins: int = 8
@@ -208,6 +234,15 @@ class QualityMapConfig:
         _non_negative(self, "min_depth_m", "min_height_m", "quality_levels")
         if self.max_height_m <= self.min_height_m:
             raise ValueError("QualityMapConfig.max_height_m: must be larger than min_height_m")
+        if not (
+            isinstance(self.obstacle_max_height_m, int | float)
+            and math.isfinite(self.obstacle_max_height_m)
+            and self.obstacle_max_height_m > self.min_height_m
+        ):
+            raise ValueError(
+                "QualityMapConfig.obstacle_max_height_m: must be finite and larger than "
+                f"min_height_m, got {self.obstacle_max_height_m!r}"
+            )
         if self.max_depth_m <= self.min_depth_m:
             raise ValueError("QualityMapConfig.max_depth_m: must be larger than min_depth_m")
         cells = self.map_cells
@@ -239,6 +274,23 @@ class QualityMapConfig:
     @property
     def observation_cells(self) -> int:
         return self.map_cells // self.global_pool
+
+    def sized(self, map_size_m: float) -> QualityMapConfig:
+        """This config with side ``map_size_m`` and the matching ``global_pool`` (map_cells /
+        :data:`OBSERVATION_CELLS`), so the observation stays 80 × 80 (``crop_pool`` × 80 cells
+        per crop). ``QualityMapConfig().sized(map_size_for_extent(offset))``. ValueError unless
+        the map is a whole number of crops (12 m multiples at the default cell and crop_pool).
+        """
+        step = OBSERVATION_CELLS * self.crop_pool
+        ok = isinstance(map_size_m, int | float) and math.isfinite(map_size_m)
+        cells = round(map_size_m / self.cell_size_m) if ok else 0
+        if cells <= 0 or abs(cells * self.cell_size_m - map_size_m) > 1e-6 or cells % step:
+            raise ValueError(
+                f"QualityMapConfig.sized: map_size_m must be a positive multiple of "
+                f"{step * self.cell_size_m:g} m (crop_pool {self.crop_pool} × "
+                f"{OBSERVATION_CELLS} cells of {self.cell_size_m} m), got {map_size_m!r}"
+            )
+        return replace(self, map_size_m=float(map_size_m), global_pool=cells // OBSERVATION_CELLS)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 """Parameters of the simulated world and of the sim_bridge node (ROS parameter names = fields).
 
 Defaults follow the paper's agent (128×128 depth, 90° HFOV, camera 1.25 m) on a Fetch-like base
-(footprint radius 0.3 m, 1.0 m/s, 1.5 rad/s). Noise is off unless configured.
+(footprint radius 0.3 m, 1.0 m/s, 1.5 rad/s). Noise is off unless configured; the evaluation's
+named sensor models (camera range + noise) come from :func:`sensor_preset`.
 """
 
 from __future__ import annotations
@@ -114,41 +115,186 @@ class RobotConfig:
 
 @dataclass(frozen=True)
 class NoiseConfig:
-    """Seeded sensor and odometry noise; all zero = noise off."""
+    """Seeded sensor and odometry noise; the defaults switch every effect off.
+
+    Depth (applied in :func:`scanbot_sim_bridge.core.world.apply_depth_noise`, in this order):
+    missing returns decided on the ideal depth image (random, grazing incidence, depth edges),
+    axial Gaussian noise on the surviving pixels, then the camera's range clip. Odometry (in
+    :meth:`SimWorld.step`): each base-frame increment is scaled by the systematic biases and
+    by per-step random relative errors, plus a constant yaw drift. Named settings:
+    :func:`sensor_preset`.
+    """
 
     seed: int = 0
-    #: depth noise σ(d) = depth_sigma_base_m + depth_sigma_quadratic_per_m · d² (metres)
+    #: axial depth noise σ(z) = depth_sigma_base_m + depth_sigma_quadratic_per_m·(z − offset)²
+    #: (metres, z = ideal depth along the optical axis); offset 0 gives the plain a + b·z² form
     depth_sigma_base_m: float = 0.0
     depth_sigma_quadratic_per_m: float = 0.0
+    #: the z₀ of σ(z) = a + b·(z − z₀)² (Nguyen et al. 2012: 0.4 m)
+    depth_sigma_offset_m: float = 0.0
     #: share of valid pixels set to NaN at random
     depth_dropout: float = 0.0
+    #: grazing-angle missing returns: the probability ramps linearly from 0 at the start angle
+    #: to 1 at the full angle of incidence (between viewing ray and surface normal, 0° =
+    #: head-on); 90 / 90 = off
+    grazing_dropout_start_deg: float = 90.0
+    grazing_dropout_full_deg: float = 90.0
+    #: depth-edge missing returns: a pixel whose depth differs from a valid 4-neighbour by more
+    #: than edge_dropout_m · z / 1 m (z = the nearer of the two; i.e. a share of the depth,
+    #: 0.1 = 10 %: 0.1 m at 1 m, 0.3 m at 3 m) is dropped with probability edge_dropout_prob,
+    #: on both sides of the jump; 0 = off. Relative, so slanted floors and walls at range are
+    #: not mistaken for edges.
+    edge_dropout_m: float = 0.0
+    edge_dropout_prob: float = 1.0
     #: wheel odometry: σ of the relative error of each distance / rotation increment
     odom_linear_sigma: float = 0.0
     odom_angular_sigma: float = 0.0
     #: constant gyro-free yaw drift of the wheel odometry (rad/s)
     odom_yaw_drift_radps: float = 0.0
+    #: systematic relative scale error of the odometry's distance (0.01 = reports 1 % too far)
+    odom_linear_bias: float = 0.0
+    #: systematic relative scale error of the odometry's rotation (0.02 = 2 %: 7.2° per turn)
+    odom_turn_bias: float = 0.0
 
     def __post_init__(self):
         _check(
-            isinstance(self.seed, int) and self.seed >= 0,
+            isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
             f"seed: must be an integer ≥ 0, got {self.seed}",
         )
         for n in (
             "depth_sigma_base_m",
             "depth_sigma_quadratic_per_m",
+            "depth_sigma_offset_m",
+            "edge_dropout_m",
             "odom_linear_sigma",
             "odom_angular_sigma",
         ):
             _nonneg(n, getattr(self, n))
         _check(
-            0.0 <= self.depth_dropout < 1.0,
+            isinstance(self.depth_dropout, int | float) and 0.0 <= self.depth_dropout < 1.0,
             f"depth_dropout: must be in [0, 1), got {self.depth_dropout}",
         )
-        _check(math.isfinite(self.odom_yaw_drift_radps), "odom_yaw_drift_radps: not finite")
+        for n in ("grazing_dropout_start_deg", "grazing_dropout_full_deg"):
+            v = getattr(self, n)
+            _check(
+                isinstance(v, int | float) and 0.0 <= v <= 90.0,
+                f"{n}: must be an angle in [0, 90] degrees, got {v}",
+            )
+        _check(
+            self.grazing_dropout_start_deg <= self.grazing_dropout_full_deg,
+            "grazing_dropout_full_deg: must be ≥ grazing_dropout_start_deg "
+            f"({self.grazing_dropout_start_deg}), got {self.grazing_dropout_full_deg}",
+        )
+        _check(
+            isinstance(self.edge_dropout_prob, int | float) and 0.0 <= self.edge_dropout_prob <= 1,
+            f"edge_dropout_prob: must be in [0, 1], got {self.edge_dropout_prob}",
+        )
+        _check(
+            isinstance(self.odom_yaw_drift_radps, int | float)
+            and math.isfinite(self.odom_yaw_drift_radps),
+            f"odom_yaw_drift_radps: not finite: {self.odom_yaw_drift_radps}",
+        )
+        for n in ("odom_linear_bias", "odom_turn_bias"):
+            v = getattr(self, n)
+            _check(
+                isinstance(v, int | float) and math.isfinite(v) and -1.0 < v < 1.0,
+                f"{n}: must be a relative scale error in (-1, 1), got {v}",
+            )
+
+    @property
+    def axial_noise(self) -> bool:
+        return bool(self.depth_sigma_base_m or self.depth_sigma_quadratic_per_m)
+
+    @property
+    def grazing_dropout(self) -> bool:
+        return self.grazing_dropout_start_deg < 90.0
+
+    @property
+    def edge_dropout(self) -> bool:
+        return bool(self.edge_dropout_m and self.edge_dropout_prob)
+
+    @property
+    def depth_enabled(self) -> bool:
+        """Whether any depth effect is on (else frames are the ideal ones, bit for bit)."""
+        return (
+            self.axial_noise or bool(self.depth_dropout) or self.grazing_dropout
+            or self.edge_dropout
+        )  # fmt: skip
+
+    @property
+    def odom_enabled(self) -> bool:
+        return any(
+            getattr(self, n)
+            for n in (
+                "odom_linear_sigma",
+                "odom_angular_sigma",
+                "odom_yaw_drift_radps",
+                "odom_linear_bias",
+                "odom_turn_bias",
+            )
+        )
 
     @property
     def enabled(self) -> bool:
-        return any(getattr(self, f.name) for f in fields(self) if f.name != "seed")
+        return self.depth_enabled or self.odom_enabled
+
+
+#: Names accepted by :func:`sensor_preset`.
+SENSOR_NAMES = ("realistic", "ideal")
+
+
+def sensor_preset(name: str, seed: int = 0) -> tuple[CameraConfig, NoiseConfig]:
+    """The evaluation's named sensor models: (camera, noise) for ``name`` in SENSOR_NAMES.
+
+    ``'ideal'``: today's default camera (0.1–10 m) and no noise at all (bit-identical to
+    ``WorldConfig()``).
+
+    ``'realistic'`` (the evaluation's default; ../shared/design/evaluation.md, "Sensor
+    realism"): the Fetch's structured-light head camera (PrimeSense/Kinect-class) on wheel
+    odometry. Camera: the default 128×128 90° geometry with range 0.35–4 m. Depth:
+
+    - axial noise σ(z) = 0.0012 + 0.0019·(z − 0.4)² m (Nguyen, Izadi, Lovell 2012, "Modeling
+      Kinect sensor noise for improved 3D reconstruction and tracking", the model for
+      10°–60° incidence): 1.9 mm at 1 m, 14.0 mm at 3 m, 25.8 mm at 4 m. Their extra
+      angle-dependent term is left out; what happens near grazing incidence is the next item;
+    - grazing-angle missing returns: probability 0 at 70° incidence rising linearly to 1 at
+      85° (same paper: noise grows quickly beyond ~70° and returns vanish towards 90°);
+    - depth-edge missing returns: pixels next to a depth jump > 10 % of the depth (the
+      perception's own edge test) are dropped with probability 0.5. The projector's shadow
+      behind a depth edge, for the 7.5 cm projector–camera baseline, subtends
+      b·(1/z_near − 1/z_far) rad: 0.4 px of this 64 px focal length (2 m before 2.4 m) to
+      3 px (1 m before 3 m); dropping each side of the jump with p = 0.5 loses about one
+      pixel per edge;
+    - no random dropout.
+
+    Odometry (per 50 Hz step): random relative σ 2 % of distance, 5 % of rotation and a
+    0.002 rad/s yaw drift (SLAM_NOISE of scanbot_bringup's episode runner), plus a systematic
+    +1 % distance and +2 % rotation scale error (7.2° per full turn): "a few % of distance and
+    a few degrees per turn".
+
+    ``seed`` seeds the noise. Unknown names raise ValueError listing SENSOR_NAMES.
+    """
+    if name == "ideal":
+        return CameraConfig(), NoiseConfig(seed=seed)
+    if name == "realistic":
+        camera = CameraConfig(min_range_m=0.35, max_range_m=4.0)
+        noise = NoiseConfig(
+            seed=seed,
+            depth_sigma_base_m=0.0012,
+            depth_sigma_quadratic_per_m=0.0019,
+            depth_sigma_offset_m=0.4,
+            grazing_dropout_start_deg=70.0,
+            grazing_dropout_full_deg=85.0,
+            edge_dropout_m=0.1,
+            edge_dropout_prob=0.5,
+            odom_linear_sigma=0.02,
+            odom_angular_sigma=0.05,
+            odom_yaw_drift_radps=0.002,
+            odom_linear_bias=0.01,
+            odom_turn_bias=0.02,
+        )
+        return camera, noise
+    raise ValueError(f"sensor: unknown name {name!r}; expected one of {', '.join(SENSOR_NAMES)}")
 
 
 @dataclass(frozen=True)

@@ -108,3 +108,28 @@ def test_oracle_queries():
     away = se2_to_matrix(0.5, 1.5, math.pi) @ cam.T_base_camera()
     assert gt.is_visible(s, 7, looking, cam.intrinsics())
     assert not gt.is_visible(s, 7, away, cam.intrinsics())
+
+
+def test_observable_object_voxels_of_known_faces():
+    from scanbot_sim_bridge.core.scene import SceneObject
+
+    s = box_room()
+    # a shelf top at 2.0 m (above a level camera at 1.25 m: its top face is never seen) and the
+    # cube's face against nothing; a thin box flush against the west wall hides its back face
+    shelf = SceneObject(8, "shelf", 1, ((3.4, 0.2, 0.0, 3.8, 0.6, 2.0),))
+    flush = SceneObject(9, "cabinet", 1, ((0.0, 2.0, 0.0, 0.4, 2.6, 0.8),))
+    s = type(s)(**{**s.__dict__, "objects": (*s.objects, shelf, flush)})
+    v = gt.object_voxels(s, 0.02)
+    obs = gt.observable_object_voxels(s, v)
+    c, n = v.centers, v.normals
+    up = n[:, 2] > 0.99
+    # the shelf's top face (z = 2.0) cannot be seen from 1.25 m; the cube top (1.0 m) can
+    assert not obs[(v.instance == 8) & up].any()
+    cube_top = (v.instance == 7) & up & (np.abs(c[:, 0] - 2.0) < 0.3)
+    assert obs[cube_top].mean() > 0.95
+    # the cube's side faces in open floor are visible; the flush box's face on the wall is not
+    cube_side = (v.instance == 7) & (n[:, 0] < -0.99) & (c[:, 2] > 0.2)
+    assert obs[cube_side].mean() > 0.95
+    assert not obs[(v.instance == 9) & (n[:, 0] < -0.99)].any()
+    assert 0.0 < obs.mean() < 1.0
+

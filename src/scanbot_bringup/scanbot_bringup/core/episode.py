@@ -25,10 +25,10 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from scanbot_bringup.core import metrics
-from scanbot_bringup.core.fusion import Fusion
+from scanbot_bringup.core.fusion import Fusion, map_size_for_scene
 from scanbot_bringup.core.mission import CommandKind, Mission, MissionConfig
 from scanbot_common.core.transforms import matrix_to_se2, wrap_angle
-from scanbot_global_planner.core.frontier import FrontierPolicy
+from scanbot_global_planner.core.frontier import FrontierConfig, FrontierPolicy
 from scanbot_global_planner.core.interface import GlobalObservation
 from scanbot_global_planner.core.oracle import OracleTourPolicy
 from scanbot_global_planner.core.random_roi import RandomRoiPolicy
@@ -36,7 +36,7 @@ from scanbot_local_planner.core.greedy_nbv import GreedyNbvPolicy
 from scanbot_local_planner.core.interface import LocalObservation
 from scanbot_navigation.config import NavigatorConfig
 from scanbot_navigation.core.navigator import SUCCEEDED, Navigator
-from scanbot_sim_bridge.config import NoiseConfig, WorldConfig
+from scanbot_sim_bridge.config import SENSOR_NAMES, NoiseConfig, WorldConfig, sensor_preset
 from scanbot_sim_bridge.core import ground_truth as gt
 from scanbot_sim_bridge.core.generator import GENERATOR_VERSION
 from scanbot_sim_bridge.core.scene import Scene, generate_scene
@@ -45,6 +45,9 @@ from scanbot_sim_bridge.core.world import SimWorld
 GLOBAL_POLICIES = ("frontier", "random", "oracle")
 LOCAL_POLICIES = ("greedy", "none")
 POSE_MODES = ("gt", "slam")
+#: Sensor models of an episode: the named presets of the simulator, or 'custom' (``world`` as
+#: given).
+SENSORS = (*SENSOR_NAMES, "custom")
 
 #: Wheel-odometry noise in SLAM-pose mode (the perception issue's noisy-odometry runs).
 SLAM_NOISE = NoiseConfig(seed=0, odom_linear_sigma=0.02, odom_angular_sigma=0.05,
@@ -60,6 +63,10 @@ class EpisodeConfig:
     """Load this scene file instead of generating one."""
     pose_mode: str = "gt"
     """'gt': perception trusts the ground-truth pose; 'slam': KISS-ICP on noisy odometry."""
+    sensor: str = "realistic"
+    """'realistic' (structured-light depth noise, missing returns, 0.35–4 m, wheel-odometry
+    drift: ``scanbot_sim_bridge.config.sensor_preset``), 'ideal' (exact depth; in 'slam' pose
+    mode the odometry still has ``SLAM_NOISE``), or 'custom' (``world`` as given)."""
     global_policy: str = "frontier"
     local_policy: str = "greedy"
     camera_rate_hz: float = 4.0
@@ -69,7 +76,11 @@ class EpisodeConfig:
     max_time_s: float = 1800.0
     max_rois: int = 100
     max_nbvs_per_roi: int = 4
-    metrics_every_m: float = 4.0
+    metrics_every_m: float = 1.0
+    """Metrics (SC, MC, OC, OQ) are sampled every this many metres of travel (and at the end):
+    the curves, time-to-threshold and areas under the curves come from these samples."""
+    time_budget_s: float = 0.0
+    """Time axis of the area under the curve (s); 0 = 1.5 × max_distance_m / 0.25 m/s."""
     look_around_at_roi: bool | None = None
     """360° turn on arriving at each ROI; None = only for the oracle tour (its viewpoints are
     panoramas)."""
@@ -77,6 +88,7 @@ class EpisodeConfig:
     tsdf_block_count: int = 30000
     world: WorldConfig = field(default_factory=WorldConfig)
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
+    frontier: FrontierConfig = field(default_factory=FrontierConfig)
 
     def __post_init__(self):
         if self.global_policy not in GLOBAL_POLICIES:
@@ -87,6 +99,12 @@ class EpisodeConfig:
             raise ValueError(f"local_policy: one of {LOCAL_POLICIES}, got {self.local_policy!r}")
         if self.pose_mode not in POSE_MODES:
             raise ValueError(f"pose_mode: one of {POSE_MODES}, got {self.pose_mode!r}")
+        if self.sensor not in SENSORS:
+            raise ValueError(f"sensor: one of {SENSORS}, got {self.sensor!r}")
+        if not (self.metrics_every_m > 0 and math.isfinite(self.metrics_every_m)):
+            raise ValueError(f"metrics_every_m: must be > 0, got {self.metrics_every_m}")
+        if not (self.time_budget_s >= 0 and math.isfinite(self.time_budget_s)):
+            raise ValueError(f"time_budget_s: must be ≥ 0, got {self.time_budget_s}")
         if not (self.camera_rate_hz > 0 and self.control_rate_hz >= self.camera_rate_hz):
             raise ValueError("need camera_rate_hz > 0 and control_rate_hz ≥ camera_rate_hz")
 
@@ -105,6 +123,10 @@ class EpisodeResult:
     detail: str
     final: dict
     curve: list[dict]
+    auc: dict
+    """Normalised areas under SC@5 cm, MC, OC, OQ against distance and time (keys
+    ``sc_distance`` … ``oq_time``), each the metric's mean over [0, budget]."""
+    auc_budget: dict
     trajectory_gt: np.ndarray  # (N, 3) x, y, yaw
     trajectory_est: np.ndarray
     stats: dict
@@ -118,13 +140,39 @@ class EpisodeResult:
         return d
 
 
+def sensor_world(cfg: EpisodeConfig) -> WorldConfig:
+    """The world of an episode with its sensor model applied (noise seeded by the scene seed)."""
+    wcfg = cfg.world
+    if cfg.sensor == "custom":
+        if cfg.pose_mode == "slam" and not wcfg.noise.enabled:
+            wcfg = replace(wcfg, noise=replace(SLAM_NOISE, seed=cfg.seed))
+        return wcfg
+    cam, noise = sensor_preset(cfg.sensor, seed=cfg.seed)
+    if cfg.sensor == "ideal" and cfg.pose_mode == "slam":
+        noise = replace(SLAM_NOISE, seed=cfg.seed)
+    camera = replace(wcfg.camera, min_range_m=cam.min_range_m, max_range_m=cam.max_range_m)
+    return replace(wcfg, camera=camera, noise=noise)
+
+
 class GroundTruth:
     """GT of one scene for the metrics, computed once from the scene geometry."""
 
-    def __init__(self, scene: Scene, sample_density_per_m2: float = 100.0):
+    def __init__(
+        self,
+        scene: Scene,
+        sample_density_per_m2: float = 100.0,
+        observability: gt.ObservabilityModel | None = None,
+    ):
         self.free = gt.free_space_grid(scene)
         self.samples = gt.surface_samples(scene, sample_density_per_m2, seed=0)
         self.voxels = gt.object_voxels(scene)
+        self.observability = observability or gt.ObservabilityModel()
+        #: GT object voxels some reachable camera pose can see: the OC/OQ denominator
+        self.observable = gt.observable_object_voxels(scene, self.voxels, self.observability)
+
+    @property
+    def observable_share(self) -> float:
+        return float(self.observable.mean()) if len(self.observable) else 0.0
 
 
 class Episode:
@@ -139,15 +187,14 @@ class Episode:
                 else generate_scene(cfg.split, cfg.seed)
             )
         self.scene = scene
-        wcfg = cfg.world
-        if cfg.pose_mode == "slam" and not wcfg.noise.enabled:
-            wcfg = replace(wcfg, noise=replace(SLAM_NOISE, seed=cfg.seed))
+        wcfg = sensor_world(cfg)
         self.world = SimWorld(scene, wcfg)
         self.intr = self.world.intrinsics
         self.T_base_camera = self.world.T_base_camera
         start = scene.start
         self.fusion = Fusion(cfg.pose_mode, self.T_base_camera, (start.x_m, start.y_m),
-                             scene.categories(), cfg.tsdf_voxel_m, cfg.tsdf_block_count)  # fmt: skip
+                             scene.categories(), cfg.tsdf_voxel_m, cfg.tsdf_block_count,
+                             map_size_m=map_size_for_scene(scene))  # fmt: skip
         self.tsdf, self.objects, self.qmap = (
             self.fusion.tsdf,
             self.fusion.objects,
@@ -161,7 +208,7 @@ class Episode:
         if cfg.global_policy == "oracle":
             self.global_policy = OracleTourPolicy(scene)
         elif cfg.global_policy == "frontier":
-            self.global_policy = FrontierPolicy()
+            self.global_policy = FrontierPolicy(cfg.frontier)
         else:
             self.global_policy = RandomRoiPolicy(seed=cfg.seed)
         self.look_around_at_roi = (
@@ -171,7 +218,16 @@ class Episode:
         )
         self.global_policy.reset(cfg.seed)
         self.local_policy = GreedyNbvPolicy() if cfg.local_policy == "greedy" else None
-        self.gt = GroundTruth(scene)
+        cam = wcfg.camera
+        om_cfg = self.objects.cfg
+        self.gt = GroundTruth(scene, observability=gt.ObservabilityModel(
+            camera_height_m=cam.height_m, vfov_deg=math.degrees(self.intr.vfov_rad),
+            min_range_m=max(om_cfg.min_range_m, cam.min_range_m),
+            max_range_m=min(om_cfg.max_range_m, cam.max_range_m),
+            robot_radius_m=wcfg.robot.radius_m,
+        ))  # fmt: skip
+        self.global_ms: list[float] = []
+        self.local_ms: list[float] = []
         # state
         self.t_s = 0.0
         self.distance_m = 0.0
@@ -266,6 +322,7 @@ class Episode:
         obj = metrics.object_scores(
             self.gt.voxels.centers, self.gt.voxels.instance, om.centres(),
             om.instance[: om.size], om.quality[: om.size], self.gt.voxels.voxel_size_m,
+            observable=self.gt.observable,
         )  # fmt: skip
         return {
             "distance_m": self.distance_m,
@@ -311,6 +368,16 @@ class Episode:
         d = [c["distance_m"] for c in self.curve]
         t = [c["time_s"] for c in self.curve]
         ttt = metrics.time_to_threshold(d, t, sc, mc)
+        budget_d = self.cfg.max_distance_m
+        budget_t = self.cfg.time_budget_s or 1.5 * budget_d / metrics.LINEAR_SPEED_MPS
+        series = {"sc": sc, "mc": mc, "oc": [c["oc"] for c in self.curve],
+                  "oq": [c["oq"] for c in self.curve]}  # fmt: skip
+        auc = {
+            f"{k}_distance": metrics.area_under_curve(d, v, budget_d) for k, v in series.items()
+        }
+        auc.update(
+            {f"{k}_time": metrics.area_under_curve(t, v, budget_t) for k, v in series.items()}
+        )
         s = self.mission.stats
         stats = {
             "rois": s.rois, "nbvs": s.nbvs, "failed_goals": s.failed_goals,
@@ -318,6 +385,11 @@ class Episode:
             "frames": self.fusion.frames, "degraded_frames": self.fusion.degraded_frames,
             "collisions": self.world.collisions,
             "distance_to_threshold_m": ttt[0], "time_to_threshold_s": ttt[1],
+            "observable_share": self.gt.observable_share,
+            "observable_voxels": int(self.gt.observable.sum()),
+            "gt_object_voxels": len(self.gt.observable),
+            "global_decision_ms": [round(x, 3) for x in self.global_ms],
+            "local_decision_ms": [round(x, 3) for x in self.local_ms],
         }  # fmt: skip
         if isinstance(self.global_policy, OracleTourPolicy):
             stats["oracle_tour_length_m"] = self.global_policy.tour_length_m
@@ -325,6 +397,7 @@ class Episode:
             stats["oracle_coverable_share"] = self.global_policy.coverable_share
         cfgd = asdict(self.cfg)
         cfgd["method"] = self.cfg.method
+        cfgd["world"] = asdict(self.world.config)  # with the sensor model applied
         return EpisodeResult(
             config=cfgd,
             scene={
@@ -337,6 +410,8 @@ class Episode:
             detail=self.mission.detail,
             final=final,
             curve=self.curve,
+            auc=auc,
+            auc_budget={"distance_m": budget_d, "time_s": budget_t},
             trajectory_gt=np.asarray(self.traj_gt),
             trajectory_est=np.asarray(self.traj_est),
             stats=stats,
@@ -349,14 +424,19 @@ class Episode:
             self.qmap.occupancy(), self.est_pose(), None, self.qmap.names,
             tuple(self.mission.stats.failed_goal_xy),
         )  # fmt: skip
+        t0 = time.perf_counter()
         goal = self.global_policy.select(obs)
+        self.global_ms.append((time.perf_counter() - t0) * 1000.0)
         return None if goal is None else goal.xy_m
 
     def _select_nbv(self):
         if self.local_policy is None or self.roi_xy is None:
             return None
         obs = LocalObservation(self.objects, self.qmap.occupancy(), self.est_pose(), self.roi_xy)
-        return self.local_policy.select(obs).view
+        t0 = time.perf_counter()
+        view = self.local_policy.select(obs).view
+        self.local_ms.append((time.perf_counter() - t0) * 1000.0)
+        return view
 
 
 def run_episode(cfg: EpisodeConfig, scene: Scene | None = None) -> EpisodeResult:

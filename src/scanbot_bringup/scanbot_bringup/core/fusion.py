@@ -9,14 +9,38 @@ from __future__ import annotations
 import numpy as np
 
 from scanbot_common.core.camera import CameraIntrinsics
-from scanbot_perception.config import PoseConfig, QualityMapConfig, TSDFConfig
+from scanbot_perception.config import (
+    PoseConfig,
+    QualityMapConfig,
+    TSDFConfig,
+    map_size_for_extent,
+)
 from scanbot_perception.core.pipeline import PerceptionPipeline
 from scanbot_perception.core.pose import PoseEstimate
 from scanbot_perception.core.quality_map import QualityMap
 
 
+def scene_extent_m(scene) -> float:
+    """Farthest reach of ``scene.bounds_m`` (x0, y0, x1, y1) from ``scene.start`` along x or y
+    (metres): what a quality map centred on the start must cover."""
+    x0, y0, x1, y1 = scene.bounds_m
+    sx, sy = scene.start.x_m, scene.start.y_m
+    return float(max(sx - x0, x1 - sx, sy - y0, y1 - sy))
+
+
+def map_size_for_scene(scene, margin_m: float = 1.0) -> float:
+    """Quality-map side (metres) for a scene: the smallest 12 m multiple ≥ 36 m whose half
+    covers the scene's bounds seen from its start plus ``margin_m``
+    (:func:`~scanbot_perception.config.map_size_for_extent`). Generated seeds 100000–100009:
+    36 m for the small houses, up to 48 m medium, 60 m large, 96 m extra-large."""
+    return map_size_for_extent(scene_extent_m(scene), margin_m)
+
+
 class Fusion:
-    """``pose_mode``: 'gt' (trust the given T_map_base) or 'slam' (KISS-ICP on odometry)."""
+    """``pose_mode``: 'gt' (trust the given T_map_base) or 'slam' (KISS-ICP on odometry).
+
+    ``map_size_m``: the quality map's side (a 12 m multiple, e.g. ``map_size_for_scene(scene)``);
+    None = the default 36 m."""
 
     def __init__(
         self,
@@ -26,6 +50,7 @@ class Fusion:
         categories: dict[int, str],
         tsdf_voxel_m: float = 0.03,
         tsdf_block_count: int = 30000,
+        map_size_m: float | None = None,
     ):
         if pose_mode not in ("gt", "slam"):
             raise ValueError(f"pose_mode: 'gt' or 'slam', got {pose_mode!r}")
@@ -36,7 +61,8 @@ class Fusion:
             TSDFConfig(voxel_size_m=tsdf_voxel_m, block_count=tsdf_block_count),
         )
         self.tsdf, self.objects = self.pipeline.tsdf, self.pipeline.objects
-        self.qmap = QualityMap(QualityMapConfig(), start_xy_m)
+        qcfg = QualityMapConfig() if map_size_m is None else QualityMapConfig().sized(map_size_m)
+        self.qmap = QualityMap(qcfg, start_xy_m)
         self.qmap.set_categories(categories)
         self.T_map_base = None
 

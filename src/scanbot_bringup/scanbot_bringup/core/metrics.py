@@ -4,8 +4,11 @@
   numerator is masked by GT free, unlike the reference code, so MC ≤ 1).
 - SC, 3D scene completeness = area-weighted share of GT surface samples whose nearest
   reconstructed point is within ε (5 cm; also 2.5 and 10 cm).
-- OC, object completeness = share of GT object voxels (2 cm) observed with the right instance
-  within the valid sensing range (the object map only records in-range observations).
+- OC, object completeness = share of the *observable* GT object voxels (2 cm) observed with
+  the right instance within the valid sensing range (the object map only records in-range
+  observations). Observable = seen from some reachable camera position at all
+  (``ground_truth.observable_object_voxels``); GT and observed voxels are keyed just inside the
+  surface the same way (``scanbot_common.core.voxel_keys``).
 - OQ, object quality = OC weighted by the voxel's best q(v) over all observations.
 - time = distance / 0.25 m/s + rotation / 0.5 rad/s.
 - time-to-threshold: distance and time at which SC ≥ 0.7 and MC ≥ 0.6 first hold together.
@@ -86,16 +89,26 @@ def object_scores(
     obs_instance: np.ndarray,
     obs_quality: np.ndarray,
     voxel_size_m: float = 0.02,
+    observable: np.ndarray | None = None,
 ) -> ObjectScores:
-    """OC and OQ over all GT object voxels, and per instance.
+    """OC and OQ over the GT object voxels (only the ``observable`` ones, a (N,) bool mask,
+    when given), and per instance.
 
     A GT voxel counts as observed when the object map holds the same voxel (same lattice cell)
     attributed to the same instance; OQ adds the voxel's best observation quality q ∈ [0, 1].
+    An instance with no observable voxel is left out of the per-instance dicts.
     """
     gk = voxel_keys(gt_centres_m, voxel_size_m)
     gi = np.asarray(gt_instance, dtype=np.int64).reshape(-1)
     if len(gk) != len(gi) or len(gi) == 0:
         raise ValueError("gt_centres_m/gt_instance: need equal non-zero lengths")
+    if observable is not None:
+        keep = np.asarray(observable, bool).reshape(-1)
+        if len(keep) != len(gi):
+            raise ValueError(f"observable: {len(keep)} entries for {len(gi)} GT voxels")
+        if not keep.any():
+            raise ValueError("observable: no GT voxel is observable")
+        gk, gi = gk[keep], gi[keep]
     ok = np.asarray(obs_instance).reshape(-1)
     oq = np.asarray(obs_quality, dtype=np.float64).reshape(-1)
     oc_keys = voxel_keys(obs_centres_m, voxel_size_m) if len(ok) else np.zeros((0, 3), np.int64)
@@ -152,7 +165,10 @@ def time_to_threshold(
 
 
 def area_under_curve(distance_m, values, budget_m: float) -> float:
-    """Mean value of a metric over distance ∈ [0, budget] (step-held after the last sample)."""
+    """Normalised area under a metric's curve: its mean over x ∈ [0, budget] (x = distance or
+    time), the curve step-held between samples and after the last one, 0 before the first.
+    The curve is sampled at ≤ 1 m (``EpisodeConfig.metrics_every_m``); the integral uses a
+    grid of 1001 points, i.e. budget/1000 resolution."""
     if not budget_m > 0:
         raise ValueError(f"budget_m: must be > 0, got {budget_m}")
     d = np.asarray(distance_m, float)

@@ -9,6 +9,9 @@ Penalty per cell (float64, the ``pen`` of :mod:`.grid_graph`):
   * plus ``unknown_cost`` on unknown (−1) cells, so exploration can plan through unknown space
     and the path is re-costed as the space becomes known.
 
+With ``map_edge_is_obstacle`` the ring of cells just outside the grid counts as obstacle cells
+(inflated like any other): nothing beyond the edge can ever be mapped.
+
 A map update recomputes only a window around the cells whose class (free / unknown / obstacle)
 changed and returns the cells whose penalty changed, which is what D* Lite consumes.
 """
@@ -45,7 +48,7 @@ class Costmap:
             int(math.ceil((self._blocked_m + cfg.inflation_band_m) / grid.resolution_m)) + 1
         )
         self._cls = self._classes(grid.data)
-        self.pen = self._penalties(self._cls)
+        self.pen = self._penalties(self._cls, (True, True, True, True))
 
     # ---------------------------------------------------------------- geometry
     def matches(self, grid: GridMap) -> bool:
@@ -82,10 +85,18 @@ class Costmap:
         cls[self.extra_obstacles] = 2
         return cls
 
-    def _penalties(self, cls: np.ndarray) -> np.ndarray:
+    def _penalties(self, cls: np.ndarray, edges: tuple[bool, bool, bool, bool]) -> np.ndarray:
+        """Penalties of a window of the grid; ``edges``: whether its (top, bottom, left, right)
+        side is the grid's edge (with ``map_edge_is_obstacle``, an obstacle lies beyond it)."""
         cfg = self.cfg
         occ = cls == 2
-        if occ.any():
+        pad = [int(e and cfg.map_edge_is_obstacle) for e in edges]
+        if any(pad):
+            t, b, left, right = pad
+            occ_p = np.pad(occ, ((t, b), (left, right)), constant_values=True)
+            H, W = occ_p.shape
+            dist = distance_transform_edt(~occ_p)[t : H - b, left : W - right] * self.resolution_m
+        elif occ.any():
             dist = distance_transform_edt(~occ) * self.resolution_m
         else:
             dist = np.full(cls.shape, np.inf)
@@ -134,14 +145,15 @@ class Costmap:
         c0, c1 = max(0, cols.min() - R), min(W, cols.max() + R + 1)
         self._cls = cls
         if (r1 - r0) * (c1 - c0) > FULL_RECOMPUTE_FRACTION * H * W:
-            new = self._penalties(cls)
+            new = self._penalties(cls, (True, True, True, True))
             rows, cols = np.nonzero(new != self.pen)
             self.pen = new
             return rows, cols
         # Obstacles further than R from the output window cannot change it: pad the input by R.
         i0, i1 = max(0, r0 - R), min(H, r1 + R)
         j0, j1 = max(0, c0 - R), min(W, c1 + R)
-        win = self._penalties(cls[i0:i1, j0:j1])[r0 - i0 : r1 - i0, c0 - j0 : c1 - j0]
+        edges = (i0 == 0, i1 == H, j0 == 0, j1 == W)
+        win = self._penalties(cls[i0:i1, j0:j1], edges)[r0 - i0 : r1 - i0, c0 - j0 : c1 - j0]
         old = self.pen[r0:r1, c0:c1]
         dr, dc = np.nonzero(win != old)
         old[dr, dc] = win[dr, dc]

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scanbot_common.core.voxel_keys import inset_along_ray, surface_voxel_index
 from scanbot_perception.config import ObjectMapConfig
 from scanbot_perception.core.cloud import transform_points
 
@@ -121,8 +122,9 @@ class ObjectMap:
         cos = np.abs(np.sum(n * (-p / d[:, None]), axis=1))
         psi = np.arccos(np.clip(cos, 0.0, 1.0))
         q = observation_quality(d, psi, cfg)
-        world = transform_points(T_map_camera, p)
-        keys = pack_keys(np.floor(world / cfg.voxel_size_m))
+        # keyed just inside the surface, as the ground truth is (scanbot_common voxel_keys)
+        world = transform_points(T_map_camera, inset_along_ray(p))
+        keys = pack_keys(surface_voxel_index(world, cfg.voxel_size_m))
         # best observation per voxel within the frame: sort by key, then by quality descending
         order = np.lexsort((-q, keys))
         keys, q, d, psi, inst = keys[order], q[order], d[order], psi[order], inst[order]

@@ -3,11 +3,13 @@
 Channels (C = 3 + bins + categories + 1): obstacle (band point count), exploration (0/1),
 ``num_direction_bins`` quality channels, one semantic channel per category plus "others", and
 the trajectory (linear decay). Differences from the reference (reference-facts §1, §8), on
-purpose: values are max-accumulated within a frame as well as over time (the reference's
-last-writer-wins is a race); points outside the map are dropped, not clamped onto the border;
-building structure (walls, floors, ...) gets no semantic or quality value; the score is
-continuous unless ``quality_levels`` asks for the reference's 5 levels; the map is axis-aligned
-with the map frame (z up), centred on the start position.
+purpose: the obstacle band reaches above the camera to the robot's height plus a margin
+(``obstacle_max_height_m``: under the reference's camera-height top, a lamp shade the robot hits
+is no obstacle); values are max-accumulated within a frame as well as over time (the
+reference's last-writer-wins is a race); points outside the map are dropped, not clamped onto
+the border; building structure (walls, floors, ...) gets no semantic or quality value; the score
+is continuous unless ``quality_levels`` asks for the reference's 5 levels; the map is
+axis-aligned with the map frame (z up), centred on the start position.
 
 Cost: :meth:`QualityMap.update` is O(points in the frame): the decaying trajectory is stored as
 the update index of the last visit, and the max-pooled maps of the policy observation are
@@ -198,13 +200,15 @@ class QualityMap:
         # exploration: every point, before the height band (floor and ceiling count)
         self._max_into(np.full(len(row), EXPLORATION), row, col, 1.0)
 
-        band = (z > cfg.min_height_m) & (z < cfg.max_height_m)
-        row, col, inst = row[band], col[band], inst[band]
-        if len(row):
-            # obstacle: number of band points per cell in this frame, max over frames
-            flat = row * self.n + col
+        # obstacle: number of points per cell in this frame in the obstacle band (up to the
+        # robot's height), max over frames
+        ob = (z > cfg.min_height_m) & (z < cfg.obstacle_max_height_m)
+        if ob.any():
+            flat = row[ob] * self.n + col[ob]
             cells, counts = np.unique(flat, return_counts=True)
             self._max_into(np.full(len(cells), OBSTACLE), cells // self.n, cells % self.n, counts)
+        band = (z > cfg.min_height_m) & (z < cfg.max_height_m)
+        row, col, inst = row[band], col[band], inst[band]
         sem = self._semantic_channel(inst)
         lab = sem >= 0
         row, col, sem = row[lab], col[lab], sem[lab]
@@ -287,8 +291,9 @@ class QualityMap:
         )
 
     def occupancy(self) -> GridMap:
-        """Occupancy grid: occupied where a frame had ≥ occupied_min_count band points,
-        free where explored, unknown elsewhere."""
+        """Occupancy grid: occupied where a frame had ≥ occupied_min_count points in the
+        obstacle band (min_height_m .. obstacle_max_height_m), free where explored, unknown
+        elsewhere."""
         data = np.full((self.n, self.n), UNKNOWN, dtype=np.int8)
         data[self.layers[EXPLORATION] > 0] = FREE
         data[self.layers[OBSTACLE] >= self.cfg.occupied_min_count] = OCCUPIED

@@ -22,6 +22,7 @@ import numpy as np
 from scipy import ndimage
 
 from scanbot_common.core.grid import FREE, OCCUPIED, UNKNOWN, GridMap
+from scanbot_common.core.voxel_keys import inset_along_normal, surface_voxel_index
 from scanbot_sim_bridge.core.scene import Scene
 
 GT_RESOLUTION_M = 0.05
@@ -439,14 +440,14 @@ class ObjectVoxels:
         return self.centers[m], self.normals[m]
 
 
-def object_voxels(scene: Scene, voxel_size_m: float = VOXEL_SIZE_M) -> ObjectVoxels:
-    """Voxelise every object's visible faces: face points at ½ voxel spacing → voxel keys."""
-    if not (math.isfinite(voxel_size_m) and voxel_size_m > 0):
-        raise ValueError(f"voxel_size_m: must be positive, got {voxel_size_m}")
+def object_face_points(
+    scene: Scene, step_m: float = VOXEL_SIZE_M / 2.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points on every visible object face on a grid of about ``step_m``: (N, 3) float64
+    points, (N, 3) outward normals, (N,) int64 instance ids."""
     mesh = surface_mesh(scene)
     sel = mesh.kind == KIND_OBJECT
     verts, nrms, inst = mesh.vertices[sel], mesh.normals[sel], mesh.instance[sel]
-    step = voxel_size_m / 2.0
     pts_all, n_all, id_all = [], [], []
     # triangles come in pairs forming a rectangle: sample the rectangle grid once per pair
     for k in range(0, len(verts), 2):
@@ -459,7 +460,7 @@ def object_voxels(scene: Scene, voxel_size_m: float = VOXEL_SIZE_M) -> ObjectVox
         axes = [a for a in range(3) if a != axis]
         g = []
         for a in axes:
-            n = max(1, int(math.ceil((hi[a] - lo[a]) / step)))
+            n = max(1, int(math.ceil((hi[a] - lo[a]) / step_m)))
             g.append(lo[a] + (np.arange(n) + 0.5) * (hi[a] - lo[a]) / n)
         pp, qq = np.meshgrid(g[0], g[1], indexing="ij")
         p = np.empty((pp.size, 3))
@@ -469,11 +470,22 @@ def object_voxels(scene: Scene, voxel_size_m: float = VOXEL_SIZE_M) -> ObjectVox
         n_all.append(np.repeat(nrms[k][None], len(p), 0))
         id_all.append(np.full(len(p), inst[k], np.int64))
     if not pts_all:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64)
+    return np.concatenate(pts_all), np.concatenate(n_all), np.concatenate(id_all)
+
+
+def object_voxels(scene: Scene, voxel_size_m: float = VOXEL_SIZE_M) -> ObjectVoxels:
+    """Voxelise every object's visible faces: face points at ½ voxel spacing → voxel keys.
+
+    A face point is keyed by the voxel just inside the surface
+    (:mod:`scanbot_common.core.voxel_keys`), exactly as the object map keys an observation."""
+    if not (math.isfinite(voxel_size_m) and voxel_size_m > 0):
+        raise ValueError(f"voxel_size_m: must be positive, got {voxel_size_m}")
+    pts, nr, ids = object_face_points(scene, voxel_size_m / 2.0)
+    if len(pts) == 0:
         z = np.zeros((0, 3), np.float32)
         return ObjectVoxels(z, z.copy(), np.zeros(0, np.int32), voxel_size_m)
-    pts, nr, ids = np.concatenate(pts_all), np.concatenate(n_all), np.concatenate(id_all)
-    # points exactly on a face plane: nudge inwards so the face's voxel is the solid side
-    keys = np.floor((pts - 1e-7 * nr) / voxel_size_m).astype(np.int64)
+    keys = surface_voxel_index(inset_along_normal(pts, nr), voxel_size_m)
     # one int64 per (instance, voxel): 16 bits id, 3 × 15 bits lattice index (±327 m)
     off = 1 << 14
     packed = (
@@ -494,3 +506,59 @@ def object_voxels(scene: Scene, voxel_size_m: float = VOXEL_SIZE_M) -> ObjectVox
         inst,
         voxel_size_m,
     )
+
+
+@dataclass(frozen=True)
+class ObservabilityModel:
+    """What a camera on the robot can see at all: a level camera at ``camera_height_m`` with
+    vertical field of view ``vfov_deg``, over every reachable robot position (on a lattice of
+    ``lattice_m``), within [``min_range_m``, ``max_range_m``] (the object map's valid range)
+    and below ``max_incidence_deg`` of incidence."""
+
+    camera_height_m: float = 1.25
+    vfov_deg: float = 90.0
+    min_range_m: float = 0.1
+    max_range_m: float = 3.0
+    max_incidence_deg: float = 85.0
+    robot_radius_m: float = 0.3
+    lattice_m: float = 0.25
+
+    def __post_init__(self):
+        for n in ("camera_height_m", "vfov_deg", "max_range_m", "robot_radius_m", "lattice_m"):
+            v = getattr(self, n)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{n}: must be > 0, got {v}")
+        if not 0 <= self.min_range_m < self.max_range_m:
+            raise ValueError("need 0 ≤ min_range_m < max_range_m")
+        if not 0 < self.max_incidence_deg <= 90:
+            raise ValueError(
+                f"max_incidence_deg: must be in (0, 90], got {self.max_incidence_deg}"
+            )
+
+
+def observable_object_voxels(
+    scene: Scene, voxels: ObjectVoxels, model: ObservabilityModel | None = None
+) -> np.ndarray:
+    """(N,) bool per GT object voxel: observable from some reachable camera position (see
+    :class:`ObservabilityModel`). Voxels below or above the camera's vertical field of view
+    from every reachable position, out of range, or hidden from all of them are not: the OC
+    denominator leaves them out (the paper counts visible voxels)."""
+    from scanbot_sim_bridge.core.raycast import RayCaster, observable_points
+
+    model = model or ObservabilityModel()
+    reach = reachable_grid(scene, model.robot_radius_m)
+    # robot positions on a coarse lattice: a lattice cell counts if it holds a reachable cell
+    k = max(1, int(round(model.lattice_m / reach.resolution_m)))
+    h, w = reach.data.shape
+    free = reach.data == FREE
+    free = np.pad(free, ((0, (-h) % k), (0, (-w) % k)))
+    lat = free.reshape(free.shape[0] // k, k, free.shape[1] // k, k).any(axis=(1, 3))
+    # the lattice cell's centre stands for the position; use the reachable cell nearest to it
+    # would be exact, the centre is within half a lattice cell (0.125 m) of one
+    return observable_points(
+        RayCaster(scene), voxels.centers.astype(np.float64),
+        voxels.normals.astype(np.float64), lat, reach.origin_xy_m, reach.resolution_m * k,
+        model.camera_height_m, math.radians(model.vfov_deg), model.min_range_m,
+        model.max_range_m, math.radians(model.max_incidence_deg),
+        lift_m=0.5 * math.sqrt(3.0) * voxels.voxel_size_m + 1e-3,
+    )  # fmt: skip

@@ -354,3 +354,136 @@ class RayCaster:
         depth[bad] = np.nan
         out_id[bad] = 0
         return depth, out_id
+
+
+# ------------------------------------------------------------------ point visibility
+
+
+@nb.njit(cache=True)
+def _segment_clear(boxes, cell_start, cell_items, ox, oy, cell, nx, ny, ax, ay, az, bx, by, bz):
+    """True if the open segment a→b meets no box (exact slab test, grid march in xy)."""
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    ix = int(math.floor((ax - ox) / cell))
+    iy = int(math.floor((ay - oy) / cell))
+    if not (0 <= ix < nx and 0 <= iy < ny):
+        return True
+    sx = 1 if dx > 0 else -1
+    sy = 1 if dy > 0 else -1
+    if abs(dx) > 1e-12:
+        tmx = (ox + (ix + (1 if dx > 0 else 0)) * cell - ax) / dx
+        tdx = cell / abs(dx)
+    else:
+        tmx, tdx = np.inf, np.inf
+    if abs(dy) > 1e-12:
+        tmy = (oy + (iy + (1 if dy > 0 else 0)) * cell - ay) / dy
+        tdy = cell / abs(dy)
+    else:
+        tmy, tdy = np.inf, np.inf
+    while True:
+        c = iy * nx + ix
+        for q in range(cell_start[c], cell_start[c + 1]):
+            j = cell_items[q]
+            ta, tb = _slab2(ax, ay, dx, dy, boxes[j, 0], boxes[j, 1], boxes[j, 3], boxes[j, 4])
+            if tb < ta:
+                continue
+            z0, z1 = boxes[j, 2], boxes[j, 5]
+            if abs(dz) < 1e-12:
+                if az < z0 or az > z1:
+                    continue
+            else:
+                a, e = (z0 - az) / dz, (z1 - az) / dz
+                if a > e:
+                    a, e = e, a
+                ta, tb = max(ta, a), min(tb, e)
+            # a proper crossing strictly inside the segment (touching a face does not count)
+            if tb - ta > 1e-9 and tb > 1e-9 and ta < 1.0 - 1e-9:
+                return False
+        t_next = min(tmx, tmy)
+        if t_next >= 1.0:
+            return True
+        if tmx < tmy:
+            ix += sx
+            tmx += tdx
+        else:
+            iy += sy
+            tmy += tdy
+        if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+            return True
+
+
+@nb.njit(cache=True, parallel=True)
+def _observable_kernel(
+    boxes, cell_start, cell_items, ox, oy, cell, nx, ny,
+    pts, nrm, lattice, lat_ox, lat_oy, lat_res, cam_h, tan_half_vfov,
+    min_r, max_r, min_cos, out,
+):  # fmt: skip
+    H, W = lattice.shape
+    reach = int(math.ceil(max_r / lat_res)) + 1
+    for k in nb.prange(len(pts)):
+        px, py, pz = pts[k, 0], pts[k, 1], pts[k, 2]
+        c0 = int(math.floor((px - lat_ox) / lat_res))
+        r0 = int(math.floor((py - lat_oy) / lat_res))
+        found = False
+        for r in range(max(0, r0 - reach), min(H, r0 + reach + 1)):
+            if found:
+                break
+            for c in range(max(0, c0 - reach), min(W, c0 + reach + 1)):
+                if not lattice[r, c]:
+                    continue
+                cx = lat_ox + (c + 0.5) * lat_res
+                cy = lat_oy + (r + 0.5) * lat_res
+                vx, vy, vz = cx - px, cy - py, cam_h - pz
+                hd = math.sqrt(vx * vx + vy * vy)
+                d = math.sqrt(hd * hd + vz * vz)
+                if d < min_r or d > max_r or d < 1e-9:
+                    continue
+                # inside the vertical field of view of a level camera (any heading)
+                if abs(vz) > hd * tan_half_vfov:
+                    continue
+                # the face looks at the camera, not too obliquely
+                if (vx * nrm[k, 0] + vy * nrm[k, 1] + vz * nrm[k, 2]) / d < min_cos:
+                    continue
+                if _segment_clear(boxes, cell_start, cell_items, ox, oy, cell, nx, ny,
+                                  cx, cy, cam_h, px, py, pz):  # fmt: skip
+                    found = True
+                    break
+        out[k] = found
+
+
+def observable_points(
+    caster: RayCaster,
+    points: np.ndarray,
+    outward_normals: np.ndarray,
+    camera_cells: np.ndarray,
+    cells_origin_xy_m: tuple[float, float],
+    cells_resolution_m: float,
+    camera_height_m: float,
+    vfov_rad: float,
+    min_range_m: float,
+    max_range_m: float,
+    max_incidence_rad: float,
+    lift_m: float = 1e-3,
+) -> np.ndarray:
+    """(N,) bool: can a level camera at ``camera_height_m`` above some True cell of
+    ``camera_cells`` (H, W bool, the robot positions) see each surface point — within
+    [min, max] range, the vertical field of view, an incidence below ``max_incidence_rad``,
+    with a clear line of sight through the scene's boxes. The point is lifted ``lift_m`` off
+    its face along the normal so its own face does not hide it."""
+    p = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
+    n = np.ascontiguousarray(np.asarray(outward_normals, np.float64).reshape(-1, 3))
+    if len(p) != len(n):
+        raise ValueError(f"points/outward_normals: lengths {len(p)} and {len(n)}")
+    if not (0 <= min_range_m < max_range_m and 0 < vfov_rad < math.pi):
+        raise ValueError("need 0 ≤ min_range_m < max_range_m and 0 < vfov_rad < π")
+    lat = np.ascontiguousarray(np.asarray(camera_cells, bool))
+    out = np.zeros(len(p), np.bool_)
+    if len(p) == 0 or not lat.any():
+        return out
+    _observable_kernel(
+        caster.boxes, caster.cell_start, caster.cell_items, caster.origin[0], caster.origin[1],
+        caster.cell_m, caster.nx, caster.ny, p + lift_m * n, n, lat,
+        float(cells_origin_xy_m[0]), float(cells_origin_xy_m[1]), float(cells_resolution_m),
+        float(camera_height_m), math.tan(vfov_rad / 2.0), float(min_range_m),
+        float(max_range_m), math.cos(max_incidence_rad), out,
+    )  # fmt: skip
+    return out

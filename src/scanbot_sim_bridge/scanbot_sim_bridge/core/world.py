@@ -14,6 +14,7 @@ Frames: ``map`` = scene frame; ``odom`` coincides with the start pose of the bas
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -178,6 +179,11 @@ class SimWorld:
         dy_b = -math.sin(self.yaw) * (m.x_m - self.x) + math.cos(self.yaw) * (m.y_m - self.y)
         dth = m.turn_rad
         nz = self.config.noise
+        # systematic scale errors (wheel radius / track width), then random per-step errors
+        if nz.odom_linear_bias:
+            dx_b, dy_b = dx_b * (1.0 + nz.odom_linear_bias), dy_b * (1.0 + nz.odom_linear_bias)
+        if nz.odom_turn_bias:
+            dth = dth * (1.0 + nz.odom_turn_bias)
         if nz.odom_linear_sigma > 0:
             k = 1.0 + nz.odom_linear_sigma * self.rng.standard_normal()
             dx_b, dy_b = dx_b * k, dy_b * k
@@ -210,7 +216,10 @@ class SimWorld:
         else:
             d, i = self.caster.render(T, self.intrinsics, cam.min_range_m, cam.max_range_m)
             depth, ids = d[0], i[0]
-        depth, ids = apply_depth_noise(depth, ids, self.config.noise, self.rng, cam.max_range_m)
+        depth, ids = apply_depth_noise(
+            depth, ids, self.config.noise, self.rng, cam.max_range_m,
+            min_range_m=cam.min_range_m, intrinsics=self.intrinsics,
+        )  # fmt: skip
         return Frame(self.time_s, depth, ids, T)
 
     def pybullet(self):
@@ -228,19 +237,136 @@ class SimWorld:
             self._pybullet = None
 
 
-def apply_depth_noise(depth, ids, noise, rng: np.random.Generator, max_range_m: float):
-    """Range-dependent Gaussian noise σ = a + b·d² and random dropout (NaN, id 0)."""
-    if not (noise.depth_sigma_base_m or noise.depth_sigma_quadratic_per_m or noise.depth_dropout):
+def _smaller_steps(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel, the one-sided differences along u and v (per pixel step) of smaller
+    magnitude, so a pixel on a depth edge takes the slope of its own surface; NaN where
+    neither neighbour along that axis is valid."""
+    h, wd = w.shape
+    pad = np.full((h + 2, wd + 2), np.nan, dtype=w.dtype)
+    pad[1:-1, 1:-1] = w
+    out = []
+    with np.errstate(invalid="ignore"):
+        for fwd, bwd in (
+            (pad[1:-1, 2:] - w, w - pad[1:-1, :-2]),
+            (pad[2:, 1:-1] - w, w - pad[:-2, 1:-1]),
+        ):
+            out.append(np.where((np.abs(bwd) < np.abs(fwd)) | np.isnan(fwd), bwd, fwd))
+    return out[0], out[1]
+
+
+@functools.lru_cache(maxsize=8)
+def _pixel_rays(intrinsics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(1, W) rx, (H, 1) ry of the rays (rx, ry, 1) and (H, W) 1/‖ray‖, float32."""
+    rx = ((np.arange(intrinsics.width) - intrinsics.cx) / intrinsics.fx)[None, :]
+    ry = ((np.arange(intrinsics.height) - intrinsics.cy) / intrinsics.fy)[:, None]
+    inv_r = 1.0 / np.sqrt(rx * rx + ry * ry + 1.0)
+    out = rx.astype(np.float32), ry.astype(np.float32), inv_r.astype(np.float32)
+    for a in out:
+        a.flags.writeable = False  # shared by every call (cached)
+    return out
+
+
+def _incidence_cos(depth: np.ndarray, intrinsics) -> np.ndarray:
+    z = np.asarray(depth, dtype=np.float32)
+    rx, ry, inv_r = _pixel_rays(intrinsics)
+    if z.shape != inv_r.shape:
+        raise ValueError(f"depth: shape {z.shape} does not match intrinsics {inv_r.shape}")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        su, sv = _smaller_steps(1.0 / z)
+        a = (-np.float32(intrinsics.fx) * z) * su
+        b = (-np.float32(intrinsics.fy) * z) * sv
+        c = a * rx + b * ry + np.float32(1.0)
+        return inv_r / np.sqrt(a * a + b * b + c * c)
+
+
+def incidence_angle_deg(depth: np.ndarray, intrinsics) -> np.ndarray:
+    """(H, W) angle between each pixel's viewing ray and the surface normal (0° = head-on,
+    90° = grazing), from the depth image by finite differences in the camera frame; NaN where
+    the pixel or both neighbours along an image axis are invalid.
+
+    With P = z·r, r = ((u − cx)/fx, (v − cy)/fy, 1), the normal ∂P/∂u × ∂P/∂v is
+    ∝ (−a, −b, a·rx + b·ry + 1) with a = fx·z_u/z, b = fy·z_v/z, so
+    cos α = 1 / (‖r‖ · ‖(a, b, a·rx + b·ry + 1)‖): no 3D arrays needed. The slopes come from
+    1/z, which is affine in (u, v) on a plane, so one-sided differences are exact on planes
+    (z_u/z = −z·∂(1/z)/∂u); of the two sides the one with the smaller step is taken, so a
+    pixel on a depth edge or a crease gets the normal of its own surface.
+    """
+    cos = _incidence_cos(depth, intrinsics)
+    return np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+
+
+def depth_edges(depth: np.ndarray, rel_jump: float) -> np.ndarray:
+    """(H, W) bool: pixels whose depth differs from a valid 4-neighbour by more than
+    ``rel_jump`` × the nearer of the two depths (both sides of every jump are marked)."""
+    z = np.asarray(depth, dtype=np.float32)
+    edge = np.zeros(z.shape, dtype=bool)
+    k = np.float32(rel_jump)
+    with np.errstate(invalid="ignore"):
+        jump = np.abs(z[:, 1:] - z[:, :-1]) > k * np.fmin(z[:, 1:], z[:, :-1])
+        edge[:, 1:] |= jump
+        edge[:, :-1] |= jump
+        jump = np.abs(z[1:] - z[:-1]) > k * np.fmin(z[1:], z[:-1])
+        edge[1:] |= jump
+        edge[:-1] |= jump
+    return edge
+
+
+def apply_depth_noise(
+    depth,
+    ids,
+    noise,
+    rng: np.random.Generator,
+    max_range_m: float,
+    *,
+    min_range_m: float = 0.0,
+    intrinsics=None,
+):
+    """The depth sensor model of :class:`NoiseConfig` on an ideal frame; returns new arrays
+    (the inputs when every depth effect is off, so such frames stay bit-identical).
+
+    1. Missing returns, decided on the ideal depth: random (``depth_dropout``), grazing
+       incidence (``grazing_dropout_*``, needs ``intrinsics``), depth edges (``edge_dropout_*``);
+       independent causes, drawn with one uniform per pixel.
+    2. Axial Gaussian noise σ(z) = a + b·(z − z₀)² on the surviving pixels.
+    3. Range clip: results ≤ 0, below ``min_range_m`` or above ``max_range_m`` are invalid.
+
+    Invalid pixels are NaN with instance id 0 (REP-118). Seeded by ``rng``: one normal per
+    valid pixel, then one uniform per pixel (the draw order of the original noise model, so
+    configurations without the newer effects reproduce the same frames for a seed).
+    """
+    if not noise.depth_enabled:
         return depth, ids
     depth = depth.copy()
     ids = ids.copy()
     valid = np.isfinite(depth)
     d = depth[valid].astype(np.float64)
-    sigma = noise.depth_sigma_base_m + noise.depth_sigma_quadratic_per_m * d * d
-    d = d + sigma * rng.standard_normal(d.shape)
-    depth[valid] = d.astype(np.float32)
-    drop = valid & (rng.random(depth.shape) < noise.depth_dropout)
-    drop |= valid & ((depth <= 0) | (depth > max_range_m))
+    e = d - noise.depth_sigma_offset_m if noise.depth_sigma_offset_m else d
+    sigma = noise.depth_sigma_base_m + noise.depth_sigma_quadratic_per_m * e * e
+    gauss = rng.standard_normal(d.shape)
+    u = rng.random(depth.shape)
+    if noise.grazing_dropout or noise.edge_dropout:
+        keep = np.full(depth.shape, 1.0 - noise.depth_dropout, dtype=np.float32)
+        if noise.grazing_dropout:
+            if intrinsics is None:
+                raise ValueError("apply_depth_noise: grazing dropout needs the camera intrinsics")
+            lo = math.radians(noise.grazing_dropout_start_deg)
+            hi = math.radians(noise.grazing_dropout_full_deg)
+            cos = _incidence_cos(depth, intrinsics)
+            with np.errstate(invalid="ignore"):
+                ang = np.arccos(np.minimum(cos, np.float32(1.0)))  # NaN normal → no dropout
+                if hi <= lo:
+                    keep[ang >= hi] = 0.0
+                else:  # keep ·= 1 − clip((α − lo) / (hi − lo), 0, 1)
+                    t = (ang - np.float32(lo)) * np.float32(-1.0 / (hi - lo)) + np.float32(1.0)
+                    keep *= np.nan_to_num(np.maximum(np.minimum(t, 1.0), 0.0), nan=1.0)
+        if noise.edge_dropout:
+            keep[depth_edges(depth, noise.edge_dropout_m)] *= 1.0 - noise.edge_dropout_prob
+        drop = valid & (u >= keep)
+    else:
+        drop = valid & (u < noise.depth_dropout)
+    if noise.axial_noise:
+        depth[valid] = (d + sigma * gauss).astype(np.float32)
+    drop |= valid & ((depth <= 0) | (depth < min_range_m) | (depth > max_range_m))
     depth[drop] = np.nan
     ids[drop] = 0
     return depth, ids

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Tune the frontier baseline the way a careful explore_lite user would, on the VALIDATION split
+# only (seeds 90000–90007, small houses, realistic sensor, GT poses): each configuration is one
+# resumable evaluate run in runs/tune_frontier/<name>; the summary (mean AUC of SC@5 against
+# distance, the tuning objective, plus distance to SC ≥ 0.7 & MC ≥ 0.6 and final SC) is written to
+# docs/results/frontier_tuning.md by scripts/tune_frontier_summary.py.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+set +u; source .venv/bin/activate; source install/setup.bash; set -u
+# optional: run a frozen copy of the packages (SNAPSHOT=dir holding scanbot_* packages)
+[ -n "${SNAPSHOT:-}" ] && export PYTHONPATH="$SNAPSHOT:$PYTHONPATH"
+OUT=${OUT:-runs/tune_frontier}
+SEEDS=${SEEDS:-90000-90007}
+WORKERS=${WORKERS:-2}
+declare -A CFG=(
+  [default]='{}'
+  [cost1_gain1]='{"potential_scale": 1.0, "gain_scale": 1.0}'
+  [cost6_gain1]='{"potential_scale": 6.0, "gain_scale": 1.0}'
+  [cost3_gain3]='{"potential_scale": 3.0, "gain_scale": 3.0}'
+  [minsize1]='{"min_frontier_size_m": 1.0}'
+  [clear06]='{"goal_clearance_m": 0.6}'
+)
+for name in default cost1_gain1 cost6_gain1 cost3_gain3 minsize1 clear06; do
+  python -m scanbot_bringup.cli evaluate --methods frontier --splits small --seeds "$SEEDS" \
+    --sensors realistic --pose-modes gt --allow-training-seeds --workers "$WORKERS" \
+    --frontier "${CFG[$name]}" --out "$OUT/$name" > /dev/null
+done
+python scripts/tune_frontier_summary.py "$OUT"
