@@ -23,7 +23,11 @@ setup(
     maintainer_email="dev@scanbot.invalid",
     description="ScanBot graph description, process launcher, in-process episode runner, bag record/replay, evaluation CLI.",
     license="Apache-2.0",
-    extras_require={"test": ["pytest", "hypothesis"]},
+    extras_require={
+        "test": ["pytest", "hypothesis"],
+        # `scanbot evaluate --backend ray` (scanbot_bringup/backends.py); pinned in requirements.txt
+        "ray": ["ray[client]>=2.60"],
+    },
     entry_points={
         "console_scripts": [
             "scanbot = scanbot_bringup.cli:main",

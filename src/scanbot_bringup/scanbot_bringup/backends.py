@@ -17,8 +17,11 @@ Backends:
     ``"local"`` starts a private local instance (``workers`` CPUs when > 0). Each job is a task
     with ``num_cpus=1`` and the same one-thread environment (``runtime_env`` ``env_vars``); at
     most ``workers`` tasks are in flight (``workers <= 0``: all are submitted and the cluster's
-    CPUs decide). Ray is shut down at the end only if this call initialised it. Ray is an
-    optional dependency (``pip install 'ray==2.60.0'``, scanbot_bringup's extra ``ray``).
+    CPUs decide). A task whose worker or node dies is retried by Ray (its default, 3 times); an
+    exception raised by ``fn`` is not. An interrupt (Ctrl-C) cancels the submitted tasks. Ray is
+    shut down at the end only if this call initialised it. Ray is an
+    optional dependency (``pip install 'ray[client]==2.60.0'``, scanbot_bringup's extra ``ray``;
+    ``[client]`` is needed for ``ray://`` addresses).
 
 The ``fn`` contract (the same for both backends):
 
@@ -58,7 +61,7 @@ BACKENDS = ("process", "ray")
 #: Every worker gets one thread for numba and OpenMP (Open3D): workers share the cores.
 ONE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
 #: The Ray version this workspace pins (requirements.txt, extra "ray").
-RAY_PIN = "ray==2.60.0"
+RAY_PIN = "ray[client]==2.60.0"
 
 
 def run_jobs(

@@ -33,7 +33,7 @@ import numpy as np
 SPLIT_ORDER = ("small", "medium", "large", "xlarge")
 N_BOOT = 10_000
 BOOT_SEED = 0
-SceneKey = tuple[str, int, str, str]
+SceneKey = tuple[str, int | str, str, str]
 
 
 # --------------------------------------------------------------------------- statistics
@@ -242,9 +242,11 @@ def sensor_of(ep: dict) -> str:
 
 
 def scene_key(ep: dict) -> SceneKey:
-    """(split, seed, pose mode, sensor): episodes of two methods with one key are a pair."""
-    return (ep["scene"]["split"], int(ep["scene"]["seed"]), ep["config"]["pose_mode"],
-            sensor_of(ep))  # fmt: skip
+    """(split, seed, pose mode, sensor): episodes of two methods with one key are a pair. The
+    seed of a scene-file episode is the file's stem (a string)."""
+    seed = ep["scene"]["seed"]
+    seed = seed if isinstance(seed, str) else int(seed)
+    return (ep["scene"]["split"], seed, ep["config"]["pose_mode"], sensor_of(ep))
 
 
 def method_of(ep: dict) -> str:
@@ -351,7 +353,7 @@ def compare_episodes(
     for method in methods:
         other = idx.get(method, {})
         groups: dict[tuple[str, str, str], list[SceneKey]] = {}
-        for k in sorted(set(base) & set(other)):
+        for k in sorted(set(base) & set(other), key=lambda k: tuple(map(str, k))):
             groups.setdefault((k[0], k[2], k[3]), []).append(k)
         for g in sorted(groups, key=_group_order):
             keys = groups[g]

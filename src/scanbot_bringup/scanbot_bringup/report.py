@@ -330,9 +330,12 @@ def plot_trajectory(ep: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     from scanbot_sim_bridge.core import ground_truth as gt
-    from scanbot_sim_bridge.core.scene import generate_scene
+    from scanbot_sim_bridge.core.scene import Scene, generate_scene
 
-    scene = generate_scene(ep["scene"]["split"], ep["scene"]["seed"])
+    sfile = ep["scene"].get("file")
+    scene = (
+        Scene.load(sfile) if sfile else generate_scene(ep["scene"]["split"], ep["scene"]["seed"])
+    )
     free = gt.free_space_grid(scene)
     h, w = free.data.shape
     ox, oy = free.origin_xy_m
