@@ -1,22 +1,23 @@
 #!/usr/bin/env bash
-# The baseline evaluation of docs/results.md: every command appends to one resumable run dir.
-# Rerunning the script resumes where it stopped (finished episodes are kept). The commands are
-# ordered by importance, so an interrupted run still leaves complete tables for what it reached.
+# The baseline evaluation of docs/results.md (issue #12's protocol): every command appends to
+# one resumable run dir; rerunning the script resumes where it stopped (finished episodes are
+# kept). Commands are ordered by importance, so an interrupted run still leaves complete tables
+# for what it reached. Evaluation seeds only (≥ 100000); frontier = the tuned FrontierConfig
+# (scripts/tune_frontier.sh, validation seeds). WORKERS (default 2) episodes run at a time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 set +u; source .venv/bin/activate; source install/setup.bash; set -u
 OUT=${OUT:-runs/baselines}
-EVAL="python -m scanbot_bringup.cli evaluate --out $OUT"
-SEEDS=100000-100009
-# all four methods with ground-truth poses on 10 small and 10 medium houses
-$EVAL --methods frontier+greedy,frontier,random,oracle --splits small,medium --seeds $SEEDS --pose-modes gt
-# the two online classical methods with SLAM poses (KISS-ICP on noisy odometry)
-$EVAL --methods frontier+greedy,frontier --splits small,medium --seeds $SEEDS --pose-modes slam
-# random ROI and the oracle tour with SLAM poses, small houses
-$EVAL --methods random,oracle --splits small --seeds $SEEDS --pose-modes slam
-# a few large houses (200 m budget), ground-truth poses
-$EVAL --methods frontier+greedy,frontier,oracle --splits large --seeds 100000-100001 --pose-modes gt
-# random ROI and the oracle tour with SLAM poses, medium houses
-$EVAL --methods random,oracle --splits medium --seeds $SEEDS --pose-modes slam
-# a third large house
-$EVAL --methods frontier+greedy,frontier,oracle --splits large --seeds 100000-100002 --pose-modes gt
+WORKERS=${WORKERS:-2}
+EVAL="python -m scanbot_bringup.cli evaluate --out $OUT --workers $WORKERS"
+ALL=frontier,frontier+greedy,random,oracle
+# 1. all four methods, GT poses, realistic sensor, 30 small and 30 medium houses
+$EVAL --methods $ALL --splits small --seeds 100000-100029 --pose-modes gt --sensors realistic
+$EVAL --methods $ALL --splits medium --seeds 100000-100029 --pose-modes gt --sensors realistic
+# 2. the ideal sensor for comparison, small houses
+$EVAL --methods $ALL --splits small --seeds 100000-100029 --pose-modes gt --sensors ideal
+# 3. 10 large and 5 extra-large houses (200 m / 400 m budgets)
+$EVAL --methods $ALL --splits large --seeds 100000-100009 --pose-modes gt --sensors realistic
+$EVAL --methods $ALL --splits xlarge --seeds 100000-100004 --pose-modes gt --sensors realistic
+# 4. estimated poses (KISS-ICP on the drifting odometry), small and medium houses
+$EVAL --methods $ALL --splits small,medium --seeds 100000-100029 --pose-modes slam --sensors realistic

@@ -24,8 +24,9 @@ def main(run_dir: str) -> None:
     summaries = []
     for f in sorted((run / "episodes").glob("*.json")):
         e = json.loads(f.read_text())
-        summaries.append({k: e[k] for k in ("episode", "method", "scene", "termination",
-                                              "detail", "final", "stats", "wall_s", "sim_s")})  # fmt: skip
+        keys = ("episode", "method", "scene", "termination", "detail", "final", "auc",
+                "auc_budget", "stats", "wall_s", "sim_s")  # fmt: skip
+        summaries.append({k: e[k] for k in keys if k in e})
     (out / "episodes.json").write_text(json.dumps(summaries, indent=1) + "\n")
     intro = (ROOT / "docs" / "results_intro.md").read_text()
     report = (run / "results.md").read_text().split("\n", 1)[1]  # drop its title

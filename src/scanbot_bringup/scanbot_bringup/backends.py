@@ -19,9 +19,9 @@ Backends:
     most ``workers`` tasks are in flight (``workers <= 0``: all are submitted and the cluster's
     CPUs decide). A task whose worker or node dies is retried by Ray (its default, 3 times); an
     exception raised by ``fn`` is not. An interrupt (Ctrl-C) cancels the submitted tasks. Ray is
-    shut down at the end only if this call initialised it. Ray is an
-    optional dependency (``pip install 'ray[client]==2.60.0'``, scanbot_bringup's extra ``ray``;
-    ``[client]`` is needed for ``ray://`` addresses).
+    shut down at the end only if this call initialised it. Ray is an optional dependency
+    (``pip install 'ray[client]==2.60.0'``, scanbot_bringup's extra ``ray``; ``[client]`` is
+    needed for ``ray://`` addresses).
 
 The ``fn`` contract (the same for both backends):
 

@@ -132,4 +132,3 @@ def test_observable_object_voxels_of_known_faces():
     assert obs[cube_side].mean() > 0.95
     assert not obs[(v.instance == 9) & (n[:, 0] < -0.99)].any()
     assert 0.0 < obs.mean() < 1.0
-

@@ -27,6 +27,7 @@ import numpy as np
 from scanbot_bringup.core import metrics
 from scanbot_bringup.core.fusion import Fusion, map_size_for_scene
 from scanbot_bringup.core.mission import CommandKind, Mission, MissionConfig
+from scanbot_bringup.core.sc_index import SurfaceCoverage
 from scanbot_common.core.transforms import matrix_to_se2, wrap_angle
 from scanbot_global_planner.core.frontier import FrontierConfig, FrontierPolicy
 from scanbot_global_planner.core.interface import GlobalObservation
@@ -166,6 +167,8 @@ class GroundTruth:
         self.free = gt.free_space_grid(scene)
         self.samples = gt.surface_samples(scene, sample_density_per_m2, seed=0)
         self.voxels = gt.object_voxels(scene)
+        #: SC straight from the TSDF voxels (equal to extraction + k-d tree, 3–4× faster)
+        self.coverage = SurfaceCoverage(self.samples.points, max(metrics.SC_EPSILONS_M))
         self.observability = observability or gt.ObservabilityModel()
         #: GT object voxels some reachable camera pose can see: the OC/OQ denominator
         self.observable = gt.observable_object_voxels(scene, self.voxels, self.observability)
@@ -315,8 +318,8 @@ class Episode:
     # ------------------------------------------------------------------ metrics
 
     def measure(self) -> dict:
-        sc = metrics.scene_completeness(
-            self.gt.samples.points, self.gt.samples.weights_m2, self.tsdf.surface_points()
+        sc = self.gt.coverage.completeness(
+            self.tsdf, self.gt.samples.weights_m2, metrics.SC_EPSILONS_M
         )
         om = self.objects
         obj = metrics.object_scores(

@@ -109,6 +109,20 @@ class TSDFFusion:
             return np.zeros((0, 3), np.float32)
         return pcd.point.positions.numpy().astype(np.float32)
 
+    def voxel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The raw grid without copies: (tsdf (B, R, R, R) float32 indexed [block, z, y, x],
+        weight (B, R, R, R) float32, block keys (A, 3) int of the A active blocks, with
+        ``active`` rows of the first two) as ``(tsdf, weight, keys, active)`` — what
+        :meth:`surface_points` extracts from (zero crossings along +x/+y/+z between voxels
+        whose weights exceed ``weight_threshold``)."""
+        hm = self.vbg.hashmap()
+        active = hm.active_buf_indices().numpy().astype(np.int64)
+        keys = hm.key_tensor().numpy()[active].astype(np.int64)
+        r = self.cfg.block_resolution
+        tsdf = self.vbg.attribute("tsdf").numpy().reshape(-1, r, r, r)
+        weight = self.vbg.attribute("weight").numpy().reshape(-1, r, r, r)
+        return tsdf, weight, keys, active
+
     def mesh(self) -> o3d.geometry.TriangleMesh:
         """Marching-cubes mesh of the TSDF (legacy Open3D mesh, map frame)."""
         if self.frames == 0:

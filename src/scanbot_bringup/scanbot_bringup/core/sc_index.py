@@ -1,0 +1,137 @@
+"""Scene completeness straight from the TSDF voxels: the exact SC of
+:func:`metrics.scene_completeness` on :meth:`TSDFFusion.surface_points`, without building the
+point cloud or a k-d tree (what makes sampling the metrics every metre affordable).
+
+The TSDF surface is Open3D's ``extract_point_cloud``: for every voxel o whose weight exceeds
+the threshold and each axis i, if the next voxel along +i exists (its block allocated) with a
+weight above the threshold and a TSDF of the opposite sign, the point
+``voxel_size · (index(o) + ratio · e_i)``, ratio = −tsdf_o / (tsdf_i − tsdf_o) (Open3D 0.20,
+``VoxelBlockGridImpl.h``, ExtractPointCloud). The kernel visits the same voxels, computes the
+same points and, instead of storing them, marks the GT samples within ε of each (the samples
+binned on a 2D grid of cells ε_max wide). Measured equal to the extraction + k-d tree path
+(``test_sc_index.py``).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True)
+def _min_dist(tsdf, weight, keys, active, res, vs, thr, lut, lut_off, lut_shape,
+              pts, cell_start, order, zs, g_ox, g_oy, g_cell, gw, gh, cap, out):  # fmt: skip
+    n_blocks = len(active)
+    for b in range(n_blocks):
+        buf = active[b]
+        kx, ky, kz = keys[b, 0], keys[b, 1], keys[b, 2]
+        for zv in range(res):
+            for yv in range(res):
+                for xv in range(res):
+                    w_o = weight[buf, zv, yv, xv]
+                    if w_o <= thr:
+                        continue
+                    t_o = tsdf[buf, zv, yv, xv]
+                    for i in range(3):
+                        nx, ny, nz = xv + (i == 0), yv + (i == 1), zv + (i == 2)
+                        nbuf = buf
+                        if nx == res or ny == res or nz == res:
+                            bx = kx + (nx == res) - lut_off[0]
+                            by = ky + (ny == res) - lut_off[1]
+                            bz = kz + (nz == res) - lut_off[2]
+                            if not (0 <= bx < lut_shape[0] and 0 <= by < lut_shape[1]
+                                    and 0 <= bz < lut_shape[2]):  # fmt: skip
+                                continue
+                            nbuf = lut[bx, by, bz]
+                            if nbuf < 0:
+                                continue
+                            nx, ny, nz = nx % res, ny % res, nz % res
+                        w_i = weight[nbuf, nz, ny, nx]
+                        t_i = tsdf[nbuf, nz, ny, nx]
+                        if not (w_i > thr and t_i * t_o < 0):
+                            continue
+                        ratio = (0.0 - t_o) / (t_i - t_o)
+                        px = vs * (kx * res + xv + ratio * (i == 0))
+                        py = vs * (ky * res + yv + ratio * (i == 1))
+                        pz = vs * (kz * res + zv + ratio * (i == 2))
+                        cx = int(np.floor((px - g_ox) / g_cell))
+                        cy = int(np.floor((py - g_oy) / g_cell))
+                        for yy in range(max(cy - 1, 0), min(cy + 2, gh)):
+                            for xx in range(max(cx - 1, 0), min(cx + 2, gw)):
+                                c = yy * gw + xx
+                                lo, hi = cell_start[c], cell_start[c + 1]
+                                # samples of a cell are sorted by z: start at pz − cap
+                                while lo < hi:
+                                    mid = (lo + hi) // 2
+                                    if zs[mid] < pz - cap:
+                                        lo = mid + 1
+                                    else:
+                                        hi = mid
+                                for q in range(lo, cell_start[c + 1]):
+                                    if zs[q] > pz + cap:
+                                        break
+                                    j = order[q]
+                                    dx = pts[j, 0] - px
+                                    dy = pts[j, 1] - py
+                                    dz = pts[j, 2] - pz
+                                    d2 = dx * dx + dy * dy + dz * dz
+                                    if d2 < out[j]:
+                                        out[j] = d2
+    for j in range(len(out)):
+        out[j] = np.sqrt(out[j]) if out[j] < cap * cap else np.inf
+
+
+class SurfaceCoverage:
+    """GT surface samples binned once; :meth:`nearest` gives each sample's distance to the
+    nearest TSDF surface point (inf beyond ``max_eps_m``)."""
+
+    def __init__(self, gt_points: np.ndarray, max_eps_m: float = 0.1):
+        p = np.ascontiguousarray(np.asarray(gt_points, np.float64).reshape(-1, 3))
+        if len(p) == 0 or not np.isfinite(p).all():
+            raise ValueError("gt_points: need a non-empty finite (N, 3) array")
+        if not (np.isfinite(max_eps_m) and max_eps_m > 0):
+            raise ValueError(f"max_eps_m: must be > 0, got {max_eps_m}")
+        self.points, self.max_eps_m = p, float(max_eps_m)
+        self.cell = self.max_eps_m * 1.0001
+        self.ox, self.oy = p[:, 0].min() - self.cell, p[:, 1].min() - self.cell
+        self.gw = int(np.ceil((p[:, 0].max() - self.ox) / self.cell)) + 2
+        self.gh = int(np.ceil((p[:, 1].max() - self.oy) / self.cell)) + 2
+        c = (np.floor((p[:, 1] - self.oy) / self.cell).astype(np.int64) * self.gw
+             + np.floor((p[:, 0] - self.ox) / self.cell).astype(np.int64))  # fmt: skip
+        # by cell, then by height (the kernel searches each cell's z range)
+        self.order = np.lexsort((p[:, 2], c)).astype(np.int64)
+        self.zs = np.ascontiguousarray(p[self.order, 2])
+        self.cell_start = np.searchsorted(c[self.order], np.arange(self.gw * self.gh + 1))
+        self.cell_start = self.cell_start.astype(np.int64)
+
+    def nearest(self, tsdf_fusion) -> np.ndarray:
+        """(N,) distance (m) from each GT sample to the TSDF surface of ``tsdf_fusion``
+        (a :class:`scanbot_perception.core.tsdf.TSDFFusion`), inf when farther than
+        ``max_eps_m`` or when nothing was integrated."""
+        out = np.full(len(self.points), np.inf)
+        if tsdf_fusion.frames == 0:
+            return out
+        tsdf, weight, keys, active = tsdf_fusion.voxel_arrays()
+        if len(active) == 0:
+            return out
+        lo = keys.min(0)
+        shape = keys.max(0) - lo + 1
+        lut = np.full(tuple(shape), -1, np.int64)
+        lut[tuple((keys - lo).T)] = active
+        out[:] = self.cell * self.cell * 4.0  # squared "far" marker, above cap²
+        cfg = tsdf_fusion.cfg
+        _min_dist(tsdf, weight, keys, active, int(cfg.block_resolution),
+                  float(cfg.voxel_size_m), float(cfg.weight_threshold), lut, lo,
+                  np.asarray(shape, np.int64), self.points, self.cell_start, self.order, self.zs,
+                  self.ox, self.oy, self.cell, self.gw, self.gh, self.max_eps_m, out)  # fmt: skip
+        return out
+
+    def completeness(self, tsdf_fusion, weights_m2: np.ndarray, epsilons_m) -> dict[float, float]:
+        """SC for each ε (≤ ``max_eps_m``): Σ w·[distance ≤ ε] / Σ w."""
+        w = np.asarray(weights_m2, np.float64).reshape(-1)
+        if len(w) != len(self.points) or not (np.all(w >= 0) and w.sum() > 0):
+            raise ValueError("weights_m2: one non-negative weight per sample, positive sum")
+        if max(epsilons_m) > self.max_eps_m + 1e-12:
+            raise ValueError(f"epsilons_m: above max_eps_m {self.max_eps_m}")
+        d = self.nearest(tsdf_fusion)
+        return {float(e): float(w[d <= e].sum() / w.sum()) for e in epsilons_m}
