@@ -7,7 +7,8 @@ fail; the failures are printed afterwards and raised as one ``SystemExit``.
 Backends:
 
 ``"process"``
-    ``workers <= 1``: a plain loop in this process. Otherwise a ``ProcessPoolExecutor`` with
+    ``workers <= 1``: a plain loop in this process. Otherwise a ``ProcessPoolExecutor`` (forkserver
+    start method) with
     ``workers`` processes, each running one job at a time with one thread for numba and OpenMP
     (``OMP_NUM_THREADS=1``, ``NUMBA_NUM_THREADS=1``, set by the pool's initializer).
 ``"ray"``
@@ -50,6 +51,7 @@ The ``fn`` contract (the same for both backends):
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
 import os
 import sys
 import time
@@ -100,7 +102,11 @@ def run_jobs(
             for i, job in enumerate(jobs):
                 done(i, lambda job=job: fn(job))
         else:
-            with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread) as pool:
+            # forkserver, not fork: a child forked from a process with threads (gRPC after
+            # Ray was used, Open3D/numba thread pools) can crash (seen: SIGSEGV in cygrpc)
+            ctx = multiprocessing.get_context("forkserver")
+            with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread,
+                                     mp_context=ctx) as pool:  # fmt: skip
                 futs = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
                 for f in as_completed(futs):
                     done(futs[f], f.result)

@@ -22,7 +22,6 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from scanbot_common.core.seeds import EVAL_SEED_BASE, VALIDATION_SEEDS, seed_role  # noqa: F401
@@ -104,22 +103,25 @@ def _episode_config(job: dict):
 
 
 def run_one(job: dict) -> dict:
-    """Worker: run one episode, write its JSON and trajectory plot; returns a summary."""
+    """Worker: run one episode; returns its summary, with the episode JSON and trajectory plot
+    under "files" (``backends.run_jobs`` writes them into job["out"] on the driver, the JSON
+    last: it is the resume marker)."""
+    import io
+
     from scanbot_bringup.core.episode import run_episode
     from scanbot_bringup.report import plot_trajectory
 
-    out = Path(job["out"])
     res = run_episode(_episode_config(job))
     data = res.to_json()
     data["episode"] = job["id"]
     data["method"] = job["method"]
     if job.get("scene_file"):
         data["scene"].update(seed=job["scene"], file=job["scene_file"])
-    tmp = out / "episodes" / (job["id"] + ".json.tmp")
-    tmp.write_text(json.dumps(data))
-    os.replace(tmp, out / "episodes" / (job["id"] + ".json"))
-    plot_trajectory(data, out / "trajectories" / (job["id"] + ".png"))
-    return {"id": job["id"], "wall_s": res.wall_s, "sc": res.final["sc"]["0.05"]}
+    png = io.BytesIO()
+    plot_trajectory(data, png)
+    return {"id": job["id"], "wall_s": res.wall_s, "sc": res.final["sc"]["0.05"],
+            "files": {f"trajectories/{job['id']}.png": png.getvalue(),
+                      f"episodes/{job['id']}.json": json.dumps(data)}}  # fmt: skip
 
 
 def main(argv=None) -> int:
@@ -154,7 +156,15 @@ def main(argv=None) -> int:
         help="FrontierConfig overrides as JSON, e.g. '{\"potential_scale\": 2.0}' (tuning "
         "runs; recorded in every episode's config)",
     )
-    p.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
+    p.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)),
+                   help="episodes at a time (with --backend ray: in flight, 0 = all)")  # fmt: skip
+    p.add_argument("--backend", choices=("process", "ray"), default="process",
+                   help="run the episodes in local processes or as Ray tasks "
+                        "(docs/evaluation.md, 'Scale-out with Ray')")  # fmt: skip
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="with --backend ray: auto, host:6379, ray://host:10001 or local "
+                        "(default: RAY_ADDRESS, else a Ray running on this machine, else a new "
+                        "one)")  # fmt: skip
     p.add_argument("--out", default="", help="run directory (default runs/eval_<time>)")
     p.add_argument(
         "--budget-m",
@@ -170,6 +180,8 @@ def main(argv=None) -> int:
     )
     args = p.parse_args(argv)  # fmt: skip
 
+    if args.ray_address and args.backend != "ray":
+        p.error("--ray-address needs --backend ray")
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     for m in methods:
         if m not in METHODS:
@@ -255,9 +267,12 @@ def main(argv=None) -> int:
         )
         run_meta.setdefault("code", []).append(_code_version())
         run_meta["sensors"] = _sensor_parameters(sensors)
+        run_meta.setdefault("backends", []).append(args.backend)
         meta_path.write_text(json.dumps(run_meta, indent=2))
     if not args.report_only and jobs:
-        _run_jobs(jobs, args.workers)
+        from scanbot_bringup.backends import run_jobs
+
+        run_jobs(jobs, run_one, args.workers, backend=args.backend, ray_address=args.ray_address)
     from scanbot_bringup.report import write_report
 
     path = write_report(out)
@@ -293,45 +308,6 @@ def _code_version() -> str:
         return rev + ("-dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
-
-
-def _one_thread() -> None:
-    """Worker processes share the cores: one thread each for numba and OpenMP (Open3D)."""
-    os.environ["OMP_NUM_THREADS"] = "1"
-    os.environ["NUMBA_NUM_THREADS"] = "1"
-
-
-def _run_jobs(jobs: list[dict], workers: int) -> None:
-    from tqdm import tqdm
-
-    t0 = time.time()
-    bar = tqdm(total=len(jobs), desc="episodes", unit="ep", file=sys.stderr)
-    failures = []
-    if workers <= 1:
-        for job in jobs:
-            try:
-                r = run_one(job)
-                bar.set_postfix_str(f"{r['id']} SC={r['sc']:.2f}")
-            except Exception as exc:  # noqa: BLE001 - report every failed episode, keep going
-                failures.append((job["id"], repr(exc)))
-            bar.update()
-    else:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread) as pool:
-            futs = {pool.submit(run_one, j): j for j in jobs}
-            for f in as_completed(futs):
-                try:
-                    r = f.result()
-                    bar.set_postfix_str(f"{r['id']} SC={r['sc']:.2f}")
-                except Exception as exc:  # noqa: BLE001 - as above
-                    failures.append((futs[f]["id"], repr(exc)))
-                bar.update()
-    bar.close()
-    print(f"{len(jobs) - len(failures)}/{len(jobs)} episodes in {time.time() - t0:.0f} s",
-          file=sys.stderr)  # fmt: skip
-    for eid, err in failures:
-        print(f"FAILED {eid}: {err}", file=sys.stderr)
-    if failures:
-        raise SystemExit(f"{len(failures)} episodes failed (rerun the same command to retry)")
 
 
 if __name__ == "__main__":

@@ -322,8 +322,9 @@ def plot_curves(eps: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def plot_trajectory(ep: dict, path: Path) -> None:
-    """Top-down view: GT free space, walls/objects, GT and estimated trajectories."""
+def plot_trajectory(ep: dict, path) -> None:
+    """Top-down view: GT free space, walls/objects, GT and estimated trajectories. ``path``: a
+    file path or a binary file object (PNG)."""
     import matplotlib
 
     matplotlib.use("Agg")
