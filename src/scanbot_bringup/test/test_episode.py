@@ -14,12 +14,28 @@ def test_short_episodes_are_deterministic_for_their_seed():
     cfg = EpisodeConfig(split="small", seed=SEED, max_distance_m=4.0)
     a, b = run_episode(cfg), run_episode(cfg)
     np.testing.assert_array_equal(a.trajectory_gt, b.trajectory_gt)
-    assert a.final == b.final and a.stats == b.stats
+    timing = ("global_decision_ms", "local_decision_ms")  # compute times: not deterministic
+    assert a.final == b.final and a.auc == b.auc
+    assert {k: v for k, v in a.stats.items() if k not in timing} == {
+        k: v for k, v in b.stats.items() if k not in timing
+    }
+    # every ROI came from a timed global decision
+    assert len(a.stats["global_decision_ms"]) >= max(1, a.stats["rois"])
     assert a.termination == "budget_spent" and a.final["distance_m"] >= 4.0
     assert a.stats["collisions"] == 0
     # the metrics curve is sampled in distance order and ends with the final metrics
     d = [c["distance_m"] for c in a.curve]
     assert d == sorted(d) and a.curve[-1] == a.final
+    # sampled at ≤ 1 m (plus at most one control step of travel)
+    assert max(y - x for x, y in zip(d, d[1:], strict=False)) <= 1.0 + 0.11
+    assert (
+        a.config["sensor"] == "realistic" and a.config["world"]["noise"]["depth_sigma_base_m"] > 0
+    )
+    assert set(a.auc) == {
+        f"{m}_{x}" for m in ("sc", "mc", "oc", "oq") for x in ("distance", "time")
+    }
+    assert all(0.0 <= v <= 1.0 for v in a.auc.values())
+    assert 0.3 < a.stats["observable_share"] < 1.0
     assert 0.0 < a.final["mc"] <= 1.0 and 0.0 < a.final["sc"]["0.05"] <= 1.0
     json_ready = a.to_json()
     assert len(json_ready["trajectory_gt"]) == len(a.trajectory_gt)
