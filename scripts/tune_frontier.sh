@@ -25,9 +25,11 @@ declare -A CFG=(
   [cost12_gain1]='{"potential_scale": 12.0, "gain_scale": 1.0}'
   [cost6_blacklist1]='{"potential_scale": 6.0, "blacklist_radius_m": 1.0}'
   [cost6_revisit15]='{"potential_scale": 6.0, "revisit_radius_m": 1.5}'
+  # round 3: round 2's best (cost12_gain1) pushed further, towards nearest-frontier
+  [cost40_gain1]='{"potential_scale": 40.0, "gain_scale": 1.0}'
 )
 for name in default cost1_gain1 cost6_gain1 cost3_gain3 minsize1 clear06 \
-    cost12_gain1 cost6_blacklist1 cost6_revisit15; do
+    cost12_gain1 cost6_blacklist1 cost6_revisit15 cost40_gain1; do
   python -m scanbot_bringup.cli evaluate --methods frontier --splits small --seeds "$SEEDS" \
     --sensors realistic --pose-modes gt --allow-training-seeds --workers "$WORKERS" \
     --frontier "${CFG[$name]}" --out "$OUT/$name" > /dev/null

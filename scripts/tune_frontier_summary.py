@@ -37,6 +37,9 @@ def main(root: str, out: str = "docs/results/frontier_tuning.md") -> int:
         lines.append(f"| {name} | {n} | {auc:.4f} | {ttt:.1f} | {nr}/{n} | {sc:.3f} | {dist:.1f} "
                      f"| `{json.dumps(fcfg)}` |")  # fmt: skip
     lines += ["", "Commands: `scripts/tune_frontier.sh` (each row one `scanbot evaluate` run)."]
+    note = Path(root) / "NOTE.md"
+    if note.exists():  # what the run directory says about itself (code version, caveats)
+        lines += ["", note.read_text().strip()]
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     Path(out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -34,10 +34,12 @@ _EIGHT = np.ones((3, 3), dtype=bool)
 
 @dataclass(frozen=True)
 class FrontierConfig:
-    """Parameters (explore_lite names and defaults where it has them)."""
+    """Parameters (explore_lite names; its defaults except the tuned ``potential_scale``)."""
 
-    potential_scale: float = 3.0
-    """Weight of the distance to the frontier (per metre)."""
+    potential_scale: float = 12.0
+    """Weight of the distance to the frontier (per metre). Tuned on validation seeds (small
+    houses, realistic sensor; docs/results/frontier_tuning.md): 12 against explore_lite's 3
+    raised the mean AUC of SC@5 from 0.710 to 0.732; only the ratio to ``gain_scale`` matters."""
     gain_scale: float = 1.0
     """Weight of the frontier size (per metre of frontier)."""
     min_frontier_size_m: float = 0.5
