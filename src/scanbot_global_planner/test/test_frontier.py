@@ -40,7 +40,8 @@ def test_explore_lite_cost_prefers_near_over_far_when_sizes_match():
     occ[:, :2] = -1  # frontier along the left edge (column 2), 20 cells
     occ[:, 38:] = -1  # frontier along the right edge (column 37), 20 cells
     obs = GlobalObservation(_grid(occ), (1.0, 1.0, 0.0))  # robot nearer the left edge
-    fr = find_frontiers(obs, FrontierConfig())
+    cfg = FrontierConfig(potential_scale=3.0)  # explore_lite's default weights
+    fr = find_frontiers(obs, cfg)
     assert len(fr) == 2
     assert fr[0].goal_cell[1] == 2 and fr[1].goal_cell[1] == 37
     # cost = 3·distance − 1·size: left: distance (10 − 2)·0.1 = 0.8 m, size 2.0 m
@@ -48,8 +49,10 @@ def test_explore_lite_cost_prefers_near_over_far_when_sizes_match():
     assert fr[0].distance_m == pytest.approx(0.8)
     assert fr[0].cost == pytest.approx(3 * 0.8 - 2.0)
     assert fr[1].cost == pytest.approx(3 * 2.7 - 2.0)
-    goal = FrontierPolicy().select(obs)
-    assert goal.xy_m[0] == pytest.approx(0.25)
+    assert FrontierPolicy(cfg).select(obs).xy_m[0] == pytest.approx(0.25)
+    # the tuned default weighs distance 12:1: the nearer frontier still wins
+    assert FrontierConfig().potential_scale == 12.0
+    assert FrontierPolicy().select(obs).xy_m[0] == pytest.approx(0.25)
 
 
 def test_bigger_frontier_wins_when_gain_dominates():
