@@ -1,6 +1,6 @@
 """ATE/RPE of KISS-ICP-on-odometry vs odometry alone on noisy simulated drives (≥ 20 m each).
 
-Evaluation scenes: seeds 0–9 of the small and medium splits alternately (parameters were
+Scenes: seeds 0–9 of the small and medium splits alternately (parameters were
 tuned on medium seeds 900–902 only). The driver is that of bench_perception.py, and so is the
 sensor: exactly the evaluation's realistic one, ``sensor_preset("realistic")`` (0.35–4 m
 structured-light depth noise with grazing and edge dropouts; wheel odometry with random 2 % /
@@ -96,7 +96,7 @@ def main():
 
 KISS-ICP 1.3.0 refining noisy wheel odometry (`PoseConfig()` defaults, planar, degeneracy-aware)
 vs odometry alone, on {len(rows)} drives of ≥ {args.length_m:.0f} m through generated houses
-(evaluation seeds; tuned on medium 900–902 only). Default camera 128×128 at 10 Hz with the
+(scene seeds 0, 1, …: the training range of scanbot_common.core.seeds — KISS-ICP was never tuned on them; its parameters were set on medium 900–902). Default camera 128×128 at 10 Hz with the
 evaluation's realistic sensor (`sensor_preset("realistic")`, docs/sim.md "Sensor models"):
 {", ".join(f"{k} {v}" for k, v in NOISE.items())}. ATE: RMSE of x, y after rigid alignment;
 RPE over 1 m segments.
