@@ -297,8 +297,13 @@ def _sensor_parameters(sensors: list[str]) -> dict:
 
 
 def _code_version() -> str:
-    """The git commit the episodes run on (+ '-dirty' with uncommitted changes), if any."""
+    """The git commit the episodes run on (+ '-dirty' with uncommitted changes), if any;
+    ``SCANBOT_CODE_VERSION`` when set (a run from a frozen copy of a commit's packages,
+    ``scripts/snapshot.sh``)."""
     import subprocess
+
+    if os.environ.get("SCANBOT_CODE_VERSION"):
+        return os.environ["SCANBOT_CODE_VERSION"]
 
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
