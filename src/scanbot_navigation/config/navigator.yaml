@@ -8,6 +8,7 @@ navigator:
       inflation_band_m: 0.3
       inflation_cost: 4.0
       unknown_cost: 1.0
+      unknown_footprint_cost: 1.0
       occupied_threshold: 50
       unknown_is_blocked: false
       map_edge_is_obstacle: true

@@ -39,6 +39,13 @@ class CostmapConfig:
     inflation_cost: float = 4.0
     #: Penalty of an unknown (−1) cell: exploration needs unknown space to be traversable.
     unknown_cost: float = 1.0
+    #: Penalty of a known cell whose footprint (robot radius + margin, as for obstacles)
+    #: reaches an unknown cell: the robot there would sweep space it has never seen, and the
+    #: level camera cannot see near it (the floor within 1.25 m, a 0.45 m table within
+    #: 0.8 m), e.g. the floor behind a wall's end as the robot turns round it. Paths keep the
+    #: footprint in observed space where that is cheap; at most ``unknown_cost``, so crossing
+    #: unknown space costs what it did and a cell next to it never costs more than entering it.
+    unknown_footprint_cost: float = 1.0
     #: Occupancy (percent) at or above which a known cell counts as an obstacle.
     occupied_threshold: int = 50
     #: Treat unknown cells as blocked instead (for a "known space only" mode).
@@ -54,6 +61,9 @@ class CostmapConfig:
         _finite_pos("inflation_band_m", self.inflation_band_m, allow_zero=True)
         _finite_pos("inflation_cost", self.inflation_cost, allow_zero=True)
         _finite_pos("unknown_cost", self.unknown_cost, allow_zero=True)
+        _finite_pos("unknown_footprint_cost", self.unknown_footprint_cost, allow_zero=True)
+        _check(self.unknown_footprint_cost <= self.unknown_cost, "unknown_footprint_cost",
+               "must be ≤ unknown_cost", self.unknown_footprint_cost)  # fmt: skip
         _check(1 <= self.occupied_threshold <= 100, "occupied_threshold", "must be 1..100",
                self.occupied_threshold)  # fmt: skip
 

@@ -42,7 +42,7 @@ def test_inflation_blocks_robot_radius_and_decays_over_the_band():
 def test_unknown_is_traversable_at_its_cost_or_blocked_when_asked():
     data = np.full((20, 20), -1, np.int8)
     data[:, :10] = 0
-    no_edge = CostmapConfig(map_edge_is_obstacle=False)
+    no_edge = CostmapConfig(map_edge_is_obstacle=False, unknown_footprint_cost=0.0)
     pen = Costmap(replace(no_edge, unknown_cost=2.5), GridMap(data, RES)).pen
     assert (pen[:, :10] == 0).all() and (pen[:, 10:] == 2.5).all()
     pen = Costmap(replace(no_edge, unknown_is_blocked=True), GridMap(data, RES)).pen
@@ -98,3 +98,21 @@ def test_map_edge_is_an_obstacle_beyond_which_nothing_is_mapped():
     assert pen[20, 30] == 0.0
     off = Costmap(CostmapConfig(map_edge_is_obstacle=False), GridMap(data, RES)).pen
     assert (off == 0).all()
+
+
+def test_known_cells_whose_footprint_reaches_unknown_space_cost_extra():
+    # The level camera cannot see near the robot (at horizontal distance r only down to
+    # 1.25 m − r): turning round a wall's end, the robot swept the floor behind it, never seen
+    # (small 90011). A known cell within robot radius + margin of an unknown one costs
+    # ``unknown_footprint_cost``, never more than the unknown cell itself.
+    data = np.full((20, 40), -1, np.int8)
+    data[:, :20] = 0
+    cfg = CostmapConfig(map_edge_is_obstacle=False, unknown_cost=1.0, unknown_footprint_cost=0.5)
+    pen = Costmap(cfg, GridMap(data, RES)).pen
+    blocked_m = 0.3 + 0.05 + RES / 2
+    for c in range(20):
+        d = (20 - c) * RES  # centre of column c to the centre of the first unknown column
+        assert pen[10, c] == (0.5 if d <= blocked_m else 0.0), f"column {c}"
+    assert (pen[:, 20:] == 1.0).all()
+    with pytest.raises(ValueError, match="unknown_footprint_cost"):
+        CostmapConfig(unknown_cost=1.0, unknown_footprint_cost=2.0)

@@ -89,7 +89,7 @@ def test_band_structure_and_unknown_categories():
             [0.5, 1.0, 0.1],  # below the band: exploration only
             [1.0, 1.0, 0.5],  # wall: obstacle, no semantic, no quality
             [1.5, 1.0, 0.5],  # id 9 not in the table → others, with quality
-            [2.0, 1.0, 1.30],  # above max_height 1.25: exploration only
+            [2.0, 1.0, 1.40],  # above both bands (1.25, obstacles 1.35): exploration only
             [2.5, 1.0, 0.5],  # id 0: obstacle only
         ]
     )
@@ -167,9 +167,10 @@ def _batch(cfg, frames, categories):
             if not (0 <= r < n and 0 <= k < n):
                 continue
             out[1, r, k] = 1
+            if cfg.min_height_m < p[2] < cfg.obstacle_max_height_m:
+                counts[(r, k)] = counts.get((r, k), 0) + 1
             if not cfg.min_height_m < p[2] < cfg.max_height_m:
                 continue
-            counts[(r, k)] = counts.get((r, k), 0) + 1
             name = categories.get(int(i)) if i > 0 else None
             if i <= 0 or name in cfg.structural_categories:
                 continue

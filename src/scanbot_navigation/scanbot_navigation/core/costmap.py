@@ -7,7 +7,9 @@ Penalty per cell (float64, the ``pen`` of :mod:`.grid_graph`):
   * ``inflation_cost · (1 − x)`` across the soft band beyond that, x = 0…1 over
     ``inflation_band_m`` (keeps paths off walls without forbidding narrow doors);
   * plus ``unknown_cost`` on unknown (−1) cells, so exploration can plan through unknown space
-    and the path is re-costed as the space becomes known.
+    and the path is re-costed as the space becomes known;
+  * plus ``unknown_footprint_cost`` on known cells within ``robot_radius_m + safety_margin_m``
+    of an unknown cell (the footprint would sweep space never seen: the camera's blind zone).
 
 With ``map_edge_is_obstacle`` the ring of cells just outside the grid counts as obstacle cells
 (inflated like any other): nothing beyond the edge can ever be mapped.
@@ -110,6 +112,9 @@ class Costmap:
             pen[unknown] = np.inf
         else:
             pen[unknown] += cfg.unknown_cost
+            if cfg.unknown_footprint_cost > 0 and unknown.any():
+                near = distance_transform_edt(~unknown) * self.resolution_m <= self._blocked_m
+                pen[near & ~unknown] += cfg.unknown_footprint_cost
         pen[occ | (dist <= self._blocked_m)] = np.inf
         return pen
 
