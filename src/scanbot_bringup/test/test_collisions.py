@@ -18,7 +18,9 @@ from scanbot_sim_bridge.core.scene import generate_scene
 CASES = [
     # lamp 20: shade 1.29–1.59 m over a 4 cm pole, in a living-room corner
     pytest.param("small", 90001, "random", id="small-90001-random"),
-    # lamp 53: shade 1.28–1.58 m; the house reaches 18.6 m east of the start
+    # lamp 53: shade 1.28–1.58 m. The house reaches 18.6 m east of the start, past a 36 m
+    # map's edge (the ROS graph's quality_map default); the runner sizes its map to the house,
+    # so the map-edge fix is covered by test_costmap, not here.
     pytest.param("medium", 90003, "frontier", id="medium-90003-frontier"),
 ]
 BUDGET_M = 40.0

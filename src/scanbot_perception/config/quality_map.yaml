@@ -18,6 +18,7 @@ quality_map:
       max_depth_m: 3.0
       min_height_m: 0.2
       max_height_m: 1.25
+      obstacle_max_height_m: 1.35   # obstacle channel + occupancy: the robot's 1.3 m height + margin
       best_distance_m: 1.5
       num_direction_bins: 8
       quality_levels: 0
