@@ -6,12 +6,7 @@
 # (scripts/tune_frontier.sh, validation seeds). WORKERS (default 2) episodes run at a time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-set +u; source .venv/bin/activate; source install/setup.bash; set -u
-# optional: a frozen copy of a commit's packages (scripts/snapshot.sh DIR), imported first
-if [ -n "${SNAPSHOT:-}" ]; then
-  export PYTHONPATH="$SNAPSHOT:$PYTHONPATH"
-  [ -f "$SNAPSHOT/COMMIT" ] && export SCANBOT_CODE_VERSION="$(cat "$SNAPSHOT/COMMIT")"
-fi
+source scripts/_env.sh
 OUT=${OUT:-runs/baselines}
 WORKERS=${WORKERS:-2}
 EVAL="python -m scanbot_bringup.cli evaluate --out $OUT --workers $WORKERS"

@@ -8,12 +8,7 @@
 # neighbourhood of round 1's best with blacklisting and the revisit memory.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-set +u; source .venv/bin/activate; source install/setup.bash; set -u
-# optional: run a frozen copy of the packages (SNAPSHOT=dir holding scanbot_* packages)
-if [ -n "${SNAPSHOT:-}" ]; then
-  export PYTHONPATH="$SNAPSHOT:$PYTHONPATH"
-  [ -f "$SNAPSHOT/COMMIT" ] && export SCANBOT_CODE_VERSION="$(cat "$SNAPSHOT/COMMIT")"
-fi
+source scripts/_env.sh
 OUT=${OUT:-runs/tune_frontier}
 SEEDS=${SEEDS:-90000-90007}
 WORKERS=${WORKERS:-2}
