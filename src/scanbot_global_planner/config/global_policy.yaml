@@ -19,3 +19,4 @@ global_policy:
     frontier.goal_clearance_m: 0.4
     frontier.passage_clearance_m: 0.375
     frontier.robot_search_radius_m: 0.5
+    frontier.fallback_unconnected: true

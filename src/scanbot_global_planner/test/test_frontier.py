@@ -151,7 +151,8 @@ def _room_behind_gap(gap_cells: int) -> np.ndarray:
 
 def test_a_frontier_behind_a_gap_the_robot_cannot_pass_is_skipped():
     obs = GlobalObservation(_grid(_room_behind_gap(4)), (1.0, 2.0, 0.0))  # a 0.4 m gap
-    assert FrontierPolicy().select(obs) is None, "0.4 m < 2 × 0.375 m: not reachable"
+    strict = FrontierConfig(fallback_unconnected=False)
+    assert FrontierPolicy(strict).select(obs) is None, "0.4 m < 2 × 0.375 m: not reachable"
     # without the connectivity check the same frontier is chosen (the navigator then fails)
     assert FrontierPolicy(FrontierConfig(passage_clearance_m=0.0)).select(obs) is not None
     wide = GlobalObservation(_grid(_room_behind_gap(10)), (1.0, 2.0, 0.0))  # a 1 m door
@@ -165,3 +166,17 @@ def test_a_robot_hugging_a_wall_still_finds_its_component():
     # the robot's own cell is 0.15 m from the wall (inside the blocked radius)
     goal = FrontierPolicy().select(GlobalObservation(_grid(occ), (0.2, 2.0, 0.0)))
     assert goal is not None and goal.xy_m[0] > 4.5
+
+
+def test_when_no_frontier_is_connected_the_scan_goes_on_with_an_unconnected_one():
+    # small/100001 (frontier + greedy) ended after 6.9 m: every frontier lay behind a passage
+    # the map drew narrower than the blocked radius. The fallback chooses one anyway.
+    obs = GlobalObservation(_grid(_room_behind_gap(4)), (1.0, 2.0, 0.0))
+    goal = FrontierPolicy().select(obs)
+    assert goal is not None and goal.xy_m[0] > 4.5 and goal.info["unconnected_fallback"]
+    # while a connected frontier exists, the unconnected ones are not considered
+    occ = _room_behind_gap(4)
+    occ[:, :2] = -1  # a short frontier in the robot's own room, along x = 0.2 m
+    occ[:10, :2] = 0
+    goal = FrontierPolicy().select(GlobalObservation(_grid(occ), (2.5, 2.0, 0.0)))
+    assert goal is not None and goal.xy_m[0] < 1.0 and not goal.info["unconnected_fallback"]

@@ -8,7 +8,8 @@ its centroid among those at least ``goal_clearance_m`` from any known obstacle a
 the robot through cells farther than ``passage_clearance_m`` from known obstacles (unknown cells
 included, as the navigator may cross them), so it is always a known free cell the navigator can
 reach (a frontier hugging a wall, or one seen through a gap the robot cannot pass, would send it
-to an unreachable goal); frontiers without such a cell are skipped. Frontiers near goals that already failed are
+to an unreachable goal); frontiers without such a cell are skipped — unless that leaves none,
+when the connectivity check is dropped (``fallback_unconnected``). Frontiers near goals that already failed are
 blacklisted, as in explore_lite; so are frontiers near goals this policy already chose: a
 frontier that survives a visit is one the camera cannot resolve from there (unknown cells in
 the blind zone at the robot's feet, under furniture), and choosing it again would loop.
@@ -16,6 +17,7 @@ the blind zone at the robot's feet, under furniture), and choosing it again woul
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -59,6 +61,11 @@ class FrontierConfig:
     robot_search_radius_m: float = 0.5
     """When the robot's own cell is within ``passage_clearance_m`` of an obstacle, its component
     is that of the nearest clear cell within this radius (the navigator's escape radius)."""
+    fallback_unconnected: bool = True
+    """When the connectivity check rejects every frontier, choose among the frontiers without
+    it (the navigator then tries, and a goal it cannot reach is blacklisted) instead of ending
+    the scan: a passage the noisy map draws narrower than it is would otherwise end the mission
+    (small/100001, frontier + greedy: ended after 6.9 m with MC 0.40)."""
 
     def __post_init__(self):
         for name in (
@@ -174,6 +181,11 @@ class FrontierPolicy:
 
     def select(self, obs: GlobalObservation) -> RoiGoal | None:
         frontiers = find_frontiers(obs, self.cfg, tuple(self.visited))
+        relaxed = False
+        if not frontiers and self.cfg.fallback_unconnected and self.cfg.passage_clearance_m > 0:
+            loose = dataclasses.replace(self.cfg, passage_clearance_m=0.0)
+            frontiers = find_frontiers(obs, loose, tuple(self.visited))
+            relaxed = bool(frontiers)
         if not frontiers:
             return None
         best = frontiers[0]
@@ -183,5 +195,10 @@ class FrontierPolicy:
             (float(xy[0]), float(xy[1])),
             self.name,
             -best.cost,
-            {"size_m": best.size_m, "distance_m": best.distance_m, "frontiers": len(frontiers)},
+            {
+                "size_m": best.size_m,
+                "distance_m": best.distance_m,
+                "frontiers": len(frontiers),
+                "unconnected_fallback": relaxed,
+            },
         )
