@@ -24,7 +24,9 @@ quality_map:
       quality_levels: 0
       categories: ["chair", "table", "cabinet", "sofa", "bed", "sink", "bathtub", "counter", "toilet"]
       structural_categories: ["wall", "floor", "ceiling", "door", "window"]
-      trajectory_length_updates: 200
+      trajectory_length_steps: 200.0   # primitive steps: 0.5 m of travel or 20° of turn each
+      trajectory_step_m: 0.5
+      trajectory_step_rad: 0.3490658503988659
       obstacle_count_threshold: 10.0
       occupied_min_count: 2
       crop_pool: 3

@@ -215,8 +215,14 @@ class QualityMapConfig:
     quality_levels: int = 0
     categories: tuple[str, ...] = DEFAULT_CATEGORIES
     structural_categories: tuple[str, ...] = DEFAULT_STRUCTURAL
-    #: The trajectory channel decays linearly to 0 over this many updates (reference: 200).
-    trajectory_length_updates: int = 200
+    #: The trajectory channel decays linearly to 0 over this many primitive steps (reference:
+    #: TRAJECTORY_LENGTH = 200 of its steps, each a 0.5 m move or a 20° turn).
+    trajectory_length_steps: float = 200.0
+    #: One primitive step of the trajectory clock: this much travel of the scanner ...
+    trajectory_step_m: float = 0.5
+    #: ... or this much turn (needs the scanner's yaw in :meth:`QualityMap.update`). With
+    #: ``trajectory_step_m`` = 0 every update is one step instead (the clock of camera frames).
+    trajectory_step_rad: float = math.radians(20.0)
     #: Obstacle normalisation min(1, (count/threshold)²) (reference OBSTACLE_THRESHOLD).
     obstacle_count_threshold: float = 10.0
     #: Occupancy grid: a cell with at least this many band points (in any frame) is occupied.
@@ -228,7 +234,8 @@ class QualityMapConfig:
 
     def __post_init__(self):
         _positive(self, "map_size_m", "cell_size_m", "max_depth_m", "best_distance_m")
-        _positive(self, "num_direction_bins", "trajectory_length_updates")
+        _positive(self, "num_direction_bins", "trajectory_length_steps", "trajectory_step_rad")
+        _non_negative(self, "trajectory_step_m")
         _positive(self, "obstacle_count_threshold", "occupied_min_count")
         _positive(self, "crop_pool", "global_pool")
         _non_negative(self, "min_depth_m", "min_height_m", "quality_levels")

@@ -8,6 +8,8 @@ The map is centred on the first pose. Bad input is logged, counted and skipped.
 
 from __future__ import annotations
 
+import math
+
 from collections import deque
 from pathlib import Path
 
@@ -119,7 +121,8 @@ class QualityMapNode(Node):
                     continue
                 return
             self.pending.popleft()
-            self.map.update(xyz, inst, (T[0, 3], T[1, 3]))
+            # any frame's x axis turns with the heading: yaw differences advance the clock
+            self.map.update(xyz, inst, (T[0, 3], T[1, 3]), math.atan2(T[1, 0], T[0, 0]))
             self.last_cloud_ns = stamp
             self.frames += 1
         self._publish()

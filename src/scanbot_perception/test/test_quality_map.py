@@ -11,7 +11,7 @@ from scanbot_perception.core.quality_map import QualityMap, direction_bin, quali
 
 CFG = QualityMapConfig()
 # a 6 m map keeps the tests small; 120 cells, pools 3 (40) and 3 → obs 40
-SMALL = QualityMapConfig(map_size_m=6.0, crop_pool=3, global_pool=3)
+SMALL = QualityMapConfig(map_size_m=6.0, crop_pool=3, global_pool=3, trajectory_step_m=0.0)
 
 
 def test_default_sizes_match_the_reference_geometry():
@@ -135,17 +135,29 @@ def test_max_semantics_within_and_over_time():
     assert m.channels()[0, 360, 390] == pytest.approx(0.49)
 
 
-def test_trajectory_decays_linearly():
+def test_trajectory_decays_linearly_over_primitive_steps():
     m = QualityMap(CFG)
-    m.update(np.zeros((0, 3)), None, (0.0, 0.0))
-    for _ in range(10):
-        m.update(np.zeros((0, 3)), None, (1.0, 0.0))
+    m.update(np.zeros((0, 3)), None, (0.0, 0.0), 0.0)
+    for _ in range(10):  # 1 m of travel = 2 steps of 0.5 m; standing still adds nothing
+        m.update(np.zeros((0, 3)), None, (1.0, 0.0), 0.0)
     traj = m.raw()[-1]
-    assert traj[360, 360] == pytest.approx(1 - 10 / 200)
+    assert traj[360, 360] == pytest.approx(1 - 2 / 200)
     assert traj[360, 380] == 1.0
-    for _ in range(200):
-        m.update(np.zeros((0, 3)), None, (1.0, 0.0))
+    m.update(np.zeros((0, 3)), None, (1.0, 0.0), math.pi / 2)  # 90° = 4.5 steps of 20°
+    assert m.raw()[-1][360, 360] == pytest.approx(1 - 6.5 / 200)
+    m.update(np.zeros((0, 3)), None, (1.0, 0.0), -math.pi)  # the short way: 90° again
+    assert m.clock == pytest.approx(11.0)
+    for k in range(1, 101):  # walk 100 m away and back: long forgotten
+        m.update(np.zeros((0, 3)), None, (1.0 + (k % 2), 0.0), -math.pi)
     assert m.raw()[-1][360, 360] == 0.0
+
+
+def test_trajectory_clock_of_frames_when_step_is_zero():
+    m = QualityMap(QualityMapConfig(trajectory_step_m=0.0))
+    m.update(np.zeros((0, 3)), None, (0.0, 0.0))
+    for _ in range(10):  # every frame is a step, moving or not
+        m.update(np.zeros((0, 3)), None, (1.0, 0.0))
+    assert m.raw()[-1][360, 360] == pytest.approx(1 - 10 / 200)
 
 
 def _batch(cfg, frames, categories):
@@ -185,7 +197,7 @@ def _batch(cfg, frames, categories):
         for (r, k), cnt in counts.items():
             out[0, r, k] = max(out[0, r, k], cnt)
     for (r, k), t in last.items():
-        out[-1, r, k] = max(0.0, 1 - (len(frames) - t) / cfg.trajectory_length_updates)
+        out[-1, r, k] = max(0.0, 1 - (len(frames) - t) / cfg.trajectory_length_steps)
     return out
 
 

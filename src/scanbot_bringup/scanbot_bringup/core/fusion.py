@@ -6,6 +6,8 @@ node and the same :class:`~scanbot_perception.core.quality_map.QualityMap` insid
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from scanbot_common.core.camera import CameraIntrinsics
@@ -18,14 +20,7 @@ from scanbot_perception.config import (
 from scanbot_perception.core.pipeline import PerceptionPipeline
 from scanbot_perception.core.pose import PoseEstimate
 from scanbot_perception.core.quality_map import QualityMap
-
-
-def scene_extent_m(scene) -> float:
-    """Farthest reach of ``scene.bounds_m`` (x0, y0, x1, y1) from ``scene.start`` along x or y
-    (metres): what a quality map centred on the start must cover."""
-    x0, y0, x1, y1 = scene.bounds_m
-    sx, sy = scene.start.x_m, scene.start.y_m
-    return float(max(sx - x0, x1 - sx, sy - y0, y1 - sy))
+from scanbot_sim_bridge.core.scene import scene_extent_m
 
 
 def map_size_for_scene(scene, margin_m: float = 1.0) -> float:
@@ -34,6 +29,9 @@ def map_size_for_scene(scene, margin_m: float = 1.0) -> float:
     (:func:`~scanbot_perception.config.map_size_for_extent`). Generated seeds 100000–100009:
     36 m for the small houses, up to 48 m medium, 60 m large, 96 m extra-large."""
     return map_size_for_extent(scene_extent_m(scene), margin_m)
+
+
+__all__ = ["Fusion", "map_size_for_scene", "scene_extent_m"]
 
 
 class Fusion:
@@ -94,5 +92,6 @@ class Fusion:
         T = T_map_base if self.pose_mode == "gt" else T_odom_base
         out = self.pipeline.process(depth_m, intr, T, instance_ids)
         self.T_map_base = out.estimate.T_map_base
-        self.qmap.update(out.points_map, out.instances, tuple(self.T_map_base[:2, 3]))
+        T = self.T_map_base
+        self.qmap.update(out.points_map, out.instances, tuple(T[:2, 3]), math.atan2(T[1, 0], T[0, 0]))
         return out.estimate

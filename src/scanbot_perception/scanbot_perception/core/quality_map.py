@@ -2,7 +2,8 @@
 
 Channels (C = 3 + bins + categories + 1): obstacle (band point count), exploration (0/1),
 ``num_direction_bins`` quality channels, one semantic channel per category plus "others", and
-the trajectory (linear decay). Differences from the reference (reference-facts §1, §8), on
+the trajectory (linear decay over 200 primitive steps: 0.5 m of travel or 20° of turn each,
+as the reference's steps, whatever the camera rate). Differences from the reference (reference-facts §1, §8), on
 purpose: the obstacle band reaches above the camera to the robot's height plus a margin
 (``obstacle_max_height_m``: under the reference's camera-height top, a lamp shade the robot hits
 is no obstacle); values are max-accumulated within a frame as well as over time (the
@@ -21,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from scanbot_common.core.camera import CameraIntrinsics
@@ -29,7 +31,23 @@ from scanbot_perception.config import QualityMapConfig
 from scanbot_perception.core.cloud import depth_to_cloud, transform_points
 
 OBSTACLE, EXPLORATION = 0, 1
-NEVER = np.iinfo(np.int64).min // 4
+NEVER = -1e18  # trajectory clock of a cell never visited
+
+
+@nb.njit(cache=True, nogil=True)
+def _max_flat(out, flat, value, n, k):  # pragma: no cover - compiled
+    """out[pooled index of flat[i]] = max(out, value[i]) for the k×k max-pool of (C, n, n)."""
+    m = n // k
+    nn = n * n
+    for i in range(len(flat)):
+        f = flat[i]
+        ch = f // nn
+        rc = f - ch * nn
+        r = rc // n
+        c = rc - r * n
+        j = (ch * m + r // k) * m + c // k
+        if value[i] > out[j]:
+            out[j] = value[i]
 
 
 def channel_names(cfg: QualityMapConfig) -> tuple[str, ...]:
@@ -79,6 +97,24 @@ class FrameStats:
     labelled: int
 
 
+@dataclass(frozen=True)
+class FrameUpdate:
+    """One frame's contribution to a :class:`QualityMap` (see :meth:`QualityMap.contributions`).
+
+    ``flat``: (K,) int64 unique indices into the (C−1, n, n) layers, (channel·n + row)·n + col;
+    ``value``: (K,) float32 the frame's max there (obstacle: the band point count).
+    ``agent_cell``: the scanner's cell (may lie outside the map); ``agent_cell_in_map`` the
+    same or None outside."""
+
+    agent_cell_in_map: tuple[int, int] | None
+    agent_cell: tuple[int, int]
+    flat: np.ndarray
+    value: np.ndarray
+    stats: FrameStats
+    agent_pose: tuple[float, float, float | None] = (0.0, 0.0, None)
+    """The scanner's (x, y, yaw or None) in the map frame: advances the trajectory clock."""
+
+
 class QualityMap:
     """The accumulated map: (C, H, W) float32 layers, row = +y, col = +x of the map frame."""
 
@@ -93,14 +129,17 @@ class QualityMap:
         self.semantic0 = 2 + cfg.num_direction_bins
         self.others = self.semantic0 + len(cfg.categories)
         self.trajectory = self.num_channels - 1
-        n, c = self.n, self.num_channels - 1  # the trajectory is kept as last-visit indices
+        n, c = self.n, self.num_channels - 1  # the trajectory is kept as last-visit clocks
         self.layers = np.zeros((c, n, n), dtype=np.float32)
-        self.last_visit = np.full((n, n), NEVER, dtype=np.int64)
+        self.last_visit = np.full((n, n), NEVER, dtype=np.float64)
         self.pools = {
             k: (np.zeros((c, n // k, n // k), np.float32), np.full((n // k, n // k), NEVER))
             for k in sorted({cfg.crop_pool, cfg.global_pool})
         }
         self.updates = 0
+        #: trajectory clock in primitive steps (0.5 m of travel or 20° of turn each)
+        self.clock = 0.0
+        self._last_pose: tuple[float, float, float | None] | None = None
         self.agent_cell: tuple[int, int] | None = None
         self._lookup = np.zeros(1, dtype=np.int64)  # instance id → channel, −1 none
         self.set_categories({})
@@ -151,29 +190,22 @@ class QualityMap:
 
     # ------------------------------------------------------------------ update
 
-    def _max_into(self, channel: np.ndarray, row: np.ndarray, col: np.ndarray, value) -> None:
-        """layers[channel, row, col] = max(old, value), and the same in every pooled map."""
-        if len(row) == 0:
-            return
-        value = np.broadcast_to(np.asarray(value, dtype=np.float32), row.shape)
-        n = self.n
-        np.maximum.at(self.layers.reshape(-1), (channel * n + row) * n + col, value)
-        for k, (pool, _) in self.pools.items():
-            m = n // k
-            np.maximum.at(pool.reshape(-1), (channel * m + row // k) * m + col // k, value)
-
-    def update(
+    def contributions(
         self,
         points_map: np.ndarray,
         instance: np.ndarray | None,
         agent_xy_m: tuple[float, float],
-    ) -> FrameStats:
-        """Add one frame.
+        unique: bool = False,
+        agent_yaw_rad: float | None = None,
+    ) -> FrameUpdate:
+        """What one frame would add, without adding it (see :meth:`update`).
 
-        ``points_map``: (N, 3) metres in the map frame (z up, floor z = 0), already limited to
-        the depth range along the optical axis (see :func:`project_depth`). ``instance``: (N,)
-        instance ids (0 = none) or None. ``agent_xy_m``: the scanner's position (metres).
-        Non-finite points are dropped. The trajectory advances one step per call.
+        ``unique``: one entry per (channel, cell), the frame's max (costs a sort; for storing
+        contributions); otherwise entries may repeat and applying them max-merges them anyway.
+
+        Pure in the map's state: it depends only on the map geometry, the config and the
+        category table, so a frame's contribution can be computed once and applied to many maps
+        (the training environment's view table does).
         """
         pts = np.asarray(points_map, dtype=np.float64).reshape(-1, 3)
         inst = (
@@ -186,47 +218,118 @@ class QualityMap:
         finite = np.isfinite(pts).all(axis=1)
         pts, inst = pts[finite], inst[finite]
         cfg = self.cfg
-        self.updates += 1
+        n = self.n
         ar, ac, a_in = self.world_to_cell(np.asarray(agent_xy_m, dtype=np.float64)[:2])
         ar, ac = int(ar[0]), int(ac[0])
-        self.agent_cell = (ar, ac)
-        if a_in[0]:
-            self.last_visit[ar, ac] = self.updates
-            for k, (_, lv) in self.pools.items():
-                lv[ar // k, ac // k] = self.updates
 
         row, col, inside = self.world_to_cell(pts[:, :2])
         row, col, z, inst = row[inside], col[inside], pts[inside, 2], inst[inside]
+        flat_parts, value_parts = [], []
         # exploration: every point, before the height band (floor and ceiling count)
-        self._max_into(np.full(len(row), EXPLORATION), row, col, 1.0)
+        flat_parts.append(EXPLORATION * n * n + row * n + col)
+        value_parts.append(np.ones(len(row), np.float32))
 
         # obstacle: number of points per cell in this frame in the obstacle band (up to the
         # robot's height), max over frames
         ob = (z > cfg.min_height_m) & (z < cfg.obstacle_max_height_m)
         if ob.any():
-            flat = row[ob] * self.n + col[ob]
-            cells, counts = np.unique(flat, return_counts=True)
-            self._max_into(np.full(len(cells), OBSTACLE), cells // self.n, cells % self.n, counts)
+            cells, counts = np.unique(row[ob] * n + col[ob], return_counts=True)
+            flat_parts.append(OBSTACLE * n * n + cells)
+            value_parts.append(counts.astype(np.float32))
         band = (z > cfg.min_height_m) & (z < cfg.max_height_m)
         row, col, inst = row[band], col[band], inst[band]
         sem = self._semantic_channel(inst)
         lab = sem >= 0
         row, col, sem = row[lab], col[lab], sem[lab]
         if len(row):
-            self._max_into(sem, row, col, 1.0)
+            flat_parts.append((sem * n + row) * n + col)
+            value_parts.append(np.ones(len(row), np.float32))
             d_row, d_col = ar - row, ac - col  # point → agent, in cells
             dist = np.hypot(d_row, d_col) * cfg.cell_size_m
             q = quality_score(dist, cfg)
             k = direction_bin(d_row, d_col, cfg.num_direction_bins)
             keep = q > 0
-            self._max_into(self.quality0 + k[keep], row[keep], col[keep], q[keep])
-        return FrameStats(len(pts), int(inside.sum()), int(band.sum()), int(lab.sum()))
+            flat_parts.append(((self.quality0 + k[keep]) * n + row[keep]) * n + col[keep])
+            value_parts.append(q[keep])
+        flat = np.concatenate(flat_parts).astype(np.int64)
+        value = np.concatenate(value_parts).astype(np.float32)
+        if unique:  # one entry per (channel, cell): the frame's max
+            order = np.lexsort((-value, flat))
+            flat, value = flat[order], value[order]
+            first = np.ones(len(flat), bool)
+            first[1:] = flat[1:] != flat[:-1]
+            flat, value = flat[first], value[first]
+        stats = FrameStats(len(pts), int(inside.sum()), int(band.sum()), int(lab.sum()))
+        pose = (float(agent_xy_m[0]), float(agent_xy_m[1]),
+                None if agent_yaw_rad is None else float(agent_yaw_rad))  # fmt: skip
+        return FrameUpdate((ar, ac) if a_in[0] else None, (ar, ac), flat, value, stats, pose)
+
+    def advance_clock(self, pose: tuple[float, float, float | None]) -> float:
+        """Advance the trajectory clock to the scanner pose (x, y, yaw or None): by the
+        primitive steps of the motion since the last pose (travel / ``trajectory_step_m`` +
+        turn / ``trajectory_step_rad``), or by 1 when ``trajectory_step_m`` is 0."""
+        cfg = self.cfg
+        if cfg.trajectory_step_m == 0:
+            self.clock += 1.0
+        elif self._last_pose is not None:
+            x0, y0, th0 = self._last_pose
+            steps = math.hypot(pose[0] - x0, pose[1] - y0) / cfg.trajectory_step_m
+            if th0 is not None and pose[2] is not None:
+                turn = abs((pose[2] - th0 + math.pi) % (2 * math.pi) - math.pi)
+                steps += turn / cfg.trajectory_step_rad
+            self.clock += steps
+        self._last_pose = pose
+        return self.clock
+
+    def apply(self, up: FrameUpdate) -> FrameStats:
+        """Max-merge a frame's :meth:`contributions` into the map and advance the trajectory
+        clock (:meth:`advance_clock`)."""
+        self.updates += 1
+        clock = self.advance_clock(up.agent_pose)
+        self.agent_cell = up.agent_cell
+        if up.agent_cell_in_map is not None:
+            ar, ac = up.agent_cell_in_map
+            self.last_visit[ar, ac] = clock
+            for k, (_, lv) in self.pools.items():
+                lv[ar // k, ac // k] = clock
+        self.max_flat(up.flat, up.value)
+        return up.stats
+
+    def max_flat(self, flat: np.ndarray, value: np.ndarray) -> None:
+        """layers.flat[flat] = max(old, value) (flat = (channel·n + row)·n + col), and the same
+        in every pooled map."""
+        if len(flat) == 0:
+            return
+        flat = np.ascontiguousarray(flat, dtype=np.int64)
+        value = np.ascontiguousarray(value, dtype=np.float32)
+        _max_flat(self.layers.reshape(-1), flat, value, self.n, 1)
+        for k, (pool, _) in self.pools.items():
+            _max_flat(pool.reshape(-1), flat, value, self.n, k)
+
+    def update(
+        self,
+        points_map: np.ndarray,
+        instance: np.ndarray | None,
+        agent_xy_m: tuple[float, float],
+        agent_yaw_rad: float | None = None,
+    ) -> FrameStats:
+        """Add one frame.
+
+        ``points_map``: (N, 3) metres in the map frame (z up, floor z = 0), already limited to
+        the depth range along the optical axis (see :func:`project_depth`). ``instance``: (N,)
+        instance ids (0 = none) or None. ``agent_xy_m``: the scanner's position (metres);
+        ``agent_yaw_rad`` its heading, so turns count on the trajectory clock. Non-finite points
+        are dropped.
+        """
+        return self.apply(
+            self.contributions(points_map, instance, agent_xy_m, agent_yaw_rad=agent_yaw_rad)
+        )
 
     # ------------------------------------------------------------------ read-out
 
     def _trajectory(self, last_visit: np.ndarray) -> np.ndarray:
-        age = (self.updates - last_visit).astype(np.float64)
-        return np.clip(1.0 - age / self.cfg.trajectory_length_updates, 0.0, 1.0).astype(np.float32)
+        age = self.clock - last_visit
+        return np.clip(1.0 - age / self.cfg.trajectory_length_steps, 0.0, 1.0).astype(np.float32)
 
     def _normalised(self, layers: np.ndarray, last_visit: np.ndarray) -> np.ndarray:
         """Raw layers (C−1, h, w) + last visits (h, w) → (C, h, w) float32 in [0, 1]."""
@@ -280,7 +383,7 @@ class QualityMap:
         cr, cc = ar // k, ac // k  # floor division keeps cells left of the map negative
         r0, c0 = cr - s // 2, cc - s // 2
         crop_layers = np.zeros((layers.shape[0], s, s), np.float32)
-        crop_lv = np.full((s, s), NEVER, np.int64)
+        crop_lv = np.full((s, s), NEVER, np.float64)
         rs, re = max(r0, 0), min(r0 + s, m)
         cs, ce = max(c0, 0), min(c0 + s, m)
         if rs < re and cs < ce:

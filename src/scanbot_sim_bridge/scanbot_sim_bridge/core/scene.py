@@ -39,6 +39,14 @@ SPLITS: dict[str, tuple[float, float]] = {
 SPLIT_ALIASES = {"extra_large": "xlarge", "extra-large": "xlarge", "xl": "xlarge"}
 
 
+def scene_extent_m(scene) -> float:
+    """Farthest reach of ``scene.bounds_m`` (x0, y0, x1, y1) from ``scene.start`` along x or y
+    (metres): what a map centred on the start must cover."""
+    x0, y0, x1, y1 = scene.bounds_m
+    sx, sy = scene.start.x_m, scene.start.y_m
+    return float(max(sx - x0, x1 - sx, sy - y0, y1 - sy))
+
+
 def canonical_split(split: str) -> str:
     """'small' | 'medium' | 'large' | 'xlarge' (aliases: 'extra_large', 'xl'); ValueError else."""
     if not isinstance(split, str):
