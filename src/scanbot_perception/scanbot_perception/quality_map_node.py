@@ -9,7 +9,6 @@ The map is centred on the first pose. Bad input is logged, counted and skipped.
 from __future__ import annotations
 
 import math
-
 from collections import deque
 from pathlib import Path
 

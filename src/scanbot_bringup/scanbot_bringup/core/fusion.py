@@ -93,5 +93,7 @@ class Fusion:
         out = self.pipeline.process(depth_m, intr, T, instance_ids)
         self.T_map_base = out.estimate.T_map_base
         T = self.T_map_base
-        self.qmap.update(out.points_map, out.instances, tuple(T[:2, 3]), math.atan2(T[1, 0], T[0, 0]))
+        self.qmap.update(
+            out.points_map, out.instances, tuple(T[:2, 3]), math.atan2(T[1, 0], T[0, 0])
+        )
         return out.estimate

@@ -246,7 +246,9 @@ class ViewTable:
             "flat": np.concatenate(flats),
             "value": np.concatenate(values),
             "view_cell": np.asarray(cells, dtype=np.int32),
-            "sample_ptr": np.concatenate([[0], np.cumsum([len(s) for s in sidx])]).astype(np.int64),
+            "sample_ptr": np.concatenate([[0], np.cumsum([len(s) for s in sidx])]).astype(
+                np.int64
+            ),
             "sample_idx": np.concatenate(sidx),
             "sample_w": samples.weights_m2.astype(np.float32),
             "edge_u": np.asarray(eu, np.int32),
