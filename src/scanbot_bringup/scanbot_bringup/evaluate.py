@@ -24,31 +24,15 @@ import sys
 import time
 from pathlib import Path
 
-from scanbot_common.core.seeds import EVAL_SEED_BASE, VALIDATION_SEEDS, seed_role  # noqa: F401
+from scanbot_common.core.seeds import (  # noqa: F401 (re-exported)
+    BUDGET_M,
+    EVAL_SEED_BASE,
+    VALIDATION_SEEDS,
+    parse_seeds,
+    seed_role,
+)
 
-#: Distance budget per split (m): the curves and the area under them are taken up to it.
-BUDGET_M = {"small": 60.0, "medium": 120.0, "large": 200.0, "xlarge": 400.0}
 METHODS = ("frontier+greedy", "frontier", "random", "random+greedy", "oracle")
-
-
-def parse_seeds(text: str) -> list[int]:
-    """'100000-100009' or '1,2,5' or a mix → sorted unique ints."""
-    out: set[int] = set()
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        if "-" in part:
-            a, b = part.split("-", 1)
-            lo, hi = int(a), int(b)
-            if hi < lo:
-                raise ValueError(f"seeds: empty range {part!r}")
-            out.update(range(lo, hi + 1))
-        else:
-            out.add(int(part))
-    if not out:
-        raise ValueError("seeds: none given")
-    return sorted(out)
 
 
 def episode_id(split: str, scene: int | str, method: str, pose: str, sensor: str) -> str:

@@ -180,3 +180,27 @@ def test_when_no_frontier_is_connected_the_scan_goes_on_with_an_unconnected_one(
     occ[:10, :2] = 0
     goal = FrontierPolicy().select(GlobalObservation(_grid(occ), (2.5, 2.0, 0.0)))
     assert goal is not None and goal.xy_m[0] < 1.0 and not goal.info["unconnected_fallback"]
+
+
+def _frontier_tuples(fs):
+    return [(f.goal_cell, round(f.size_m, 9), round(f.distance_m, 9), round(f.cost, 9),
+             f.cells.tolist()) for f in fs]  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_known_window_search_equals_the_whole_grid_search(seed):
+    rng = np.random.default_rng(seed)
+    occ = np.full((160, 160), -1, np.int8)
+    r0, c0 = rng.integers(20, 60, 2)
+    h, w = rng.integers(30, 80, 2)
+    occ[r0 : r0 + h, c0 : c0 + w] = 0  # a known room ...
+    walls = rng.random((h, w)) < 0.04
+    occ[r0 : r0 + h, c0 : c0 + w][walls] = 100  # ... with clutter
+    occ[r0 : r0 + h, c0] = 100
+    occ[r0 + h // 2 : r0 + h // 2 + 6, c0] = 0  # a door in its west wall
+    pose = (float((c0 + w // 2) * 0.1), float((r0 + h // 2) * 0.1), 0.0)
+    obs = GlobalObservation(_grid(occ), pose, failed_goals_xy=((pose[0] + 1.0, pose[1]),))
+    for cfg in (FrontierConfig(), FrontierConfig(passage_clearance_m=0.0)):
+        a = find_frontiers(obs, cfg, ((pose[0], pose[1] + 1.0),))
+        b = find_frontiers(obs, cfg, ((pose[0], pose[1] + 1.0),), window=False)
+        assert _frontier_tuples(a) == _frontier_tuples(b)

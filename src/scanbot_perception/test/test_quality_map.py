@@ -308,3 +308,22 @@ def test_render_png(tmp_path):
     img = Image.open(path)
     assert img.size[0] > 120 and img.size[1] > 120
     assert np.asarray(img).std() > 0
+
+
+def test_observation_rebuilt_from_the_published_map_equals_the_maps_own():
+    from scanbot_perception.core.quality_map import observation_from_channels
+
+    cfg = QualityMapConfig(map_size_m=9.0, crop_pool=3, global_pool=9)  # obs 20 × 20
+    m = QualityMap(cfg)
+    m.set_categories({1: "chair", 2: "table", 3: "wall"})
+    for pts, inst, agent in _random_frames(cfg, 25, seed=3):
+        m.update(pts, inst, agent, float(agent[0]))
+    for agent_xy in ((0.0, 0.0), (4.2, -3.9), (-4.4, 4.4)):  # centre and near the edges
+        r, c, _ = m.world_to_cell(np.array(agent_xy))
+        own = m.observation(agent_xy)
+        rebuilt = observation_from_channels(m.to_uint8(), (int(r[0]), int(c[0])), 3, 9, 20)
+        np.testing.assert_allclose(rebuilt, own, atol=0.5 / 255 + 1e-6)
+        exact = observation_from_channels(m.channels(), (int(r[0]), int(c[0])), 3, 9, 20)
+        np.testing.assert_allclose(exact, own, atol=1e-6)
+    with pytest.raises(ValueError, match="do not fit"):
+        observation_from_channels(m.to_uint8(), (0, 0), 3, 9, 21)

@@ -24,3 +24,34 @@ def seed_role(seed: int) -> str:
     if seed in VALIDATION_SEEDS:
         return "validation"
     return "eval"
+
+
+#: Distance budget per split (m): episodes stop there, and the curves and the areas under them
+#: are taken up to it (evaluation and training alike).
+BUDGET_M = {"small": 60.0, "medium": 120.0, "large": 200.0, "xlarge": 400.0}
+
+
+def parse_seeds(text: str, role: str | None = None) -> list[int]:
+    """'100000-100009' or '1,2,5' or a mix → sorted unique ints; with ``role`` ('train',
+    'validation', 'eval') every seed must have that role (training never sees an evaluation
+    seed)."""
+    out: set[int] = set()
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        if "-" in part:
+            a, b = part.split("-", 1)
+            lo, hi = int(a), int(b)
+            if hi < lo:
+                raise ValueError(f"seeds: empty range {part!r}")
+            out.update(range(lo, hi + 1))
+        else:
+            out.add(int(part))
+    if not out:
+        raise ValueError("seeds: none given")
+    if role is not None:
+        for s in sorted(out):
+            if seed_role(s) != role:
+                raise ValueError(f"seed {s} is a {seed_role(s)} seed; only {role} seeds here")
+    return sorted(out)

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from scanbot_common.core.grid import GridMap
 from scanbot_global_planner.core.interface import (
     GlobalObservation,
     RoiGoal,
@@ -115,18 +116,59 @@ def robot_component(clear: np.ndarray, robot_rc, radius_cells: float) -> np.ndar
     return labels == labels[seed]
 
 
-def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig, visited_xy=()) -> list[Frontier]:
+def known_window(grid: GridMap, margin_m: float, include_rc=None) -> tuple[slice, slice] | None:
+    """Row and column slices of the known cells' bounding box (and ``include_rc``, a cell to
+    keep inside) grown by ``margin_m`` (clipped to the grid), or None when nothing is known.
+    Outside it every cell is unknown, so a frontier search on the window equals the search on
+    the whole grid once the margin exceeds the clearances it uses (a ring of clear unknown cells
+    keeps every connection)."""
+    known = grid.data >= 0
+    rows = np.flatnonzero(known.any(axis=1))
+    if len(rows) == 0:
+        return None
+    cols = np.flatnonzero(known.any(axis=0))
+    r0, r1, c0, c1 = rows[0], rows[-1], cols[0], cols[-1]
+    if include_rc is not None:
+        r0, r1 = min(r0, int(include_rc[0])), max(r1, int(include_rc[0]))
+        c0, c1 = min(c0, int(include_rc[1])), max(c1, int(include_rc[1]))
+    m = int(math.ceil(margin_m / grid.resolution_m)) + 2
+    H, W = grid.data.shape
+    return (slice(max(0, r0 - m), min(H, r1 + m + 1)),
+            slice(max(0, c0 - m), min(W, c1 + m + 1)))  # fmt: skip
+
+
+def window_grid(grid: GridMap, win: tuple[slice, slice]) -> GridMap:
+    """The sub-grid of ``win`` (same resolution, origin moved)."""
+    r0, c0 = win[0].start, win[1].start
+    res = grid.resolution_m
+    origin = (grid.origin_xy_m[0] + c0 * res, grid.origin_xy_m[1] + r0 * res)
+    return GridMap(grid.data[win], res, origin)
+
+
+def find_frontiers(
+    obs: GlobalObservation, cfg: FrontierConfig, visited_xy=(), window: bool = True
+) -> list[Frontier]:
     """Every frontier of the observation's grid with its explore_lite cost, cheapest first.
 
-    Frontiers whose goal lies near a failed goal or near ``visited_xy`` are left out."""
-    grid = obs.occupancy
+    Frontiers whose goal lies near a failed goal or near ``visited_xy`` are left out. With
+    ``window`` the search runs on the known part of the grid only (:func:`known_window`: the
+    same result for less work on a big map); cells are reported in the full grid."""
+    full = obs.occupancy
+    robot_full = full.world_to_cell(np.array(obs.pose_xy_yaw[:2]))[0]
+    margin = cfg.passage_clearance_m + cfg.goal_clearance_m + full.resolution_m
+    H, W = full.data.shape
+    win = known_window(full, margin, robot_full) if window else (slice(0, H), slice(0, W))
+    if win is None:
+        return []
+    grid = window_grid(full, win)
+    r_off, c_off = win[0].start, win[1].start
     res = grid.resolution_m
     mask = frontier_cells(grid.data) & free_mask(grid)
     clearance_m = ndimage.distance_transform_edt(grid.data < 50) * res
     labels, n = ndimage.label(mask, structure=_EIGHT)
     if n == 0:
         return []
-    robot_rc = grid.world_to_cell(np.array(obs.pose_xy_yaw[:2]))[0]
+    robot_rc = robot_full - np.array([r_off, c_off])  # the full grid's cell: no rounding
     reachable = None
     if cfg.passage_clearance_m > 0 and grid.in_bounds(robot_rc[None])[0]:
         reachable = robot_component(clearance_m > cfg.passage_clearance_m, robot_rc,
@@ -150,7 +192,7 @@ def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig, visited_xy=()) -
             continue
         k = int(np.argmin(np.where(ok, (r - cr) ** 2 + (c - cc) ** 2, np.inf)))
         goal = (int(r[k]), int(c[k]))
-        goal_xy = grid.cell_to_world(np.array([goal]))[0]
+        goal_xy = full.cell_to_world(np.array([[goal[0] + r_off, goal[1] + c_off]]))[0]
         if near_failed(goal_xy, obs.failed_goals_xy, cfg.blacklist_radius_m):
             continue
         if cfg.revisit_radius_m > 0 and near_failed(goal_xy, visited_xy, cfg.revisit_radius_m):
@@ -161,7 +203,9 @@ def find_frontiers(obs: GlobalObservation, cfg: FrontierConfig, visited_xy=()) -
         ):
             continue
         cost = cfg.potential_scale * dist - cfg.gain_scale * size_m
-        out.append(Frontier(np.stack([r, c], axis=1), goal, size_m, dist, cost))
+        cells = np.stack([r + r_off, c + c_off], axis=1)
+        out.append(Frontier(cells, (goal[0] + r_off, goal[1] + c_off), size_m, dist, cost))
+    # ties in cost keep the whole grid's label order (row-major by first cell) in both modes
     out.sort(key=lambda f: f.cost)
     return out
 

@@ -24,6 +24,11 @@ class GlobalObservation:
     ``pose_xy_yaw``: robot pose in the map frame (m, m, rad).
     ``quality_map``: (C, H, W) uint8 quality-map channels or None; ``channel_names`` its layout.
     ``failed_goals_xy``: goals the navigator could not reach this episode (map frame, m).
+    ``policy_input``: (2C, S, S) float32 in [0, 1], the quality map's policy observation
+    (:meth:`~scanbot_perception.core.quality_map.QualityMap.observation`) when the caller holds
+    the map itself; a learned policy otherwise builds it from ``quality_map``.
+    ``quality_origin_xy_m``, ``quality_cell_m``: the geometry of ``quality_map`` (the quality
+    map's grid; None = the occupancy grid's).
     """
 
     occupancy: GridMap
@@ -31,6 +36,9 @@ class GlobalObservation:
     quality_map: np.ndarray | None = None
     channel_names: tuple[str, ...] = ()
     failed_goals_xy: tuple[tuple[float, float], ...] = ()
+    policy_input: np.ndarray | None = None
+    quality_origin_xy_m: tuple[float, float] | None = None
+    quality_cell_m: float | None = None
 
 
 @dataclass(frozen=True)

@@ -22,9 +22,10 @@ evaluation keep the configured sensor. Measured costs and agreement: docs/benchm
 
 from __future__ import annotations
 
+import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -35,10 +36,11 @@ from scanbot_common.core.transforms import se2_to_matrix
 from scanbot_perception.config import CloudConfig, QualityMapConfig, map_size_for_extent
 from scanbot_perception.core.cloud import depth_to_cloud, transform_points
 from scanbot_perception.core.quality_map import QualityMap
-from scanbot_sim_bridge.config import WorldConfig
+from scanbot_sim_bridge.config import WorldConfig, sensor_preset
 from scanbot_sim_bridge.core import ground_truth as gt
+from scanbot_sim_bridge.core.generator import GENERATOR_VERSION
 from scanbot_sim_bridge.core.raycast import RayCaster
-from scanbot_sim_bridge.core.scene import Scene, scene_extent_m
+from scanbot_sim_bridge.core.scene import Scene, generate_scene, scene_extent_m
 
 TABLE_VERSION = 1
 _EIGHT = ((0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1))
@@ -73,6 +75,41 @@ class ViewTableConfig:
                 raise ValueError(f"{name}: must be finite and > 0, got {v}")
         if self.sample_pixel_stride < 1 or self.render_batch < 1:
             raise ValueError("sample_pixel_stride and render_batch must be ≥ 1")
+
+
+def table_camera(sensor: str = "realistic") -> WorldConfig:
+    """The world whose camera the table renders with: the evaluation sensor's geometry and
+    depth range (its noise is left out: the table is exact)."""
+    cam, _ = sensor_preset(sensor)
+    base = WorldConfig()
+    return replace(base, camera=replace(base.camera, min_range_m=cam.min_range_m,
+                                        max_range_m=cam.max_range_m))  # fmt: skip
+
+
+def cached_table(
+    split: str,
+    seed: int,
+    cache_dir,
+    cfg: ViewTableConfig | None = None,
+    sensor: str = "realistic",
+) -> ViewTable:
+    """The view table of a generated scene, built once and kept in ``cache_dir`` as
+    ``<split>_<seed>.npz`` (rebuilt when its version, config or camera differ)."""
+    cfg = cfg or ViewTableConfig()
+    world = table_camera(sensor)
+    path = Path(cache_dir) / f"{split}_{seed}.npz"
+    if path.exists():
+        try:
+            t = ViewTable.load(path)
+            want = json.loads(json.dumps({"config": asdict(cfg), "camera": asdict(world.camera)}))
+            if t.meta["config"] == want["config"] and t.meta["camera"] == want["camera"]:
+                return t
+        except (ValueError, KeyError, OSError):
+            pass  # stale or unreadable: rebuild
+    t = ViewTable.build(generate_scene(split, seed), world, cfg)
+    t.meta["scene"] = {"split": split, "seed": int(seed), "generator": GENERATOR_VERSION}
+    t.save(path)
+    return t
 
 
 def quality_map_config_for(scene: Scene) -> QualityMapConfig:
@@ -142,16 +179,12 @@ class ViewTable:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.npz")
-        import json
-
         np.savez_compressed(tmp, meta=np.array(json.dumps(self.meta)), **self.a)
         tmp.replace(path)
         return path
 
     @classmethod
     def load(cls, path) -> ViewTable:
-        import json
-
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             if meta.get("version") != TABLE_VERSION:

@@ -361,6 +361,11 @@ class QualityMap:
         layers, lv = self.pools[k]
         return self._normalised(layers, lv)
 
+    def pooled_uint8(self, k: int | None = None) -> np.ndarray:
+        """(C, H/k, W/k) uint8 = round(255 × :meth:`pooled`), k = ``crop_pool`` by default —
+        equal to max-pooling :meth:`to_uint8` by k (rounding is monotonic)."""
+        return np.rint(self.pooled(k or self.cfg.crop_pool) * 255.0).astype(np.uint8)
+
     def observation(self, agent_xy_m: tuple[float, float] | None = None) -> np.ndarray:
         """Policy input (2C, S, S) float32 in [0, 1], S = cells / global_pool.
 
@@ -401,6 +406,38 @@ class QualityMap:
         data[self.layers[EXPLORATION] > 0] = FREE
         data[self.layers[OBSTACLE] >= self.cfg.occupied_min_count] = OCCUPIED
         return GridMap(data, self.cfg.cell_size_m, self.origin_xy_m)
+
+
+def _max_pool(a: np.ndarray, k: int) -> np.ndarray:
+    c, h, w = a.shape
+    return a.reshape(c, h // k, k, w // k, k).max(axis=(2, 4))
+
+
+def observation_from_channels(
+    channels: np.ndarray, agent_cell: tuple[int, int], crop_pool: int, global_pool: int,
+    cells: int,
+) -> np.ndarray:  # fmt: skip
+    """:meth:`QualityMap.observation` rebuilt from the published map: ``channels`` (C, n, n)
+    uint8 (:meth:`QualityMap.to_uint8`) or float in [0, 1], ``agent_cell`` (row, col) of the
+    full map. Equal to the map's own observation up to the uint8 rounding, because every
+    channel's normalisation is monotonic and so commutes with max-pooling."""
+    ch = np.asarray(channels)
+    scale = 255.0 if ch.dtype == np.uint8 else 1.0
+    C, n, _ = ch.shape
+    if n % global_pool or n % crop_pool or n // global_pool != cells:
+        raise ValueError(f"observation: map of {n} cells, pools {crop_pool}/{global_pool} and "
+                         f"{cells} observation cells do not fit")  # fmt: skip
+    glob = _max_pool(ch, global_pool).astype(np.float32) / scale
+    pooled = _max_pool(ch, crop_pool)
+    m = n // crop_pool
+    s = cells
+    r0, c0 = agent_cell[0] // crop_pool - s // 2, agent_cell[1] // crop_pool - s // 2
+    crop = np.zeros((C, s, s), np.float32)
+    rs, re = max(r0, 0), min(r0 + s, m)
+    cs, ce = max(c0, 0), min(c0 + s, m)
+    if rs < re and cs < ce:
+        crop[:, rs - r0 : re - r0, cs - c0 : ce - c0] = pooled[:, rs:re, cs:ce] / scale
+    return np.concatenate([glob, crop], axis=0)
 
 
 def project_depth(

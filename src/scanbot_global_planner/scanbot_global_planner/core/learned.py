@@ -1,0 +1,301 @@
+"""The learned global policy: a CNN + GRU that ranks candidate goals (:mod:`.candidates`).
+
+Network (:class:`RankNet`), per decision:
+
+- two conv encoders, one on the whole map max-pooled to S × S (channels 0..C−1 of the quality
+  map's policy observation) and one on the egocentric crop (channels C..2C−1), each
+  3 convs (3×3; strides 1, 2, 2) → a (width·2) × S/4 × S/4 feature map;
+- a summary (mean + max over each feature map) and the pose / previous-goal features feed a
+  GRU cell (the memory across decisions);
+- each candidate: the two feature maps sampled (bilinear) at its position, its scalar
+  features and the GRU state → an MLP → one logit; invalid candidates masked;
+- a critic head on the GRU state and the summary (for PPO; the asymmetric critic may be given
+  privileged inputs in training).
+
+:class:`LearnedPolicy` implements the :class:`~.interface.GlobalPolicy` interface on top of it
+for the in-process runner, the evaluation and the ``global_policy`` node: the same candidates,
+the same observation, one forward pass per decision.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from scanbot_global_planner.core.candidates import (
+    FEATURES,
+    CandidateConfig,
+    Candidates,
+    find_candidates,
+)
+from scanbot_global_planner.core.frontier import FrontierConfig
+from scanbot_global_planner.core.interface import GlobalObservation, RoiGoal
+from scanbot_perception.core.quality_map import observation_from_channels
+
+POSE_FEATURES = 7  # x, y (map-normalised), cos, sin yaw, previous goal dx, dy, has one
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    map_channels: int = 21
+    """C: channels of the quality map (the observation has 2C)."""
+    obs_cells: int = 80
+    """S: the observation's side."""
+    crop_pool: int = 3
+    """The crop's cell = map cell × crop_pool (0.15 m)."""
+    width: int = 32
+    hidden: int = 128
+    num_features: int = len(FEATURES)
+
+    def __post_init__(self):
+        if min(self.map_channels, self.obs_cells, self.width, self.hidden) < 1:
+            raise ValueError("NetConfig: sizes must be ≥ 1")
+        if self.obs_cells % 4:
+            raise ValueError(f"obs_cells: a multiple of 4, got {self.obs_cells}")
+
+
+def _encoder(c_in: int, w: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(c_in, w, 3, 1, 1), nn.ReLU(),
+        nn.Conv2d(w, w, 3, 2, 1), nn.ReLU(),
+        nn.Conv2d(w, 2 * w, 3, 2, 1), nn.ReLU(),
+    )  # fmt: skip
+
+
+class RankNet(nn.Module):
+    """Logits over K candidates and a value, one decision at a time (GRU state carried)."""
+
+    def __init__(self, cfg: NetConfig | None = None):
+        super().__init__()
+        self.cfg = cfg = cfg or NetConfig()
+        w2 = 2 * cfg.width
+        self.global_enc = _encoder(cfg.map_channels, cfg.width)
+        self.crop_enc = _encoder(cfg.map_channels, cfg.width)
+        self.summary = nn.Sequential(nn.Linear(4 * w2 + POSE_FEATURES, cfg.hidden), nn.ReLU())
+        self.gru = nn.GRUCell(cfg.hidden, cfg.hidden)
+        self.feat = nn.Sequential(nn.Linear(cfg.num_features, 32), nn.ReLU())
+        self.scorer = nn.Sequential(
+            nn.Linear(2 * w2 + 32 + cfg.hidden, 128), nn.ReLU(), nn.Linear(128, 1)
+        )
+        self.critic = nn.Sequential(nn.Linear(cfg.hidden + cfg.hidden, 64), nn.ReLU(),
+                                    nn.Linear(64, 1))  # fmt: skip
+        for m in self.modules():
+            if isinstance(m, nn.Conv2d | nn.Linear):
+                nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
+                nn.init.zeros_(m.bias)
+        nn.init.orthogonal_(self.scorer[-1].weight, 0.01)
+        nn.init.orthogonal_(self.critic[-1].weight, 1.0)
+
+    def initial_state(self, batch: int = 1) -> torch.Tensor:
+        return torch.zeros(batch, self.cfg.hidden)
+
+    def forward(
+        self,
+        obs: torch.Tensor,
+        pose: torch.Tensor,
+        feats: torch.Tensor,
+        uv_global: torch.Tensor,
+        uv_crop: torch.Tensor,
+        mask: torch.Tensor,
+        h: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One decision for a batch.
+
+        ``obs`` (B, 2C, S, S) in [0, 1]; ``pose`` (B, POSE_FEATURES); ``feats`` (B, K, F);
+        ``uv_global``, ``uv_crop`` (B, K, 2) candidate positions in grid_sample coordinates
+        ([-1, 1], x = column); ``mask`` (B, K) bool; ``h`` (B, hidden).
+        Returns (logits (B, K) with −inf where masked, value (B,), h′)."""
+        C = self.cfg.map_channels
+        g = self.global_enc(obs[:, :C])
+        c = self.crop_enc(obs[:, C:])
+        summ = torch.cat([g.mean((2, 3)), g.amax((2, 3)), c.mean((2, 3)), c.amax((2, 3))], 1)
+        s = self.summary(torch.cat([summ, pose], 1))
+        h = self.gru(s, h)
+        sg = F.grid_sample(g, uv_global[:, :, None, :], align_corners=False).squeeze(-1)
+        sc = F.grid_sample(c, uv_crop[:, :, None, :], align_corners=False).squeeze(-1)
+        K = feats.shape[1]
+        x = torch.cat([sg.transpose(1, 2), sc.transpose(1, 2), self.feat(feats),
+                       h[:, None, :].expand(-1, K, -1)], 2)  # fmt: skip
+        logits = self.scorer(x).squeeze(-1).masked_fill(~mask, float("-inf"))
+        value = self.critic(torch.cat([h, s], 1))
+        return logits, value.squeeze(-1), h
+
+
+@dataclass(frozen=True)
+class DecisionInput:
+    """The network's numpy inputs for one decision (see :meth:`RankNet.forward`)."""
+
+    obs: np.ndarray  # (2C, S, S) float32
+    pose: np.ndarray  # (POSE_FEATURES,) float32
+    feats: np.ndarray  # (K, F) float32
+    uv_global: np.ndarray  # (K, 2) float32
+    uv_crop: np.ndarray  # (K, 2) float32
+    mask: np.ndarray  # (K,) bool
+
+
+def policy_input(obs: GlobalObservation, crop_pool: int, obs_cells: int) -> np.ndarray:
+    """The (2C, S, S) observation: ``obs.policy_input`` or, from a full-resolution quality map
+    (the node's), the same thing rebuilt (:func:`observation_from_channels`)."""
+    if obs.policy_input is not None:
+        return np.asarray(obs.policy_input, dtype=np.float32)
+    if obs.quality_map is None:
+        raise ValueError("the learned policy needs the quality map (none in the observation)")
+    q = obs.quality_map
+    grid = obs.occupancy
+    n = grid.data.shape[0]
+    if q.shape[1:] != grid.data.shape:
+        raise ValueError(f"quality map {q.shape[1:]} and occupancy {grid.data.shape} differ: "
+                         "the policy needs the full-resolution quality map")  # fmt: skip
+    if n % obs_cells:
+        raise ValueError(f"map of {n} cells is not a multiple of the observation's {obs_cells}")
+    rc = grid.world_to_cell(np.array(obs.pose_xy_yaw[:2]))[0]
+    return observation_from_channels(q, (int(rc[0]), int(rc[1])), crop_pool, n // obs_cells,
+                                     obs_cells)  # fmt: skip
+
+
+def decision_input(
+    obs: GlobalObservation,
+    cands: Candidates,
+    net_cfg: NetConfig,
+    previous_goal: tuple[float, float] | None,
+) -> DecisionInput:
+    """Candidates + observation → the network's inputs."""
+    grid = obs.occupancy
+    res = grid.resolution_m
+    n = grid.data.shape[0]
+    size = n * res
+    ox, oy = grid.origin_xy_m
+    x, y, yaw = obs.pose_xy_yaw
+    half = size / 2.0
+    pose = np.array([(x - ox - half) / half, (y - oy - half) / half, math.cos(yaw),
+                     math.sin(yaw), 0.0, 0.0, 0.0], np.float32)  # fmt: skip
+    if previous_goal is not None:
+        pose[4:] = ((previous_goal[0] - x) / 10.0, (previous_goal[1] - y) / 10.0, 1.0)
+    S, k = net_cfg.obs_cells, net_cfg.crop_pool
+    xy = cands.xy
+    uv_g = np.stack([2 * (xy[:, 0] - ox) / size - 1, 2 * (xy[:, 1] - oy) / size - 1], 1)
+    # the crop: S × S cells of k map cells, the robot's pooled cell at index S // 2
+    ac = math.floor((x - ox) / res) // k
+    ar = math.floor((y - oy) / res) // k
+    col = (xy[:, 0] - ox) / (res * k) - (ac - S // 2)
+    row = (xy[:, 1] - oy) / (res * k) - (ar - S // 2)
+    uv_c = np.stack([2 * col / S - 1, 2 * row / S - 1], 1)
+    return DecisionInput(
+        policy_input(obs, k, S), pose, cands.features.astype(np.float32),
+        uv_g.astype(np.float32), uv_c.astype(np.float32), cands.mask.copy(),
+    )  # fmt: skip
+
+
+def batch_inputs(items: list[DecisionInput]) -> dict[str, torch.Tensor]:
+    return {
+        "obs": torch.from_numpy(np.stack([i.obs for i in items])),
+        "pose": torch.from_numpy(np.stack([i.pose for i in items])),
+        "feats": torch.from_numpy(np.stack([i.feats for i in items])),
+        "uv_global": torch.from_numpy(np.stack([i.uv_global for i in items])),
+        "uv_crop": torch.from_numpy(np.stack([i.uv_crop for i in items])),
+        "mask": torch.from_numpy(np.stack([i.mask for i in items])),
+    }
+
+
+# ---------------------------------------------------------------------- the policy
+
+
+@dataclass(frozen=True)
+class LearnedConfig:
+    net: NetConfig = field(default_factory=NetConfig)
+    candidates: CandidateConfig = field(default_factory=CandidateConfig)
+    deterministic: bool = True
+    """Argmax of the logits (evaluation); False samples (training rollouts)."""
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict) -> LearnedConfig:
+        c = dict(d["candidates"])
+        c["frontier"] = FrontierConfig(**c["frontier"])
+        return cls(NetConfig(**d["net"]), CandidateConfig(**c), bool(d.get("deterministic", True)))
+
+
+MODEL_FILE, CONFIG_FILE = "model.pt", "config.json"
+
+
+def save_model(directory, net: RankNet, cfg: LearnedConfig, card: dict | None = None) -> Path:
+    """``directory/model.pt`` (state dict) + ``config.json`` (configs and ``card``)."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    tmp = d / (MODEL_FILE + ".tmp")
+    torch.save(net.state_dict(), tmp)
+    tmp.replace(d / MODEL_FILE)
+    (d / CONFIG_FILE).write_text(json.dumps({"config": cfg.to_json(), "card": card or {}},
+                                            indent=1))  # fmt: skip
+    return d
+
+
+def load_model(directory) -> tuple[RankNet, LearnedConfig, dict]:
+    """(net in eval mode, config, card) from :func:`save_model`'s directory; weights are read
+    with ``torch.load(weights_only=True)``."""
+    d = Path(directory)
+    if not (d / MODEL_FILE).is_file() or not (d / CONFIG_FILE).is_file():
+        raise FileNotFoundError(f"{d}: no {MODEL_FILE} + {CONFIG_FILE} (a trained model dir)")
+    meta = json.loads((d / CONFIG_FILE).read_text())
+    cfg = LearnedConfig.from_json(meta["config"])
+    net = RankNet(cfg.net)
+    net.load_state_dict(torch.load(d / MODEL_FILE, map_location="cpu", weights_only=True))
+    net.eval()
+    return net, cfg, meta.get("card", {})
+
+
+class LearnedPolicy:
+    """Global policy: the candidate the network ranks highest; None when there is none."""
+
+    name = "learned"
+
+    def __init__(self, net: RankNet, cfg: LearnedConfig, seed: int = 0):
+        self.net, self.cfg = net, cfg
+        self.visited: list[tuple[float, float]] = []
+        self.previous_goal: tuple[float, float] | None = None
+        self.h = net.initial_state()
+        self.rng = torch.Generator().manual_seed(seed)
+
+    @classmethod
+    def from_dir(cls, directory, seed: int = 0) -> LearnedPolicy:
+        net, cfg, _ = load_model(directory)
+        return cls(net, cfg, seed)
+
+    def reset(self, seed: int) -> None:
+        self.visited = []
+        self.previous_goal = None
+        self.h = self.net.initial_state()
+        self.rng = torch.Generator().manual_seed(int(seed))
+
+    def scores(self, obs: GlobalObservation) -> tuple[Candidates, torch.Tensor, DecisionInput]:
+        """(candidates, logits (K,), inputs) of this decision; advances the GRU state."""
+        cands = find_candidates(obs, self.cfg.candidates, self.visited)
+        di = decision_input(obs, cands, self.cfg.net, self.previous_goal)
+        with torch.no_grad():
+            logits, _, self.h = self.net(**batch_inputs([di]), h=self.h)
+        return cands, logits[0], di
+
+    def select(self, obs: GlobalObservation) -> RoiGoal | None:
+        cands, logits, _ = self.scores(obs)
+        if cands.count == 0:
+            return None
+        if self.cfg.deterministic:
+            k = int(torch.argmax(logits))
+        else:
+            p = torch.softmax(logits, 0)
+            k = int(torch.multinomial(p, 1, generator=self.rng))
+        xy = (float(cands.xy[k, 0]), float(cands.xy[k, 1]))
+        self.visited.append(xy)
+        self.previous_goal = xy
+        prob = float(torch.softmax(logits, 0)[k])
+        return RoiGoal(xy, self.name, prob, {"index": k, "candidates": cands.count,
+                                             **cands.info[k]})  # fmt: skip

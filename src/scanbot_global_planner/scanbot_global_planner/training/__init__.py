@@ -1,0 +1,1 @@
+"""Training of the learned global policy: view tables, the privileged teacher, DAgger."""

@@ -1,0 +1,415 @@
+"""``scanbot train global run``: imitation of the privileged teacher with DAgger, on the fast
+decision environment, then the checkpoint chosen on validation scenes.
+
+One iteration: roll out episodes on training scenes (random start node and heading), acting
+with the teacher with probability β = ``beta_decay``^iteration and otherwise with the learner
+(sampling its softmax), every state labelled by the teacher (:mod:`.teacher`); aggregate; train
+the network on all data so far (soft cross-entropy, back-propagation through each episode's
+GRU); evaluate the learner greedily on the validation scenes from their real starts (area
+under the fast environment's SC curve up to the split's budget, against frontier and the
+teacher on the same scenes). Checkpoints (model, optimiser, data, log) after every iteration;
+rerunning the same command resumes. Only training seeds are trained on, only validation seeds
+choose the checkpoint (``best/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from scanbot_common.core.seeds import BUDGET_M, parse_seeds
+from scanbot_global_planner.core.candidates import CandidateConfig, find_candidates
+from scanbot_global_planner.core.decision_env import DecisionEnvConfig, FastDecisionEnv
+from scanbot_global_planner.core.frontier import FrontierPolicy
+from scanbot_global_planner.core.learned import (
+    DecisionInput,
+    LearnedConfig,
+    NetConfig,
+    RankNet,
+    batch_inputs,
+    decision_input,
+    save_model,
+)
+from scanbot_global_planner.core.view_table import cached_table
+from scanbot_global_planner.training.teacher import TeacherConfig, teacher_target, teacher_values
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    out: str = "runs/train_global"
+    """Run directory: checkpoint, data, log.csv, curves.png, best/ (the chosen model)."""
+    cache: str = "runs/view_tables"
+    """View-table cache (``scanbot train global tables``)."""
+    train: str = "small:0-39"
+    """Training scenes as split:seeds[;split:seeds] — training seeds only."""
+    val: str = "small:90000-90007"
+    """Validation scenes (checkpoint choice) — validation seeds only."""
+    iterations: int = 6
+    episodes_per_iteration: int = 40
+    max_decisions: int = 40
+    """Decisions per training episode (validation episodes run to the budget)."""
+    epochs: int = 3
+    batch_episodes: int = 8
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    beta_decay: float = 0.5
+    teacher_lambda_m: float = 1.0
+    teacher_temperature: float = 0.1
+    seed: int = 0
+    threads: int = 1
+    """torch threads (the rollouts are single-threaded numpy)."""
+
+    def __post_init__(self):
+        for name in ("iterations", "episodes_per_iteration", "max_decisions", "epochs",
+                     "batch_episodes", "threads"):  # fmt: skip
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: must be ≥ 1")
+        if not (self.lr > 0 and 0 <= self.beta_decay <= 1):
+            raise ValueError("lr > 0 and beta_decay in [0, 1]")
+
+
+def parse_scenes(text: str, role: str) -> list[tuple[str, int]]:
+    """'small:0-39;medium:0-9' → [(split, seed), …], every seed of ``role``."""
+    out = []
+    for part in text.split(";"):
+        part = part.strip()
+        if not part:
+            continue
+        if ":" not in part:
+            raise ValueError(f"scenes {part!r}: expected split:seeds")
+        split, seeds = part.split(":", 1)
+        if split not in BUDGET_M:
+            raise ValueError(f"split {split!r}: one of {', '.join(BUDGET_M)}")
+        out += [(split, s) for s in parse_seeds(seeds, role)]
+    if not out:
+        raise ValueError("no scenes given")
+    return out
+
+
+# ---------------------------------------------------------------------- data
+
+
+@dataclass
+class Step:
+    inp: DecisionInput  # obs stored as uint8 (×255) to save memory
+    target: np.ndarray  # (K,) teacher distribution
+
+
+def _compact(di: DecisionInput) -> DecisionInput:
+    return dataclasses.replace(di, obs=np.rint(di.obs * 255.0).astype(np.uint8))
+
+
+def _expand(di: DecisionInput) -> DecisionInput:
+    return dataclasses.replace(di, obs=di.obs.astype(np.float32) / 255.0)
+
+
+def save_data(path: Path, episodes: list[list[Step]]) -> None:
+    steps = [s for ep in episodes for s in ep]
+    lens = np.array([len(ep) for ep in episodes], np.int64)
+    if not steps:
+        return
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, lens=lens,
+             **{f: np.stack([getattr(s.inp, f) for s in steps])
+                for f in ("obs", "pose", "feats", "uv_global", "uv_crop", "mask")},
+             target=np.stack([s.target for s in steps]))  # fmt: skip
+    tmp.replace(path)
+
+
+def load_data(path: Path) -> list[list[Step]]:
+    if not path.exists():
+        return []
+    with np.load(path) as z:
+        lens = z["lens"]
+        arrays = {k: z[k] for k in z.files if k != "lens"}
+    out, i = [], 0
+    for n in lens:
+        ep = []
+        for j in range(i, i + int(n)):
+            inp = DecisionInput(*(arrays[f][j] for f in ("obs", "pose", "feats", "uv_global",
+                                                          "uv_crop", "mask")))  # fmt: skip
+            ep.append(Step(inp, arrays["target"][j]))
+        out.append(ep)
+        i += int(n)
+    return out
+
+
+# ---------------------------------------------------------------------- rollouts
+
+
+def rollout(
+    env: FastDecisionEnv,
+    net: RankNet,
+    lcfg: LearnedConfig,
+    tcfg: TeacherConfig,
+    beta: float,
+    rng: np.random.Generator,
+    max_decisions: int,
+    random_start: bool,
+    label: bool = True,
+) -> tuple[list[Step], dict]:
+    """One episode; returns its teacher-labelled steps and stats (AUC of the SC proxy)."""
+    obs = env.reset(int(rng.integers(2**31)), random_start=random_start)
+    visited: list[tuple[float, float]] = []
+    prev = None
+    h = net.initial_state()
+    steps: list[Step] = []
+    agree = 0
+    for _ in range(max_decisions):
+        cands = find_candidates(obs, lcfg.candidates, visited)
+        if cands.count == 0:
+            env.finish()
+            break
+        di = decision_input(obs, cands, lcfg.net, prev)
+        with torch.no_grad():
+            logits, _, h = net(**batch_inputs([di]), h=h)
+        student = int(torch.argmax(logits[0]))
+        k = student
+        if label or beta > 0:
+            values = teacher_values(env, cands, tcfg)
+            target = teacher_target(values, tcfg)
+            if target is None:
+                env.finish()
+                break
+            steps.append(Step(_compact(di), target))
+            best = int(np.argmax(values))
+            agree += int(best == student)
+            if rng.random() < beta:
+                k = best
+            else:
+                p = torch.softmax(logits[0], 0).numpy().astype(np.float64)
+                k = int(rng.choice(len(p), p=p / p.sum()))
+        xy = (float(cands.xy[k, 0]), float(cands.xy[k, 1]))
+        visited.append(xy)
+        prev = xy
+        out = env.step(xy)
+        obs = out.obs
+        if out.truncated:
+            break
+    else:
+        env.done = True
+    return steps, {"auc": env.auc(), "sc": env.sc, "distance_m": env.distance_m,
+                   "decisions": env.decisions,
+                   "agreement": agree / max(1, len(steps))}  # fmt: skip
+
+
+def run_policy(env: FastDecisionEnv, policy) -> dict:
+    """A :class:`~..core.interface.GlobalPolicy` (frontier, learned) on the fast environment
+    from the scene's start, to the budget or until it has no goal."""
+    obs = env.reset()
+    policy.reset(0)
+    while True:
+        goal = policy.select(obs)
+        if goal is None:
+            env.finish()
+            break
+        out = env.step(goal.xy_m)
+        obs = out.obs
+        if out.truncated:
+            break
+    return {"auc": env.auc(), "sc": env.sc, "distance_m": env.distance_m}
+
+
+def teacher_episode(env: FastDecisionEnv, lcfg: LearnedConfig, tcfg: TeacherConfig) -> dict:
+    obs = env.reset()
+    visited: list[tuple[float, float]] = []
+    while True:
+        cands = find_candidates(obs, lcfg.candidates, visited)
+        v = teacher_values(env, cands, tcfg) if cands.count else np.array([-np.inf])
+        if not np.isfinite(v).any():
+            env.finish()
+            break
+        k = int(np.argmax(v))
+        visited.append(tuple(cands.xy[k]))
+        out = env.step(cands.xy[k])
+        obs = out.obs
+        if out.truncated:
+            break
+    return {"auc": env.auc(), "sc": env.sc, "distance_m": env.distance_m}
+
+
+# ---------------------------------------------------------------------- learning
+
+
+def train_epoch(net, opt, episodes: list[list[Step]], cfg: TrainConfig, rng) -> float:
+    """One pass over the episodes in batches; soft cross-entropy, BPTT through each episode."""
+    net.train()
+    order = rng.permutation(len(episodes))
+    losses = []
+    for b0 in range(0, len(order), cfg.batch_episodes):
+        batch = [episodes[i] for i in order[b0 : b0 + cfg.batch_episodes]]
+        T = max(len(ep) for ep in batch)
+        h = net.initial_state(len(batch))
+        total, count = 0.0, 0
+        for t in range(T):
+            live = [i for i, ep in enumerate(batch) if t < len(ep)]
+            inp = batch_inputs([_expand(batch[i][t].inp) for i in live])
+            target = torch.from_numpy(np.stack([batch[i][t].target for i in live]))
+            idx = torch.tensor(live)
+            logits, _, h_new = net(**inp, h=h[idx])
+            h = h.index_copy(0, idx, h_new)
+            logp = torch.log_softmax(logits, 1).masked_fill(~inp["mask"], 0.0)
+            total = total - (target * logp).sum()
+            count += len(live)
+        loss = total / count
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+        opt.step()
+        losses.append(float(loss.detach()))
+    net.eval()
+    return float(np.mean(losses)) if losses else math.nan
+
+
+def plot_curves(log_path: Path, png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(csv.DictReader(log_path.open()))
+    if not rows:
+        return
+    it = [int(r["iteration"]) for r in rows]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
+    ax[0].plot(it, [float(r["loss"]) for r in rows], "o-")
+    ax[0].set(xlabel="DAgger iteration", ylabel="imitation loss (soft CE)")
+    for key, lab in (("val_auc", "learned"), ("val_auc_frontier", "frontier"),
+                     ("val_auc_teacher", "teacher (privileged)")):  # fmt: skip
+        ax[1].plot(it, [float(r[key]) for r in rows], "o-", label=lab)
+    ax[1].set(xlabel="DAgger iteration", ylabel="validation AUC of SC (fast env)")
+    ax[1].legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+def train(cfg: TrainConfig, progress=print) -> Path:
+    torch.set_num_threads(cfg.threads)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    train_scenes = parse_scenes(cfg.train, "train")
+    val_scenes = parse_scenes(cfg.val, "validation")
+    lcfg = LearnedConfig(NetConfig(), CandidateConfig(), deterministic=True)
+    tcfg = TeacherConfig(cfg.teacher_lambda_m, cfg.teacher_temperature)
+    torch.manual_seed(cfg.seed)
+    net = RankNet(lcfg.net)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    ckpt = out / "checkpoint.pt"
+    start_it = 0
+    rng = np.random.default_rng(cfg.seed)
+    if ckpt.exists():
+        state = torch.load(ckpt, weights_only=True)
+        if state["config"] != json.dumps(asdict(cfg), sort_keys=True):
+            raise SystemExit(f"{ckpt}: made with another configuration; use another --out")
+        net.load_state_dict(state["net"])
+        opt.load_state_dict(state["opt"])
+        start_it = int(state["iteration"]) + 1
+        rng = np.random.default_rng([cfg.seed, start_it])
+        progress(f"resuming after iteration {start_it - 1}")
+    episodes = load_data(out / "data.npz")
+    envs: dict[tuple[str, int], FastDecisionEnv] = {}
+
+    def env_of(split, seed, max_decisions):
+        key = (split, seed)
+        if key not in envs:
+            t = cached_table(split, seed, cfg.cache)
+            envs[key] = FastDecisionEnv(t, DecisionEnvConfig(max_distance_m=BUDGET_M[split]))
+        e = envs[key]
+        e.cfg = dataclasses.replace(e.cfg, max_decisions=max_decisions)
+        return e
+
+    log_path = out / "log.csv"
+    baseline_path = out / "validation_baselines.json"
+    if baseline_path.exists():
+        base = json.loads(baseline_path.read_text())
+    else:
+        base = {"frontier": [], "teacher": []}
+        for split, seed in val_scenes:
+            e = env_of(split, seed, 100)
+            base["frontier"].append(run_policy(e, FrontierPolicy(lcfg.candidates.frontier)))
+            base["teacher"].append(teacher_episode(e, lcfg, tcfg))
+        baseline_path.write_text(json.dumps(base, indent=1))
+    fr_auc = float(np.mean([r["auc"] for r in base["frontier"]]))
+    te_auc = float(np.mean([r["auc"] for r in base["teacher"]]))
+    progress(f"validation (fast env, AUC of SC): frontier {fr_auc:.4f}, teacher {te_auc:.4f}")
+    best_auc = -1.0
+    if log_path.exists():
+        rows = list(csv.DictReader(log_path.open()))
+        best_auc = max([float(r["val_auc"]) for r in rows], default=-1.0)
+    for it in range(start_it, cfg.iterations):
+        t0 = time.perf_counter()
+        beta = cfg.beta_decay**it
+        stats = []
+        for _ in range(cfg.episodes_per_iteration):
+            split, seed = train_scenes[int(rng.integers(len(train_scenes)))]
+            e = env_of(split, seed, cfg.max_decisions)
+            steps, st = rollout(e, net, lcfg, tcfg, beta, rng, cfg.max_decisions, True)
+            if steps:
+                episodes.append(steps)
+            stats.append(st)
+        t_roll = time.perf_counter() - t0
+        loss = math.nan
+        for _ in range(cfg.epochs):
+            loss = train_epoch(net, opt, episodes, cfg, rng)
+        val = []
+        for split, seed in val_scenes:
+            e = env_of(split, seed, 100)
+            from scanbot_global_planner.core.learned import LearnedPolicy
+
+            val.append(run_policy(e, LearnedPolicy(net, lcfg)))
+        val_auc = float(np.mean([r["auc"] for r in val]))
+        wall = time.perf_counter() - t0
+        row = {
+            "iteration": it, "beta": round(beta, 4), "episodes": len(episodes),
+            "decisions": sum(len(ep) for ep in episodes), "loss": round(loss, 5),
+            "train_agreement": round(float(np.mean([s["agreement"] for s in stats])), 4),
+            "val_auc": round(val_auc, 5), "val_auc_frontier": round(fr_auc, 5),
+            "val_auc_teacher": round(te_auc, 5),
+            "val_sc": round(float(np.mean([r["sc"] for r in val])), 4),
+            "rollout_s": round(t_roll, 1), "wall_s": round(wall, 1),
+        }  # fmt: skip
+        new = not log_path.exists()
+        with log_path.open("a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(row))
+            if new:
+                w.writeheader()
+            w.writerow(row)
+        card = {"iteration": it, "val_auc_fast": val_auc, "train": cfg.train, "val": cfg.val}
+        if val_auc > best_auc:
+            best_auc = val_auc
+            save_model(out / "best", net, lcfg, card)
+        save_model(out / "last", net, lcfg, card)
+        save_data(out / "data.npz", episodes)
+        tmp = ckpt.with_suffix(".tmp")
+        torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "iteration": it,
+                    "config": json.dumps(asdict(cfg), sort_keys=True)}, tmp)  # fmt: skip
+        os.replace(tmp, ckpt)
+        plot_curves(log_path, out / "curves.png")
+        progress(" ".join(f"{k}={v}" for k, v in row.items()))
+    return out / "best"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(
+        prog="scanbot train global run", description=__doc__.split("\n")[0]
+    )
+    for f in dataclasses.fields(TrainConfig):
+        p.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)
+    a = p.parse_args(argv)
+    try:
+        cfg = TrainConfig(**{f.name: getattr(a, f.name) for f in dataclasses.fields(TrainConfig)})
+    except ValueError as exc:
+        p.error(str(exc))
+    train(cfg, progress=lambda s: print(s, flush=True))
+    return 0
