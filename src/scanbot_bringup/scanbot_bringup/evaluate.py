@@ -32,7 +32,8 @@ from scanbot_common.core.seeds import (  # noqa: F401 (re-exported)
     seed_role,
 )
 
-METHODS = ("frontier+greedy", "frontier", "random", "random+greedy", "oracle")
+METHODS = ("frontier+greedy", "frontier", "random", "random+greedy", "oracle", "learned",
+           "learned+greedy")  # fmt: skip
 
 
 def episode_id(split: str, scene: int | str, method: str, pose: str, sensor: str) -> str:
@@ -83,6 +84,8 @@ def _episode_config(job: dict):
                         local_policy=lp, max_distance_m=job["budget"])  # fmt: skip
     if job.get("frontier"):
         cfg = replace(cfg, frontier=replace(cfg.frontier, **job["frontier"]))
+    if job.get("model"):
+        cfg = replace(cfg, model_path=job["model"])
     return cfg
 
 
@@ -156,6 +159,9 @@ def main(argv=None) -> int:
         default=0.0,
         help="distance budget for every split (default: per split, see BUDGET_M)",
     )
+    p.add_argument("--model", default="", metavar="DIR",
+                   help="the learned methods' model directory (default: the shipped "
+                        "models/global_policy)")  # fmt: skip
     p.add_argument("--report-only", action="store_true", help="rebuild the report, run nothing")
     p.add_argument(
         "--allow-training-seeds",
@@ -196,6 +202,14 @@ def main(argv=None) -> int:
         except (ValueError, TypeError) as exc:
             names = ", ".join(f.name for f in fields(FrontierConfig))
             p.error(f"--frontier: {exc} (fields: {names})")
+    model = ""
+    if any(m.startswith("learned") for m in methods):
+        from scanbot_global_planner.core.learned import find_model_dir
+
+        try:
+            model = str(find_model_dir(args.model))
+        except FileNotFoundError as exc:
+            p.error(f"--model: {exc}")
     try:
         seeds = parse_seeds(args.seeds)
     except ValueError as exc:
@@ -238,6 +252,8 @@ def main(argv=None) -> int:
                            "sensor": sensor, "budget": budget, "out": str(out)}  # fmt: skip
                     if frontier:
                         job["frontier"] = frontier
+                    if model and method.startswith("learned"):
+                        job["model"] = model
                     jobs.append(job)
     # cheapest and most-used first: GT before SLAM, small before medium, then by scene
     jobs.sort(key=lambda j: (poses.index(j["pose"]), sensors.index(j["sensor"]),
@@ -252,6 +268,11 @@ def main(argv=None) -> int:
         run_meta.setdefault("code", []).append(_code_version())
         run_meta["sensors"] = _sensor_parameters(sensors)
         run_meta.setdefault("backends", []).append(args.backend)
+        if model:
+            import hashlib
+
+            digest = hashlib.sha256(Path(model, "model.pt").read_bytes()).hexdigest()[:16]
+            run_meta.setdefault("models", []).append({"dir": model, "sha256_16": digest})
         meta_path.write_text(json.dumps(run_meta, indent=2))
     if not args.report_only and jobs:
         from scanbot_bringup.backends import run_jobs

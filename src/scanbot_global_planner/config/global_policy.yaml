@@ -1,6 +1,7 @@
 global_policy:
   ros__parameters:
-    policy: frontier
+    policy: frontier          # frontier | random | learned
+    model_path: ""            # learned: model directory ("" = the shipped models/global_policy)
     seed: 0
     map_frame: map
     occupancy_topic: /scanbot/occupancy

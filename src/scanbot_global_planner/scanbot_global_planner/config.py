@@ -4,13 +4,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-POLICIES = ("frontier", "random")
+POLICIES = ("frontier", "random", "learned")
 
 
 @dataclass(frozen=True)
 class GlobalPolicyNodeConfig:
     policy: str = "frontier"
-    """Which policy answers ``~/select``: 'frontier' or 'random' (learned policies later)."""
+    """Which policy answers ``~/select``: 'frontier', 'random' or 'learned' (``model_path``)."""
+    model_path: str = ""
+    """The learned policy's model directory ('' = the shipped models/global_policy, found from
+    the working directory or above the installed package)."""
     seed: int = 0
     """Seed of the random policy."""
     map_frame: str = "map"

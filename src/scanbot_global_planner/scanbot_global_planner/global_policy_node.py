@@ -22,7 +22,11 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
-from scanbot_common.core.select_protocol import GLOBAL_NOT_READY, GLOBAL_POSE_STALE
+from scanbot_common.core.select_protocol import (
+    GLOBAL_NO_QUALITY_MAP,
+    GLOBAL_NOT_READY,
+    GLOBAL_POSE_STALE,
+)
 from scanbot_common.core.transforms import matrix_to_se2
 from scanbot_common.node_utils import declare_config, run_node
 from scanbot_global_planner.config import GlobalPolicyNodeConfig
@@ -37,6 +41,10 @@ class GlobalPolicyNode(Node):
         self.cfg = declare_config(self, GlobalPolicyNodeConfig)
         if self.cfg.policy == "frontier":
             self.policy = FrontierPolicy(declare_config(self, FrontierConfig, "frontier."))
+        elif self.cfg.policy == "learned":
+            from scanbot_global_planner.core.learned import LearnedPolicy, find_model_dir
+
+            self.policy = LearnedPolicy.from_dir(find_model_dir(self.cfg.model_path))
         else:
             self.policy = RandomRoiPolicy(declare_config(self, RandomRoiConfig, "random."))
         self.policy.reset(self.cfg.seed)
@@ -106,6 +114,10 @@ class GlobalPolicyNode(Node):
         else:
             obs = GlobalObservation(self.grid, self.pose, self.quality, self.channel_names,
                                     tuple(self.failed))  # fmt: skip
+            if self.cfg.policy == "learned" and self.quality is None:
+                response.success, response.message = False, GLOBAL_NO_QUALITY_MAP
+                self.last = response.message
+                return response
             goal = self.policy.select(obs)
             if goal is None:
                 response.success, response.message = False, "no goal left"

@@ -4,12 +4,12 @@ import math
 
 import numpy as np
 import pytest
-from _scenes import box_room, two_rooms
 
 from scanbot_common.core.grid import FREE, OCCUPIED, UNKNOWN
 from scanbot_common.core.transforms import se2_to_matrix
 from scanbot_sim_bridge.config import CameraConfig
 from scanbot_sim_bridge.core import ground_truth as gt
+from scanbot_sim_bridge.core.example_scenes import box_room, two_rooms
 from scanbot_sim_bridge.core.scene import generate_scene
 
 

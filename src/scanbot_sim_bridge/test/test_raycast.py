@@ -4,12 +4,12 @@ import math
 
 import numpy as np
 import pytest
-from _scenes import box_room
 
 from scanbot_common.core.camera import CameraIntrinsics
 from scanbot_common.core.transforms import se2_to_matrix
 from scanbot_sim_bridge.config import CameraConfig
 from scanbot_sim_bridge.core import ground_truth as gt
+from scanbot_sim_bridge.core.example_scenes import box_room
 from scanbot_sim_bridge.core.pybullet_world import PyBulletWorld
 from scanbot_sim_bridge.core.raycast import RayCaster
 from scanbot_sim_bridge.core.scene import generate_scene

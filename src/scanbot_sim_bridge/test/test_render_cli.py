@@ -1,9 +1,9 @@
 """sim_render writes a scene file, a top-down PNG and camera frames a person can look at."""
 
 import numpy as np
-from _scenes import two_rooms
 from PIL import Image
 
+from scanbot_sim_bridge.core.example_scenes import two_rooms
 from scanbot_sim_bridge.core.scene import Scene
 from scanbot_sim_bridge.render_cli import main
 

@@ -5,10 +5,10 @@ import json
 import math
 
 import pytest
-from _scenes import box_room, two_rooms
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from scanbot_sim_bridge.core.example_scenes import box_room, two_rooms
 from scanbot_sim_bridge.core.scene import FORMAT_VERSION, Scene, generate_scene
 
 

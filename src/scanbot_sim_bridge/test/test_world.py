@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from _scenes import box_room
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -16,6 +15,7 @@ from scanbot_sim_bridge.config import (
     SimBridgeConfig,
     WorldConfig,
 )
+from scanbot_sim_bridge.core.example_scenes import box_room
 from scanbot_sim_bridge.core.scene import generate_scene
 from scanbot_sim_bridge.core.world import SimWorld, publish_due, validate_command
 

@@ -43,7 +43,7 @@ from scanbot_sim_bridge.core.generator import GENERATOR_VERSION
 from scanbot_sim_bridge.core.scene import Scene, generate_scene
 from scanbot_sim_bridge.core.world import SimWorld
 
-GLOBAL_POLICIES = ("frontier", "random", "oracle")
+GLOBAL_POLICIES = ("frontier", "random", "oracle", "learned")
 LOCAL_POLICIES = ("greedy", "none")
 POSE_MODES = ("gt", "slam")
 #: Sensor models of an episode: the named presets of the simulator, or 'custom' (``world`` as
@@ -90,6 +90,9 @@ class EpisodeConfig:
     world: WorldConfig = field(default_factory=WorldConfig)
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     frontier: FrontierConfig = field(default_factory=FrontierConfig)
+    model_path: str = ""
+    """The learned global policy's model directory ('' = the shipped models/global_policy:
+    ``scanbot_global_planner.core.learned.find_model_dir``)."""
 
     def __post_init__(self):
         if self.global_policy not in GLOBAL_POLICIES:
@@ -212,6 +215,10 @@ class Episode:
             self.global_policy = OracleTourPolicy(scene)
         elif cfg.global_policy == "frontier":
             self.global_policy = FrontierPolicy(cfg.frontier)
+        elif cfg.global_policy == "learned":
+            from scanbot_global_planner.core.learned import LearnedPolicy, find_model_dir
+
+            self.global_policy = LearnedPolicy.from_dir(find_model_dir(cfg.model_path))
         else:
             self.global_policy = RandomRoiPolicy(seed=cfg.seed)
         self.look_around_at_roi = (
@@ -423,10 +430,18 @@ class Episode:
         )
 
     def _select_roi(self):
-        obs = GlobalObservation(
-            self.qmap.occupancy(), self.est_pose(), None, self.qmap.names,
-            tuple(self.mission.stats.failed_goal_xy),
-        )  # fmt: skip
+        pose = self.est_pose()
+        failed = tuple(self.mission.stats.failed_goal_xy)
+        if self.cfg.global_policy == "learned":  # the map's own observation (no uint8 detour)
+            q = self.qmap
+            k = q.cfg.crop_pool
+            obs = GlobalObservation(
+                q.occupancy(), pose, q.pooled_uint8(k), q.names, failed,
+                policy_input=q.observation(pose[:2]), quality_origin_xy_m=q.origin_xy_m,
+                quality_cell_m=q.cfg.cell_size_m * k,
+            )  # fmt: skip
+        else:
+            obs = GlobalObservation(self.qmap.occupancy(), pose, None, self.qmap.names, failed)
         t0 = time.perf_counter()
         goal = self.global_policy.select(obs)
         self.global_ms.append((time.perf_counter() - t0) * 1000.0)

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 GLOBAL_NOT_READY = "no occupancy grid or pose yet"
 GLOBAL_POSE_STALE = "pose is stale"
+GLOBAL_NO_QUALITY_MAP = "no quality map yet"
 LOCAL_NOT_READY = "STOP: no occupancy grid, pose or ROI yet"
 LOCAL_POSE_STALE = "STOP: pose is stale"
 
-NOT_READY = frozenset({GLOBAL_NOT_READY, GLOBAL_POSE_STALE, LOCAL_NOT_READY, LOCAL_POSE_STALE})
+NOT_READY = frozenset({GLOBAL_NOT_READY, GLOBAL_POSE_STALE, GLOBAL_NO_QUALITY_MAP,
+                       LOCAL_NOT_READY, LOCAL_POSE_STALE})  # fmt: skip
 
 
 def is_not_ready(success: bool, message: str) -> bool:

@@ -19,6 +19,7 @@ the same observation, one forward pass per decision.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import asdict, dataclass, field
@@ -225,6 +226,23 @@ class LearnedConfig:
 
 
 MODEL_FILE, CONFIG_FILE = "model.pt", "config.json"
+#: The shipped model (``scanbot train global run``; models/global_policy/README.md).
+DEFAULT_MODEL_DIR = "models/global_policy"
+
+
+def find_model_dir(path: str = "") -> Path:
+    """A model directory: ``path`` if it exists (or is absolute), else the same relative path
+    under the nearest parent of this file that has it (the workspace root holds ``models/``);
+    '' = :data:`DEFAULT_MODEL_DIR`."""
+    p = Path(path or DEFAULT_MODEL_DIR)
+    if p.exists() or p.is_absolute():
+        return p
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        if (parent / p).exists():
+            return parent / p
+    raise FileNotFoundError(f"model directory {p} not found (here or above {here.parent}); "
+                            "train one with `scanbot train global run` or pass its path")
 
 
 def save_model(directory, net: RankNet, cfg: LearnedConfig, card: dict | None = None) -> Path:
@@ -276,8 +294,30 @@ class LearnedPolicy:
         self.h = self.net.initial_state()
         self.rng = torch.Generator().manual_seed(int(seed))
 
+    def prepare(self, obs: GlobalObservation) -> GlobalObservation:
+        """The observation as the training environment gives it: the policy input and the
+        quality map max-pooled by ``crop_pool`` (with its geometry). A full-resolution map (the
+        ``global_policy`` node's, from /scanbot/quality_map) is pooled here; max-pooling the
+        uint8 map equals pooling the float map (rounding is monotonic)."""
+        if obs.policy_input is not None and obs.quality_cell_m is not None:
+            return obs
+        k, S = self.cfg.net.crop_pool, self.cfg.net.obs_cells
+        q = obs.quality_map
+        if q is None:
+            raise ValueError("the learned policy needs the quality map (none in the observation)")
+        grid = obs.occupancy
+        if q.shape[1:] != grid.data.shape:
+            raise ValueError(f"quality map {q.shape[1:]} and occupancy {grid.data.shape} differ")
+        c, n, _ = q.shape
+        pooled = q.reshape(c, n // k, k, n // k, k).max(axis=(2, 4))
+        return dataclasses.replace(
+            obs, quality_map=pooled, policy_input=policy_input(obs, k, S),
+            quality_origin_xy_m=grid.origin_xy_m, quality_cell_m=grid.resolution_m * k,
+        )  # fmt: skip
+
     def scores(self, obs: GlobalObservation) -> tuple[Candidates, torch.Tensor, DecisionInput]:
         """(candidates, logits (K,), inputs) of this decision; advances the GRU state."""
+        obs = self.prepare(obs)
         cands = find_candidates(obs, self.cfg.candidates, self.visited)
         di = decision_input(obs, cands, self.cfg.net, self.previous_goal)
         with torch.no_grad():

@@ -1,4 +1,5 @@
-"""Hand-authored scenes with known geometry, shared by the tests."""
+"""Hand-authored scenes with known geometry: for tests (every package's) and as small examples
+of the scene format."""
 
 from scanbot_sim_bridge.core.scene import Door, Pose2D, Room, Scene, SceneObject
 

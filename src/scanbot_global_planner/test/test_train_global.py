@@ -1,0 +1,85 @@
+"""Training units: the teacher's labels, a DAgger rollout, imitation updates, data files."""
+
+import numpy as np
+import pytest
+import torch
+
+from scanbot_global_planner.core.candidates import find_candidates
+from scanbot_global_planner.core.decision_env import FastDecisionEnv
+from scanbot_global_planner.core.learned import LearnedConfig, NetConfig, RankNet
+from scanbot_global_planner.core.view_table import ViewTable, table_camera
+from scanbot_global_planner.training.teacher import TeacherConfig, teacher_target, teacher_values
+from scanbot_global_planner.training.train import (
+    TrainConfig,
+    load_data,
+    parse_scenes,
+    rollout,
+    save_data,
+    train_epoch,
+)
+from scanbot_sim_bridge.core.example_scenes import two_rooms
+
+
+@pytest.fixture(scope="module")
+def env():
+    return FastDecisionEnv(ViewTable.build(two_rooms(), table_camera()))
+
+
+def test_teacher_values_are_the_gain_rate_and_its_target_a_distribution(env):
+    obs = env.reset()
+    cands = find_candidates(obs, LearnedConfig().candidates)
+    cfg = TeacherConfig(lambda_m=1.0)
+    v = teacher_values(env, cands, cfg)
+    assert np.isneginf(v[~cands.mask]).all()
+    for k in np.flatnonzero(cands.mask):
+        gain, length = env.peek_gain(cands.xy[k])
+        assert v[k] == pytest.approx(gain / (length + 1.0) - 1e-6 * length)
+    p = teacher_target(v, cfg)
+    assert p.sum() == pytest.approx(1.0) and (p[~cands.mask] == 0).all()
+    assert int(np.argmax(p)) == int(np.argmax(v))
+    assert teacher_target(np.full(4, -np.inf), cfg) is None
+    # colder temperature → sharper
+    assert teacher_target(v, TeacherConfig(temperature=0.01)).max() >= p.max()
+
+
+def test_rollout_labels_every_decision_and_imitation_learns_the_labels(env):
+    torch.manual_seed(0)
+    net = RankNet(NetConfig()).eval()
+    lcfg = LearnedConfig()
+    rng = np.random.default_rng(0)
+    episodes = []
+    for _ in range(3):
+        steps, st = rollout(env, net, lcfg, TeacherConfig(), 1.0, rng, 6, True)
+        assert 1 <= len(steps) <= 6 and 0 < st["auc"] <= 1
+        for s in steps:
+            assert s.inp.obs.dtype == np.uint8 and s.target.shape == (16,)
+        episodes.append(steps)
+    cfg = TrainConfig(batch_episodes=2, lr=3e-3)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    first = train_epoch(net, opt, episodes, cfg, rng)
+    for _ in range(15):
+        last = train_epoch(net, opt, episodes, cfg, rng)
+    assert last < first * 0.8, (first, last)
+
+
+def test_data_file_round_trip(env, tmp_path):
+    net = RankNet(NetConfig()).eval()
+    rng = np.random.default_rng(1)
+    eps = [rollout(env, net, LearnedConfig(), TeacherConfig(), 0.0, rng, 3, True)[0]
+           for _ in range(2)]  # fmt: skip
+    save_data(tmp_path / "d.npz", eps)
+    back = load_data(tmp_path / "d.npz")
+    assert [len(e) for e in back] == [len(e) for e in eps]
+    np.testing.assert_array_equal(back[0][0].inp.obs, eps[0][0].inp.obs)
+    np.testing.assert_array_equal(back[-1][-1].target, eps[-1][-1].target)
+
+
+def test_training_never_takes_an_evaluation_seed():
+    assert parse_scenes("small:0-2;medium:5", "train") == [
+        ("small", 0), ("small", 1), ("small", 2), ("medium", 5)]  # fmt: skip
+    with pytest.raises(ValueError, match="eval"):
+        parse_scenes("small:100000", "train")
+    with pytest.raises(ValueError, match="validation"):
+        parse_scenes("small:90000", "train")
+    with pytest.raises(ValueError, match="split"):
+        parse_scenes("tiny:1", "train")
