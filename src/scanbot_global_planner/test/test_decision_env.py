@@ -71,7 +71,9 @@ def test_a_step_follows_the_geodesic_and_the_rewards_sum_to_the_area(table):
     assert env.sc == sc0, "peeking must not move the robot or mark anything"
     out = env.step(goal)
     total += out.reward
-    assert out.info["reached"] and math.dist(env.pose()[:2], goal) <= 0.25 * math.sqrt(2) / 2 + 1e-9
+    assert (
+        out.info["reached"] and math.dist(env.pose()[:2], goal) <= 0.25 * math.sqrt(2) / 2 + 1e-9
+    )
     # a path through the 1 m door is longer than the straight line
     assert out.info["step_m"] >= math.dist((1.5, 1.5), goal) - 0.2
     assert (env.sc - sc0) * env.total_w == pytest.approx(gain[0], rel=1e-6)

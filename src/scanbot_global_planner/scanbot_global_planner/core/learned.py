@@ -241,8 +241,10 @@ def find_model_dir(path: str = "") -> Path:
     for parent in here.parents:
         if (parent / p).exists():
             return parent / p
-    raise FileNotFoundError(f"model directory {p} not found (here or above {here.parent}); "
-                            "train one with `scanbot train global run` or pass its path")
+    raise FileNotFoundError(
+        f"model directory {p} not found (here or above {here.parent}); "
+        "train one with `scanbot train global run` or pass its path"
+    )
 
 
 def save_model(directory, net: RankNet, cfg: LearnedConfig, card: dict | None = None) -> Path:

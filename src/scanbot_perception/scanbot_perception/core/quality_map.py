@@ -332,14 +332,17 @@ class QualityMap:
         return np.clip(1.0 - age / self.cfg.trajectory_length_steps, 0.0, 1.0).astype(np.float32)
 
     def _normalised(self, layers: np.ndarray, last_visit: np.ndarray) -> np.ndarray:
-        """Raw layers (C−1, h, w) + last visits (h, w) → (C, h, w) float32 in [0, 1]."""
+        """Raw layers (C−1, h, w) + last visits (h, w) → (C, h, w) float32 in [0, 1].
+
+        Only the obstacle counts and the trajectory need mapping: every other layer holds
+        values in [0, 1] by construction (flags of 1, quality scores clipped to [0, 1])."""
         out = np.empty((self.num_channels, *layers.shape[1:]), dtype=np.float32)
         out[:-1] = layers
-        out[OBSTACLE] = np.minimum(
-            1.0, (layers[OBSTACLE] / self.cfg.obstacle_count_threshold) ** 2
-        )
+        np.multiply(layers[OBSTACLE], 1.0 / self.cfg.obstacle_count_threshold, out=out[OBSTACLE])
+        np.square(out[OBSTACLE], out=out[OBSTACLE])
+        np.minimum(out[OBSTACLE], 1.0, out=out[OBSTACLE])
         out[-1] = self._trajectory(last_visit)
-        return np.clip(out, 0.0, 1.0, out=out)
+        return out
 
     def channels(self) -> np.ndarray:
         """(C, H, W) float32 in [0, 1]: obstacle normalised min(1, (count/threshold)²)."""

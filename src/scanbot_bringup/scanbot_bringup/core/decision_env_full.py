@@ -1,0 +1,70 @@
+"""The decision-level environment, full backend: the in-process runner stepped one global goal
+at a time, with the fast backend's API (:mod:`scanbot_global_planner.core.decision_env`).
+
+``reset()`` builds the episode (simulator, perception, quality map, navigator) and looks
+around; ``step(goal_xy)`` drives the navigator core to the goal with frames rendered and fused
+on the way, exactly as an evaluation episode does. The observation is what
+:meth:`Episode._select_roi` hands a learned policy. Used to check the fast backend against the
+real pipeline (``bench/bench_decision_env.py``) and for training runs that can afford ~1–2 s of
+CPU per decision.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from scanbot_bringup.core.episode import Episode, EpisodeConfig
+from scanbot_global_planner.core.decision_env import DecisionStep
+from scanbot_global_planner.core.interface import GlobalObservation
+
+
+class FullDecisionEnv:
+    def __init__(self, cfg: EpisodeConfig):
+        self.cfg = cfg
+        self.ep: Episode | None = None
+
+    def close(self) -> None:
+        if self.ep is not None:
+            self.ep.world.close()
+            self.ep = None
+
+    def reset(self) -> GlobalObservation:
+        self.close()
+        self.ep = Episode(dataclasses.replace(self.cfg, metrics_every_m=1e9))
+        self.ep.sense()
+        self.ep.look_around()
+        self.failed: list[tuple[float, float]] = []
+        self.last_sc = self.sc()
+        return self.observe()
+
+    def sc(self) -> float:
+        from scanbot_bringup.core import metrics
+
+        ep = self.ep
+        sc = ep.gt.coverage.completeness(ep.tsdf, ep.gt.samples.weights_m2, metrics.SC_EPSILONS_M)
+        return float(sc[0.05])
+
+    def observe(self) -> GlobalObservation:
+        q = self.ep.qmap
+        pose = self.ep.est_pose()
+        k = q.cfg.crop_pool
+        return GlobalObservation(
+            q.occupancy(), pose, q.pooled_uint8(k), q.names, tuple(self.failed),
+            policy_input=q.observation(pose[:2]), quality_origin_xy_m=q.origin_xy_m,
+            quality_cell_m=q.cfg.cell_size_m * k,
+        )  # fmt: skip
+
+    def step(self, goal_xy) -> DecisionStep:
+        ep = self.ep
+        d0 = ep.distance_m
+        ok, reason = ep.navigate((float(goal_xy[0]), float(goal_xy[1]), float("nan")), "roi")
+        if not ok:
+            self.failed.append((float(goal_xy[0]), float(goal_xy[1])))
+        sc = self.sc()
+        budget = self.cfg.max_distance_m
+        reward = -(1.0 - self.last_sc) * (ep.distance_m - d0) / budget
+        self.last_sc = sc
+        truncated = ep.distance_m >= budget
+        info = {"reached": ok, "reason": reason, "sc": sc, "distance_m": ep.distance_m,
+                "step_m": ep.distance_m - d0}  # fmt: skip
+        return DecisionStep(self.observe(), reward, False, truncated, info)
