@@ -9,6 +9,9 @@ launch:
 - arg: {name: real_time_factor, default: "1.0"}
 - arg: {name: max_distance_m, default: "60.0"}
 - arg: {name: use_local_policy, default: "true"}
+# the global policy: frontier | random | learned (model_path: "" = the shipped models/global_policy)
+- arg: {name: global_policy, default: frontier}
+- arg: {name: model_path, default: ""}
 # lockstep: the simulator holds sim time until the occupancy grid of each camera frame is out
 # (repeatable runs on any machine); '' = free-running at real_time_factor
 - arg: {name: lockstep_topic, default: /scanbot/occupancy}
@@ -96,6 +99,8 @@ launch:
     name: global_policy
     param:
     - {from: "$(find-pkg-share scanbot_global_planner)/config/global_policy.yaml"}
+    - {name: policy, value: $(var global_policy)}
+    - {name: model_path, value: $(var model_path)}
 - node:
     pkg: scanbot_local_planner
     exec: local_policy

@@ -3,6 +3,8 @@
 scanbot evaluate ...   methods × scenes × seeds in the in-process runner (see --help)
 scanbot launch GRAPH   start a graph file's nodes with the launcher
 scanbot compare RUN... paired comparison of methods against a baseline (see --help)
+scanbot train global tables|run ...   view tables / DAgger training of the learned global
+                       policy (docs/training.md)
 """
 
 from __future__ import annotations
@@ -104,10 +106,19 @@ def _compare(argv) -> int:
     return 0
 
 
+def _train(argv) -> int:
+    if not argv or argv[0] != "global":
+        print("usage: scanbot train global tables|run ... (docs/training.md)", file=sys.stderr)
+        return 2
+    from scanbot_global_planner.training.cli import main as train_main
+
+    return train_main(argv[1:])
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     commands = {"evaluate": None, "scan": None, "replay": None, "launch": _launch,
-                "compare": _compare}  # fmt: skip
+                "compare": _compare, "train": _train}  # fmt: skip
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in commands:
         print(__doc__.strip(), file=sys.stderr)
         return 0 if argv and argv[0] in ("-h", "--help") else 2

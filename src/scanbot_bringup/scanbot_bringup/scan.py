@@ -141,6 +141,14 @@ def main(argv=None) -> int:
                         "(with the in-process SLAM mode's odometry noise)")  # fmt: skip
     p.add_argument("--sensor", default="realistic", choices=["realistic", "ideal"],
                    help="depth and odometry noise model (scanbot_sim_bridge sensor_preset)")  # fmt: skip
+    p.add_argument("--global-policy", default="frontier", choices=["frontier", "random", "learned"],
+                   help="the global_policy node's policy (learned: --model)")  # fmt: skip
+    p.add_argument(
+        "--model",
+        default="",
+        metavar="DIR",
+        help="the learned policy's model directory (default: models/global_policy)",
+    )
     p.add_argument("--real-time-factor", type=float, default=1.0)
     p.add_argument("--max-distance-m", type=float, default=60.0)
     p.add_argument("--timeout-s", type=float, default=3600.0, help="wall-clock limit")
@@ -151,6 +159,14 @@ def main(argv=None) -> int:
     from scanbot_bringup.report import plot_trajectory
     from scanbot_common.dds import allocate_domain_id
 
+    model = ""
+    if a.global_policy == "learned":
+        from scanbot_global_planner.core.learned import find_model_dir
+
+        try:
+            model = str(find_model_dir(a.model).resolve())
+        except FileNotFoundError as exc:
+            p.error(f"--model: {exc}")
     run_dir = Path(a.out or f"runs/{time.strftime('%Y%m%d_%H%M%S')}").resolve()
     if (run_dir / "bag").exists():
         p.error(f"{run_dir} already holds a run; choose another --out")
@@ -162,6 +178,7 @@ def main(argv=None) -> int:
          **(_slam_args(a.split, a.seed) if a.pose_mode == "odometry_icp" else {}),
          **_sensor_args(a.split, a.seed, a.sensor, a.pose_mode),
          **_map_args(a.split, a.seed),
+         "global_policy": a.global_policy, "model_path": model,
          "max_distance_m": str(a.max_distance_m)},
     )  # fmt: skip
     print(f"scan: {a.split} house, seed {a.seed}, run directory {run_dir}", flush=True)
