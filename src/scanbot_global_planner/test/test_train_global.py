@@ -83,3 +83,23 @@ def test_training_never_takes_an_evaluation_seed():
         parse_scenes("small:90000", "train")
     with pytest.raises(ValueError, match="split"):
         parse_scenes("tiny:1", "train")
+
+
+def test_training_checkpoints_resumes_and_refuses_another_configuration(env, tmp_path, monkeypatch):
+    import csv
+
+    from scanbot_global_planner.training import train as tr
+
+    monkeypatch.setattr(tr, "cached_table", lambda split, seed, cache: env.table)
+    base = dict(out=str(tmp_path / "run"), train="small:0", val="small:90000",
+                episodes_per_iteration=2, max_decisions=3, epochs=1)  # fmt: skip
+    best = tr.train(TrainConfig(iterations=1, **base), progress=lambda s: None)
+    assert (best / "model.pt").is_file() and (tmp_path / "run" / "curves.png").is_file()
+    tr.train(TrainConfig(iterations=2, **base), progress=lambda s: None)  # extends the run
+    rows = list(csv.DictReader((tmp_path / "run" / "log.csv").open()))
+    assert [r["iteration"] for r in rows] == ["0", "1"]
+    assert int(rows[1]["episodes"]) > int(rows[0]["episodes"]), "DAgger aggregates the data"
+    state = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)
+    assert state["iteration"] == 1
+    with pytest.raises(SystemExit, match="another configuration"):
+        tr.train(TrainConfig(iterations=3, lr=0.5, **base), progress=lambda s: None)

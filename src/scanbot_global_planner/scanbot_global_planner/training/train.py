@@ -294,6 +294,15 @@ def plot_curves(log_path: Path, png: Path) -> None:
     plt.close(fig)
 
 
+def _resume_key(config_json: str) -> dict:
+    """The configuration a resumed run must share: all but ``iterations`` (a finished run can
+    be extended) and where things live (``out``, ``cache``) or how fast (``threads``)."""
+    d = json.loads(config_json)
+    for k in ("iterations", "out", "cache", "threads"):
+        d.pop(k, None)
+    return d
+
+
 def train(cfg: TrainConfig, progress=print) -> Path:
     torch.set_num_threads(cfg.threads)
     out = Path(cfg.out)
@@ -310,8 +319,9 @@ def train(cfg: TrainConfig, progress=print) -> Path:
     rng = np.random.default_rng(cfg.seed)
     if ckpt.exists():
         state = torch.load(ckpt, weights_only=True)
-        if state["config"] != json.dumps(asdict(cfg), sort_keys=True):
-            raise SystemExit(f"{ckpt}: made with another configuration; use another --out")
+        if _resume_key(state["config"]) != _resume_key(json.dumps(asdict(cfg), sort_keys=True)):
+            raise SystemExit(f"{ckpt}: made with another configuration (only --iterations, --out, "
+                             "--cache and --threads may change on resume); use another --out")  # fmt: skip
         net.load_state_dict(state["net"])
         opt.load_state_dict(state["opt"])
         start_it = int(state["iteration"]) + 1
