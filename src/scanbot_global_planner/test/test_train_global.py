@@ -85,7 +85,9 @@ def test_training_never_takes_an_evaluation_seed():
         parse_scenes("tiny:1", "train")
 
 
-def test_training_checkpoints_resumes_and_refuses_another_configuration(env, tmp_path, monkeypatch):
+def test_training_checkpoints_resumes_and_refuses_another_configuration(
+    env, tmp_path, monkeypatch
+):
     import csv
 
     from scanbot_global_planner.training import train as tr
