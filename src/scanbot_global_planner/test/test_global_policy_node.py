@@ -8,7 +8,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import String
+from std_msgs.msg import String, UInt8MultiArray
 from std_srvs.srv import Trigger
 
 from scanbot_common import conversions as cv
@@ -74,6 +74,54 @@ def test_select_publishes_a_frontier_goal_and_blacklists_failures(rclpy_context)
     ex.spin_once(timeout_sec=0.1)
     again = _call(ex, client)
     assert not again.success and again.message == "no goal left"
+    ex.shutdown()
+    node.destroy_node()
+    peer.destroy_node()
+
+
+def test_learned_policy_node_answers_from_the_published_maps(rclpy_context):
+    from rclpy.parameter import Parameter
+
+    from scanbot_common.core.select_protocol import GLOBAL_NO_QUALITY_MAP
+    from scanbot_global_planner.core.decision_env import FastDecisionEnv
+    from scanbot_global_planner.core.learned import LearnedPolicy, find_model_dir
+    from scanbot_global_planner.core.view_table import ViewTable, table_camera
+    from scanbot_sim_bridge.core.example_scenes import two_rooms
+
+    env = FastDecisionEnv(ViewTable.build(two_rooms(), table_camera()))
+    obs = env.reset()
+    expected = LearnedPolicy.from_dir(find_model_dir()).select(obs)  # the runner's decision
+
+    node = GlobalPolicyNode(context=rclpy_context,
+                            parameter_overrides=[Parameter("policy", value="learned")])  # fmt: skip
+    peer = rclpy.create_node("peer", context=rclpy_context)
+    grid_pub = peer.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
+    pose_pub = peer.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
+    q_pub = peer.create_publisher(UInt8MultiArray, "/scanbot/quality_map", qos.LATCHED)
+    client = peer.create_client(Trigger, "/global_policy/select")
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(peer)
+    assert client.wait_for_service(timeout_sec=10.0)
+    x, y, yaw = obs.pose_xy_yaw
+    grid_pub.publish(cv.grid_to_occupancy(obs.occupancy))
+    end = time.monotonic() + 10
+    while (node.grid is None or node.pose is None) and time.monotonic() < end:
+        pose_pub.publish(cv.transform_to_odometry(se2_to_matrix(x, y, yaw), "map", "base_link"))
+        ex.spin_once(timeout_sec=0.05)
+    early = _call(ex, client)
+    assert not early.success and early.message == GLOBAL_NO_QUALITY_MAP
+    q_pub.publish(cv.chw_to_multiarray(env.qmap.to_uint8(), env.qmap.names))
+    end = time.monotonic() + 10
+    while node.quality is None and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    pose_pub.publish(cv.transform_to_odometry(se2_to_matrix(x, y, yaw), "map", "base_link"))
+    ex.spin_once(timeout_sec=0.1)
+    resp = _call(ex, client)
+    assert resp.success, resp.message
+    goal = json.loads(resp.message)
+    assert goal["source"] == "learned"
+    assert abs(goal["x"] - expected.xy_m[0]) < 1e-6 and abs(goal["y"] - expected.xy_m[1]) < 1e-6
     ex.shutdown()
     node.destroy_node()
     peer.destroy_node()
