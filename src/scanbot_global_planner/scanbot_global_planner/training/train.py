@@ -34,6 +34,7 @@ from scanbot_global_planner.core.frontier import FrontierPolicy
 from scanbot_global_planner.core.learned import (
     DecisionInput,
     LearnedConfig,
+    LearnedPolicy,
     NetConfig,
     RankNet,
     batch_inputs,
@@ -156,7 +157,6 @@ def rollout(
     rng: np.random.Generator,
     max_decisions: int,
     random_start: bool,
-    label: bool = True,
 ) -> tuple[list[Step], dict]:
     """One episode; returns its teacher-labelled steps and stats (AUC of the SC proxy)."""
     obs = env.reset(int(rng.integers(2**31)), random_start=random_start)
@@ -174,21 +174,19 @@ def rollout(
         with torch.no_grad():
             logits, _, h = net(**batch_inputs([di]), h=h)
         student = int(torch.argmax(logits[0]))
-        k = student
-        if label or beta > 0:
-            values = teacher_values(env, cands, tcfg)
-            target = teacher_target(values, tcfg)
-            if target is None:
-                env.finish()
-                break
-            steps.append(Step(_compact(di), target))
-            best = int(np.argmax(values))
-            agree += int(best == student)
-            if rng.random() < beta:
-                k = best
-            else:
-                p = torch.softmax(logits[0], 0).numpy().astype(np.float64)
-                k = int(rng.choice(len(p), p=p / p.sum()))
+        values = teacher_values(env, cands, tcfg)
+        target = teacher_target(values, tcfg)
+        if target is None:
+            env.finish()
+            break
+        steps.append(Step(_compact(di), target))
+        best = int(np.argmax(values))
+        agree += int(best == student)
+        if rng.random() < beta:
+            k = best
+        else:
+            p = torch.softmax(logits[0], 0).numpy().astype(np.float64)
+            k = int(rng.choice(len(p), p=p / p.sum()))
         xy = (float(cands.xy[k, 0]), float(cands.xy[k, 1]))
         visited.append(xy)
         prev = xy
@@ -375,8 +373,6 @@ def train(cfg: TrainConfig, progress=print) -> Path:
         val = []
         for split, seed in val_scenes:
             e = env_of(split, seed, 100)
-            from scanbot_global_planner.core.learned import LearnedPolicy
-
             val.append(run_policy(e, LearnedPolicy(net, lcfg)))
         val_auc = float(np.mean([r["auc"] for r in val]))
         wall = time.perf_counter() - t0
