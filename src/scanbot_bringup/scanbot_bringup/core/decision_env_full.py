@@ -15,7 +15,7 @@ import dataclasses
 
 from scanbot_bringup.core.episode import Episode, EpisodeConfig
 from scanbot_global_planner.core.decision_env import DecisionStep
-from scanbot_global_planner.core.interface import GlobalObservation
+from scanbot_global_planner.core.interface import GlobalObservation, observation_of_map
 
 
 class FullDecisionEnv:
@@ -45,14 +45,7 @@ class FullDecisionEnv:
         return float(sc[0.05])
 
     def observe(self) -> GlobalObservation:
-        q = self.ep.qmap
-        pose = self.ep.est_pose()
-        k = q.cfg.crop_pool
-        return GlobalObservation(
-            q.occupancy(), pose, q.pooled_uint8(k), q.names, tuple(self.failed),
-            policy_input=q.observation(pose[:2]), quality_origin_xy_m=q.origin_xy_m,
-            quality_cell_m=q.cfg.cell_size_m * k,
-        )  # fmt: skip
+        return observation_of_map(self.ep.qmap, self.ep.est_pose(), self.failed)
 
     def step(self, goal_xy) -> DecisionStep:
         ep = self.ep

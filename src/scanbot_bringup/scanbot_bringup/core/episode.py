@@ -30,7 +30,7 @@ from scanbot_bringup.core.mission import CommandKind, Mission, MissionConfig
 from scanbot_bringup.core.sc_index import SurfaceCoverage
 from scanbot_common.core.transforms import matrix_to_se2, wrap_angle
 from scanbot_global_planner.core.frontier import FrontierConfig, FrontierPolicy
-from scanbot_global_planner.core.interface import GlobalObservation
+from scanbot_global_planner.core.interface import GlobalObservation, observation_of_map
 from scanbot_global_planner.core.oracle import OracleTourPolicy
 from scanbot_global_planner.core.random_roi import RandomRoiPolicy
 from scanbot_local_planner.core.greedy_nbv import GreedyNbvPolicy
@@ -433,13 +433,7 @@ class Episode:
         pose = self.est_pose()
         failed = tuple(self.mission.stats.failed_goal_xy)
         if self.cfg.global_policy == "learned":  # the map's own observation (no uint8 detour)
-            q = self.qmap
-            k = q.cfg.crop_pool
-            obs = GlobalObservation(
-                q.occupancy(), pose, q.pooled_uint8(k), q.names, failed,
-                policy_input=q.observation(pose[:2]), quality_origin_xy_m=q.origin_xy_m,
-                quality_cell_m=q.cfg.cell_size_m * k,
-            )  # fmt: skip
+            obs = observation_of_map(self.qmap, pose, failed)
         else:
             obs = GlobalObservation(self.qmap.occupancy(), pose, None, self.qmap.names, failed)
         t0 = time.perf_counter()

@@ -1,18 +1,22 @@
 """The candidate goals a ranking policy chooses among, each a valid goal.
 
-Two kinds (learning.md: margins come from choosing among candidates, not from regressing a
+Three kinds (learning.md: margins come from choosing among candidates, not from regressing a
 goal):
 
 - **Frontiers**: the tuned frontier baseline's own (:func:`.frontier.find_frontiers` with its
   config: goal clearance, connectivity, blacklists, revisit memory, and the same fallback to
   unconnected frontiers when none is connected), cheapest explore_lite cost first, up to
   ``max_frontiers``. The frontier policy is the ranking policy that always picks candidate 0.
+- **Quality viewpoints**: for an object of the quality map (a cluster of semantic cells) and a
+  45° sector whose best quality is below ``quality_target``, a reachable cell 1.5 m out in that
+  direction (:func:`quality_viewpoints`), up to ``max_quality``.
 - **Coverage viewpoints**: known free cells the robot can reach (the frontier goals' clearance
   and connectivity rules) that lie at least ``coverage_away_m`` from the recent trajectory
   (the quality map's trajectory channel), spread by farthest-point sampling from the robot, up
-  to ``max_coverage``. Exploration ends when frontiers run out — on small houses after ~45 of
-  the 150 m budget, with a third of the surface still not seen well enough; these are where
-  the rest of the budget can buy surface coverage.
+  to ``max_coverage``. Exploration ends when frontiers run out — in the fast environment on
+  small training house 3 frontier stopped after 45 m at a seen-surface share of 0.835, where
+  every lattice view together sees 0.889; what is left is where the rest of the budget can buy
+  surface coverage.
 
 Per candidate, :data:`FEATURES` scalars (metres scaled by ``scale_m``) describe it relative to
 the robot; the network adds what the maps show around it.
@@ -20,7 +24,6 @@ the robot; the network adds what the maps show around it.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -29,7 +32,7 @@ from scipy import ndimage
 
 from scanbot_global_planner.core.frontier import (
     FrontierConfig,
-    find_frontiers,
+    find_frontiers_or_fallback,
     known_window,
     robot_component,
     window_grid,
@@ -115,7 +118,7 @@ class Candidates:
         return int(self.mask.sum())
 
 
-def _trajectory_mask(obs: GlobalObservation, grid_shape, grid) -> np.ndarray | None:
+def _trajectory_mask(obs: GlobalObservation, grid) -> np.ndarray | None:
     """(H, W) bool on the occupancy grid: cells of the recent trajectory, or None when the
     observation carries no quality map."""
     q = obs.quality_map
@@ -125,7 +128,7 @@ def _trajectory_mask(obs: GlobalObservation, grid_shape, grid) -> np.ndarray | N
     cell = obs.quality_cell_m or grid.resolution_m
     origin = obs.quality_origin_xy_m or grid.origin_xy_m
     rc = np.argwhere(traj)
-    out = np.zeros(grid_shape, bool)
+    out = np.zeros(grid.data.shape, bool)
     if len(rc) == 0:
         return out
     xy = np.column_stack(
@@ -175,7 +178,7 @@ def _goal_cells(obs: GlobalObservation, cfg: CandidateConfig) -> _Goals | None:
                                fcfg.robot_search_radius_m / res)  # fmt: skip
         if comp is not None:
             ok &= comp
-    traj = _trajectory_mask(obs, grid.data.shape, grid)
+    traj = _trajectory_mask(obs, grid)
     if traj is not None and traj.any():
         away = ndimage.distance_transform_edt(~traj) * res
     else:
@@ -295,20 +298,13 @@ def quality_viewpoints(
 
 def find_candidates(obs: GlobalObservation, cfg: CandidateConfig, visited_xy=()) -> Candidates:
     """The candidate goals of one decision (padded to ``cfg.max_candidates``): frontiers
-    first (cheapest first), then coverage viewpoints."""
+    (cheapest first) in rows 0.., quality viewpoints from row ``max_frontiers``, coverage
+    viewpoints from row ``max_frontiers + max_quality``."""
     fcfg = cfg.frontier
     visited = tuple(visited_xy)
-    frontiers = find_frontiers(obs, fcfg, visited) if cfg.max_frontiers else []
-    relaxed = False
-    if (
-        cfg.max_frontiers
-        and not frontiers
-        and fcfg.fallback_unconnected
-        and fcfg.passage_clearance_m > 0
-    ):
-        frontiers = find_frontiers(obs, dataclasses.replace(fcfg, passage_clearance_m=0.0),
-                                   visited)  # fmt: skip
-        relaxed = bool(frontiers)
+    frontiers, relaxed = ([], False)
+    if cfg.max_frontiers:
+        frontiers, relaxed = find_frontiers_or_fallback(obs, fcfg, visited)
     frontiers = frontiers[: cfg.max_frontiers]
     goals = _goal_cells(obs, cfg)
     qual_xy, qual_def = quality_viewpoints(obs, cfg, visited, goals)

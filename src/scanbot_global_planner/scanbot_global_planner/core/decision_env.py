@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
-from scanbot_global_planner.core.interface import GlobalObservation
+from scanbot_global_planner.core.interface import GlobalObservation, observation_of_map
 from scanbot_global_planner.core.view_table import ViewTable
 from scanbot_perception.core.quality_map import EXPLORATION, FrameStats, FrameUpdate
 
@@ -101,6 +101,7 @@ class FastDecisionEnv:
         self.previous_goal: tuple[float, float] | None = None
         self.curve: list[tuple[float, float]] = []  # (distance, SC) after every view
         self.done = False
+        self._paths = None  # (node, distances, predecessors) of the lattice from that node
         self._apply(self.node, self.heading)
         if self.cfg.look_around:
             for k in range(1, t.headings + 1):
@@ -121,12 +122,7 @@ class FastDecisionEnv:
     def observe(self) -> GlobalObservation:
         q = self.qmap
         x, y, yaw = self.pose()
-        k = q.cfg.crop_pool
-        return GlobalObservation(
-            q.occupancy(), (x, y, yaw), q.pooled_uint8(k), q.names, tuple(self.failed_goals),
-            policy_input=q.observation((x, y)), quality_origin_xy_m=q.origin_xy_m,
-            quality_cell_m=q.cfg.cell_size_m * k,
-        )  # fmt: skip
+        return observation_of_map(q, (x, y, yaw), tuple(self.failed_goals))
 
     def explored_cells(self) -> int:
         return int((self.qmap.layers[EXPLORATION] > 0).sum())
@@ -154,7 +150,10 @@ class FastDecisionEnv:
     def motion(self, goal_node: int) -> tuple[list[tuple[int, int]], list[float], float] | None:
         """The (node, heading) views of the path to ``goal_node`` in order, the distance
         travelled before each, and the path length; None when unreachable."""
-        dist, pred = dijkstra(self.table.graph, indices=self.node, return_predecessors=True)
+        if self._paths is None or self._paths[0] != self.node:  # once per state, not per peek
+            d, p = dijkstra(self.table.graph, indices=self.node, return_predecessors=True)
+            self._paths = (self.node, d, p)
+        _, dist, pred = self._paths
         if not np.isfinite(dist[goal_node]):
             return None
         path = [goal_node]
@@ -213,8 +212,9 @@ class FastDecisionEnv:
         goal_xy = (float(goal_xy[0]), float(goal_xy[1]))
         self.previous_goal = goal_xy
         sc0, d0 = self.sc, self.distance_m
-        q0 = float(self.qmap.layers[2 : 2 + self.qmap.cfg.num_direction_bins].sum())
-        e0 = self.explored_cells()
+        if cfg.reward == "paper":  # whole-map sums: only this reward needs them
+            q0 = float(self.qmap.layers[2 : 2 + self.qmap.cfg.num_direction_bins].sum())
+            e0 = self.explored_cells()
         node = self.snap(goal_xy)
         m = None if node is None else self.motion(node)
         reward = 0.0

@@ -210,6 +210,19 @@ def find_frontiers(
     return out
 
 
+def find_frontiers_or_fallback(
+    obs: GlobalObservation, cfg: FrontierConfig, visited_xy=()
+) -> tuple[list[Frontier], bool]:
+    """(frontiers, relaxed): :func:`find_frontiers`, and when the connectivity check leaves
+    none (and ``cfg.fallback_unconnected``), the search without it (relaxed = True)."""
+    frontiers = find_frontiers(obs, cfg, visited_xy)
+    if not frontiers and cfg.fallback_unconnected and cfg.passage_clearance_m > 0:
+        loose = dataclasses.replace(cfg, passage_clearance_m=0.0)
+        frontiers = find_frontiers(obs, loose, visited_xy)
+        return frontiers, bool(frontiers)
+    return frontiers, False
+
+
 class FrontierPolicy:
     """Global policy: the cheapest frontier (explore_lite cost); None when none is left."""
 
@@ -224,12 +237,7 @@ class FrontierPolicy:
         self.visited = []
 
     def select(self, obs: GlobalObservation) -> RoiGoal | None:
-        frontiers = find_frontiers(obs, self.cfg, tuple(self.visited))
-        relaxed = False
-        if not frontiers and self.cfg.fallback_unconnected and self.cfg.passage_clearance_m > 0:
-            loose = dataclasses.replace(self.cfg, passage_clearance_m=0.0)
-            frontiers = find_frontiers(obs, loose, tuple(self.visited))
-            relaxed = bool(frontiers)
+        frontiers, relaxed = find_frontiers_or_fallback(obs, self.cfg, tuple(self.visited))
         if not frontiers:
             return None
         best = frontiers[0]

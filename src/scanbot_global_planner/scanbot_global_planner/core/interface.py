@@ -51,6 +51,19 @@ class RoiGoal:
     info: dict = field(default_factory=dict)
 
 
+def observation_of_map(qmap, pose_xy_yaw, failed_goals_xy=()) -> GlobalObservation:
+    """What a caller holding the :class:`~scanbot_perception.core.quality_map.QualityMap`
+    itself (the in-process runner, both decision environments) gives a policy: its occupancy
+    grid, its policy input at the pose, and the map max-pooled by ``crop_pool`` with its
+    geometry (what the candidate search reads)."""
+    k = qmap.cfg.crop_pool
+    return GlobalObservation(
+        qmap.occupancy(), tuple(pose_xy_yaw), qmap.pooled_uint8(k), qmap.names,
+        tuple(failed_goals_xy), policy_input=qmap.observation(tuple(pose_xy_yaw[:2])),
+        quality_origin_xy_m=qmap.origin_xy_m, quality_cell_m=qmap.cfg.cell_size_m * k,
+    )  # fmt: skip
+
+
 class GlobalPolicy(Protocol):
     name: str
 

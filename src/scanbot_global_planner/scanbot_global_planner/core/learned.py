@@ -38,7 +38,7 @@ from scanbot_global_planner.core.candidates import (
 )
 from scanbot_global_planner.core.frontier import FrontierConfig
 from scanbot_global_planner.core.interface import GlobalObservation, RoiGoal
-from scanbot_perception.core.quality_map import observation_from_channels
+from scanbot_perception.core.quality_map import max_pool, observation_from_channels
 
 POSE_FEATURES = 7  # x, y (map-normalised), cos, sin yaw, previous goal dx, dy, has one
 
@@ -310,8 +310,7 @@ class LearnedPolicy:
         grid = obs.occupancy
         if q.shape[1:] != grid.data.shape:
             raise ValueError(f"quality map {q.shape[1:]} and occupancy {grid.data.shape} differ")
-        c, n, _ = q.shape
-        pooled = q.reshape(c, n // k, k, n // k, k).max(axis=(2, 4))
+        pooled = max_pool(q, k)
         return dataclasses.replace(
             obs, quality_map=pooled, policy_input=policy_input(obs, k, S),
             quality_origin_xy_m=grid.origin_xy_m, quality_cell_m=grid.resolution_m * k,

@@ -411,7 +411,8 @@ class QualityMap:
         return GridMap(data, self.cfg.cell_size_m, self.origin_xy_m)
 
 
-def _max_pool(a: np.ndarray, k: int) -> np.ndarray:
+def max_pool(a: np.ndarray, k: int) -> np.ndarray:
+    """(C, H, W) → (C, H/k, W/k): k × k max-pooling (any dtype)."""
     c, h, w = a.shape
     return a.reshape(c, h // k, k, w // k, k).max(axis=(2, 4))
 
@@ -430,8 +431,8 @@ def observation_from_channels(
     if n % global_pool or n % crop_pool or n // global_pool != cells:
         raise ValueError(f"observation: map of {n} cells, pools {crop_pool}/{global_pool} and "
                          f"{cells} observation cells do not fit")  # fmt: skip
-    glob = _max_pool(ch, global_pool).astype(np.float32) / scale
-    pooled = _max_pool(ch, crop_pool)
+    glob = max_pool(ch, global_pool).astype(np.float32) / scale
+    pooled = max_pool(ch, crop_pool)
     m = n // crop_pool
     s = cells
     r0, c0 = agent_cell[0] // crop_pool - s // 2, agent_cell[1] // crop_pool - s // 2
