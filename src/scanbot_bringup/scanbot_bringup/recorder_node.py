@@ -10,8 +10,11 @@ place every frame.
 Parameters: ``bag_path`` (directory to create), ``topics`` (``"name:pkg/msg/Type"`` strings,
 optionally ``"name:pkg/msg/Type@period_s"``: at most one message per period of node-clock time,
 the newest held back one always written at close, so a map's final state is in the bag),
-``segment_s`` (durability granularity: a SIGKILL loses at most this much), the frame names,
-and the camera mount ``camera_height_m``/``camera_tilt_deg``.
+``segment_s`` (durability granularity: a SIGKILL loses at most this much), ``compression``
+(``zstd`` MCAP chunk compression, the default, or ``none``), the frame names, and the camera
+mount ``camera_height_m``/``camera_tilt_deg``. Each topic's ``offered_qos_profiles`` in the
+bag's metadata is the profile its publishers offer (``scanbot_common.qos``; tf2's for /tf and
+/tf_static), so a replay republishes the latched topics as transient-local.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
-from scanbot_bringup.core.bag import TYPESTORE, BagRecorder
+from scanbot_bringup.core.bag import TF_QOS, TF_STATIC_QOS, TYPESTORE, BagRecorder, make_qos
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core import transforms
@@ -43,7 +46,9 @@ DEFAULT_TOPICS = [
     "/scanbot/pose:nav_msgs/msg/Odometry",
     # the grid comes with every camera frame (0.5 MB each on a 36 m map): 1 Hz is plenty offline
     "/scanbot/occupancy:nav_msgs/msg/OccupancyGrid@1.0",
-    "/scanbot/map_cloud:sensor_msgs/msg/PointCloud2",
+    # the whole map every 5 s (MB each, and float points compress only ~2.4×): every 30 s in the
+    # bag, the final one always (the depth frames and poses are all there for a replay)
+    "/scanbot/map_cloud:sensor_msgs/msg/PointCloud2@30.0",
     "/scanbot/object_map:sensor_msgs/msg/PointCloud2",
     "/scanbot/roi_goal:geometry_msgs/msg/PoseStamped",
     "/scanbot/nbv_goal:geometry_msgs/msg/PoseStamped",
@@ -81,6 +86,12 @@ def parse_topic(spec: str) -> tuple[str, str, float]:
     return name, msgtype, period
 
 
+def bag_qos(profile):
+    """An rclpy ``QoSProfile`` → the rosbags QoS entry the bag's metadata stores."""
+    return make_qos(profile.reliability.name.lower(), profile.durability.name.lower(),
+                    int(profile.depth), profile.history.name.lower())  # fmt: skip
+
+
 def message_class(msgtype: str):
     pkg, kind, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
@@ -114,6 +125,7 @@ class RecorderNode(Node):
         self.declare_parameter("bag_path", "")
         self.declare_parameter("topics", DEFAULT_TOPICS)
         self.declare_parameter("segment_s", 1.0)
+        self.declare_parameter("compression", "zstd")
         self.declare_parameter("map_frame", "map")
         self.declare_parameter("odom_frame", "odom")
         self.declare_parameter("base_frame", "base_link")
@@ -121,14 +133,15 @@ class RecorderNode(Node):
         self.declare_parameter("camera_height_m", 1.25)
         self.declare_parameter("camera_tilt_deg", 0.0)
         p = {n: self.get_parameter(n).value for n in (
-            "bag_path", "topics", "segment_s", "map_frame", "odom_frame", "base_frame",
+            "bag_path", "topics", "segment_s", "compression", "map_frame", "odom_frame", "base_frame",
             "camera_frame", "camera_height_m", "camera_tilt_deg")}  # fmt: skip
         if not p["bag_path"]:
             raise ValueError("parameter bag_path: required (the bag directory to create)")
         self.frames = p
-        self.bag = BagRecorder(p["bag_path"], segment_s=float(p["segment_s"]))
-        self.bag.add_topic("/tf", "tf2_msgs/msg/TFMessage")
-        self.bag.add_topic("/tf_static", "tf2_msgs/msg/TFMessage")
+        self.bag = BagRecorder(p["bag_path"], segment_s=float(p["segment_s"]),
+                               compression=str(p["compression"]))  # fmt: skip
+        self.bag.add_topic("/tf", "tf2_msgs/msg/TFMessage", TF_QOS)
+        self.bag.add_topic("/tf_static", "tf2_msgs/msg/TFMessage", TF_STATIC_QOS)
         self.counts: dict[str, int] = {}
         self.periods_ns: dict[str, int] = {}
         self._last_ns: dict[str, int] = {}  # throttled topics: stamp of the last written message
@@ -137,9 +150,9 @@ class RecorderNode(Node):
             name, msgtype, period = parse_topic(spec)
             if period > 0:
                 self.periods_ns[name] = round(period * 1e9)
-            self.bag.add_topic(name, msgtype)
             profile = (qos.LATCHED if name in LATCHED_TOPICS
                        else qos.SENSOR if name in SENSOR_TOPICS else qos.COMMAND)  # fmt: skip
+            self.bag.add_topic(name, msgtype, bag_qos(profile))
             self.create_subscription(
                 message_class(msgtype), name, lambda raw, n=name, t=msgtype: self._on_raw(n, t, raw),
                 profile, raw=True,

@@ -9,6 +9,7 @@ import textwrap
 import time
 
 import numpy as np
+import yaml
 import pytest
 from rosbags.rosbag2 import Reader
 
@@ -175,3 +176,95 @@ def test_sigkill_leaves_a_bag_with_everything_but_the_last_second(tmp_path):
         {"got": len(got), "must": len(must_have)}
     )
     assert [t for t, *_ in read_bag(bag)]  # the helper reads it too
+
+
+def _chunk_compressions(mcap_path) -> set[str]:
+    from mcap.reader import make_reader
+
+    with open(mcap_path, "rb") as fh:
+        return {c.compression for c in make_reader(fh).get_summary().chunk_indexes}
+
+
+def test_chunks_are_zstd_by_default_and_every_reader_decodes_them(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    bag = tmp_path / "z"
+    _three_segments(bag, "/never")
+    for f in sorted(bag.glob("*.mcap")):
+        assert _chunk_compressions(f) == {"zstd"}
+        with open(f, "rb") as fh:
+            assert sum(1 for _ in make_reader(
+                fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages()) == 10  # fmt: skip
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    # storage-level compression, as rosbag2 writes it: the bag itself is not "compressed"
+    assert info["compression_format"] == "" and info["compression_mode"] == ""
+    assert len(list(read_bag(bag))) == 30
+    out = consolidate_bag(bag)
+    assert _chunk_compressions(out) == {"zstd"}
+    assert len(list(read_bag(bag))) == 30
+
+
+def test_uncompressed_bags_on_request_and_bad_compression_refused(tmp_path):
+    rec = BagRecorder(tmp_path / "n", compression="none")
+    rec.add_topic("/odom", "nav_msgs/msg/Odometry")
+    rec.write("/odom", 1, _odom(1))
+    rec.close()
+    assert _chunk_compressions(next((tmp_path / "n").glob("*.mcap"))) == {""}
+    with pytest.raises(ValueError, match="compression"):
+        BagRecorder(tmp_path / "x", compression="gzip")
+
+
+def test_compression_shrinks_a_depth_like_payload(tmp_path):
+    """A float depth image of smooth walls (what the camera sends) shrinks under zstd."""
+    Image = TYPESTORE.types["sensor_msgs/msg/Image"]  # noqa: N806 - a message class
+    yy, xx = np.mgrid[0:128, 0:128]
+    depth = (2.0 + 0.01 * xx + 0.002 * yy).astype(np.float32)
+    depth[40:90, 30:70] = 1.2  # an object in front of the wall
+    sizes = {}
+    for comp in ("none", "zstd"):
+        rec = BagRecorder(tmp_path / comp, compression=comp)
+        rec.add_topic("/depth", "sensor_msgs/msg/Image")
+        for i in range(20):
+            img = Image(header=Header(stamp=Time(sec=i, nanosec=0), frame_id="cam"), height=128,
+                        width=128, encoding="32FC1", is_bigendian=0, step=512,
+                        data=np.frombuffer(depth.tobytes(), np.uint8))  # fmt: skip
+            rec.write_message("/depth", i, img)
+        rec.close()
+        sizes[comp] = sum(f.stat().st_size for f in (tmp_path / comp).glob("*.mcap"))
+    assert sizes["zstd"] * 5 < sizes["none"], sizes
+
+
+def test_offered_qos_is_written_in_rosbag2_form_and_kept_by_consolidation(tmp_path):
+    from rosbags.interfaces import QosDurability, QosReliability
+
+    from scanbot_bringup.core.bag import TF_STATIC_QOS, make_qos
+
+    bag = tmp_path / "q"
+    clock = FakeClock()
+    with BagRecorder(bag, segment_s=1.0, clock=clock) as rec:
+        rec.add_topic("/tf_static", "tf2_msgs/msg/TFMessage", TF_STATIC_QOS)
+        rec.add_topic("/odom", "nav_msgs/msg/Odometry", make_qos("best_effort", "volatile", 5))
+        rec.add_topic("/silent", "std_msgs/msg/String", make_qos("reliable", "transient_local", 1))
+        TF = TYPESTORE.types["tf2_msgs/msg/TFMessage"]  # noqa: N806 - a message class
+        rec.write_message("/tf_static", 1, TF(transforms=[]))
+        for i in range(20):
+            clock.t = i * 0.1
+            rec.write("/odom", 2 + i, _odom(i))
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+           for t in info["topics_with_message_count"]}  # fmt: skip
+    assert qos["/tf_static"][0]["durability"] == "transient_local"
+    assert qos["/tf_static"][0]["reliability"] == "reliable" and qos["/tf_static"][0]["depth"] == 1
+    assert qos["/odom"][0]["reliability"] == "best_effort" and qos["/odom"][0]["depth"] == 5
+    assert qos["/silent"][0]["durability"] == "transient_local", "declared, never written"
+    assert set(qos["/odom"][0]) == {  # rosbag2's v9 keys, nothing more or less
+        "history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",
+        "liveliness_lease_duration", "avoid_ros_namespace_conventions"}  # fmt: skip
+    consolidate_bag(bag)
+    with Reader(bag) as r:  # read back through rosbags' own parser
+        by_topic = {c.topic: c.ext.offered_qos_profiles for c in r.connections}
+    assert by_topic["/tf_static"][0].durability == QosDurability.TRANSIENT_LOCAL
+    assert by_topic["/odom"][0].reliability == QosReliability.BEST_EFFORT
+    with pytest.raises(ValueError, match="unknown policy"):
+        make_qos("sometimes", "volatile", 1)

@@ -5,6 +5,7 @@ import time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2 import Reader
 
 from scanbot_bringup.core.bag import TYPESTORE
@@ -59,6 +60,7 @@ def test_records_topics_and_builds_tf(rclpy_context, tmp_path):
     _spin_then_close(ex, rec, pub_node, lambda: sum(rec.counts.values()) >= 40)
 
     with Reader(bag) as r:
+        offered = {c.topic: c.ext.offered_qos_profiles for c in r.connections}
         counts = {c.topic: 0 for c in r.connections}
         tf = []
         for c, _, raw in r.messages():
@@ -67,6 +69,11 @@ def test_records_topics_and_builds_tf(rclpy_context, tmp_path):
                 tf.append(TYPESTORE.deserialize_cdr(raw, c.msgtype).transforms[0])
     assert counts["/odom"] == 20 and counts["/scanbot/pose"] == 20
     assert counts["/tf_static"] == 1
+    # the bag states what the publishers offer (replay must re-latch /tf_static)
+    assert offered["/tf_static"][0].durability == QosDurability.TRANSIENT_LOCAL
+    (o,) = offered["/odom"]
+    assert (o.reliability, o.durability, o.depth) == (
+        QosReliability.RELIABLE, QosDurability.VOLATILE, qos.COMMAND.depth)  # fmt: skip
     frames = {(t.header.frame_id, t.child_frame_id) for t in tf}
     assert frames == {("odom", "base_link"), ("map", "odom")}
     # map→odom ∘ odom→base_link must give the published map→base_link

@@ -8,6 +8,14 @@ segment is closed (its MCAP file is complete), moved into the bag directory, and
 the open segment. The result is an ordinary multi-file rosbag2 bag (version 9, storage
 ``mcap``) that rosbags, ``mcap`` + ``mcap-ros2-support`` and Foxglove open.
 
+Compression: by default every MCAP chunk is zstd-compressed (what ``ros2 bag record
+--storage-preset-profile zstd_fast`` produces: storage-level compression, so the metadata's
+``compression_format`` / ``compression_mode`` stay empty and every MCAP reader decompresses
+transparently). QoS: each topic carries the QoS profile its publishers offer, written into the
+metadata's ``offered_qos_profiles`` in rosbag2's v9 form, so ``ros2 bag play`` republishes
+``/tf_static`` and the latched maps as transient-local (rosbag2 issue #1049: without it a late
+subscriber never gets them).
+
 Messages arrive already CDR-serialised (from rclpy's ``serialize_message`` or rosbags'
 ``serialize_cdr``), so this module needs no ROS at all.
 """
@@ -20,25 +28,59 @@ import time
 from pathlib import Path
 
 import yaml
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
+from rosbags.interfaces import QosTime
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+#: rmw's "infinite" duration, as rosbag2 writes it for deadline / lifespan / lease duration.
+QOS_INFINITE = QosTime(sec=9223372036, nsec=854775807)
+COMPRESSIONS = ("zstd", "none")
+
+
+def make_qos(reliability: str, durability: str, depth: int, history: str = "keep_last") -> Qos:
+    """A rosbag2 QoS entry from policy names ('reliable' | 'best_effort', 'transient_local' |
+    'volatile', depth ≥ 0, 'keep_last' | 'keep_all'); ValueError naming a bad one."""
+    try:
+        rel = QosReliability.__members__[reliability.upper()]
+        dur = QosDurability.__members__[durability.upper()]
+        his = QosHistory.__members__[history.upper()]
+    except KeyError as exc:
+        raise ValueError(f"qos: unknown policy {exc.args[0]!r}") from None
+    if not (isinstance(depth, int) and depth >= 0):
+        raise ValueError(f"qos: depth must be an int ≥ 0, got {depth!r}")
+    return Qos(history=his, depth=depth, reliability=rel, durability=dur,
+               deadline=QOS_INFINITE, lifespan=QOS_INFINITE,
+               liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=QOS_INFINITE,
+               avoid_ros_namespace_conventions=False)  # fmt: skip
+
+
+#: What tf2's broadcasters offer: /tf reliable volatile depth 100, /tf_static latched depth 1.
+TF_QOS = make_qos("reliable", "volatile", 100)
+TF_STATIC_QOS = make_qos("reliable", "transient_local", 1)
 
 
 class BagRecorder:
     """Write CDR messages into a segmented rosbag2 bag at ``path`` (must not exist)."""
 
-    def __init__(self, path, segment_s: float = 1.0, clock=time.monotonic):
+    def __init__(self, path, segment_s: float = 1.0, clock=time.monotonic,
+                 compression: str = "zstd"):  # fmt: skip
         self.path = Path(path)
         if self.path.exists():
             raise FileExistsError(f"bag path exists already: {self.path}")
         if not segment_s > 0:
             raise ValueError(f"segment_s: must be > 0, got {segment_s}")
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression: {compression!r}; choose one of {COMPRESSIONS}")
         self.path.mkdir(parents=True)
         self.segment_s = segment_s
+        self.compression = compression
         self._clock = clock
         self._topics: dict[str, str] = {}
+        self._qos: dict[str, list[Qos]] = {}
         self._writer: Writer | None = None
         self._conns: dict[str, object] = {}
         self._seg_index = 0
@@ -51,18 +93,25 @@ class BagRecorder:
     def name(self) -> str:
         return self.path.name
 
-    def add_topic(self, topic: str, msgtype: str) -> None:
-        """Declare a topic, e.g. ('/odom', 'nav_msgs/msg/Odometry'); types from ROS 2 Jazzy."""
+    def add_topic(self, topic: str, msgtype: str, qos: Qos | None = None) -> None:
+        """Declare a topic, e.g. ('/odom', 'nav_msgs/msg/Odometry', make_qos('reliable',
+        'volatile', 10)); types from ROS 2 Jazzy; ``qos`` is what its publishers offer (None:
+        unknown, written as rosbag2 does for a topic without publishers: an empty list)."""
         if msgtype not in TYPESTORE.types:
             raise ValueError(f"msgtype: {msgtype!r} is not a ROS 2 Jazzy message type")
+        if qos is not None and not isinstance(qos, Qos):
+            raise ValueError(f"qos: expected a rosbags Qos (make_qos), got {type(qos).__name__}")
         if topic in self._topics and self._topics[topic] != msgtype:
             raise ValueError(f"topic {topic}: already declared as {self._topics[topic]}")
         if topic not in self._topics:
             self._topics[topic] = msgtype
+            self._qos[topic] = [qos] if qos is not None else []
             if self._writer is not None:
-                self._conns[topic] = self._writer.add_connection(
-                    topic, msgtype, typestore=TYPESTORE
-                )
+                self._conns[topic] = self._add_connection(self._writer, topic)
+
+    def _add_connection(self, writer: Writer, topic: str):
+        return writer.add_connection(topic, self._topics[topic], typestore=TYPESTORE,
+                                     offered_qos_profiles=self._qos[topic])  # fmt: skip
 
     def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
         """Append one serialised message; rolls the segment when it is ``segment_s`` old."""
@@ -105,13 +154,9 @@ class BagRecorder:
         return self.path / f".segment_{k}"
 
     def _open_segment(self) -> None:
-        self._writer = Writer(self._seg_dir(self._seg_index), version=9,
-                              storage_plugin=StoragePlugin.MCAP)  # fmt: skip
+        self._writer = _writer(self._seg_dir(self._seg_index), self.compression)
         self._writer.open()
-        self._conns = {
-            t: self._writer.add_connection(t, m, typestore=TYPESTORE)
-            for t, m in self._topics.items()
-        }
+        self._conns = {t: self._add_connection(self._writer, t) for t in self._topics}
         self._seg_started = self._clock()
         self._seg_count = 0
 
@@ -142,7 +187,8 @@ class BagRecorder:
         for name, msgtype in self._topics.items():  # declared topics without messages yet
             topics.setdefault(name, {
                 "topic_metadata": {"name": name, "type": msgtype, "serialization_format": "cdr",
-                                   "offered_qos_profiles": [], "type_description_hash": ""},
+                                   "offered_qos_profiles": dump_qos_v9(self._qos[name]),
+                                   "type_description_hash": ""},
                 "message_count": 0,
             })  # fmt: skip
         start = min((s["starting_time"]["nanoseconds_since_epoch"] for s in segs), default=0)
@@ -161,7 +207,8 @@ class BagRecorder:
             "compression_mode": "",
             "relative_file_paths": [s["relative_file_paths"][0] for s in segs],
             "files": [s["files"][0] for s in segs],
-            "custom_data": {"recorder": "scanbot_bringup.core.bag"},
+            "custom_data": {"recorder": "scanbot_bringup.core.bag",
+                            "mcap_chunk_compression": self.compression},
             "ros_distro": "jazzy",
         }
         tmp = self.path / "metadata.yaml.tmp"
@@ -173,29 +220,44 @@ class BagRecorder:
                 (self.path / s["relative_file_paths"][0]).unlink(missing_ok=True)
 
 
-def consolidate_bag(path) -> Path:
+def _writer(path: Path, compression: str) -> Writer:
+    w = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    if compression == "zstd":  # chunk-level: the metadata says nothing, readers decompress
+        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    return w
+
+
+def consolidate_bag(path, compression: str | None = None) -> Path:
     """Merge a closed segmented bag into one MCAP file (``<name>.mcap``), for tools that open a
     single file (Foxglove, ``mcap`` CLI). Ordered to survive an interruption (not kill-tested):
     the merged file is written aside, moved in, then ``metadata.yaml`` is switched to it atomically, and only then are the segments
     removed — interrupted at any point, the directory is a valid bag. Returns the MCAP path; a
-    bag that already has one file is left as it is."""
+    bag that already has one file is left as it is. Topics keep their offered QoS; chunks are
+    compressed with ``compression`` (None: as the recorder compressed them)."""
     from rosbags.rosbag2 import Reader
 
     path = Path(path)
     meta_path = path / "metadata.yaml"
     info = yaml.safe_load(meta_path.read_text())["rosbag2_bagfile_information"]
     files = list(info["relative_file_paths"])
+    if compression is None:
+        compression = (info.get("custom_data") or {}).get("mcap_chunk_compression", "zstd")
+    if compression not in COMPRESSIONS:
+        raise ValueError(f"compression: {compression!r}; choose one of {COMPRESSIONS}")
     if len(files) <= 1:
         return path / files[0] if files else path
     work = path / ".merge"
     shutil.rmtree(work, ignore_errors=True)
     with Reader(path) as reader:
-        writer = Writer(work, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer = _writer(work, compression)
         writer.open()
         conns = {}
         for c in reader.connections:
             if c.topic not in conns:
-                conns[c.topic] = writer.add_connection(c.topic, c.msgtype, typestore=TYPESTORE)
+                conns[c.topic] = writer.add_connection(
+                    c.topic, c.msgtype, typestore=TYPESTORE,
+                    offered_qos_profiles=c.ext.offered_qos_profiles,
+                )  # fmt: skip
         for conn, ts, raw in reader.messages():
             writer.write(conns[conn.topic], ts, raw)
         writer.close()
@@ -205,7 +267,8 @@ def consolidate_bag(path) -> Path:
     shutil.rmtree(work)
     merged["relative_file_paths"] = [name]
     merged["files"][0]["path"] = name
-    merged["custom_data"] = {**(info.get("custom_data") or {}), "consolidated_from": len(files)}
+    merged["custom_data"] = {**(info.get("custom_data") or {}), "consolidated_from": str(len(files)),
+                             "mcap_chunk_compression": compression}  # rosbag2: string values
     merged["ros_distro"] = info.get("ros_distro", "jazzy")
     tmp = path / "metadata.yaml.tmp"
     tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": merged}, sort_keys=False))
