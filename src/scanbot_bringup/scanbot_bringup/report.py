@@ -323,8 +323,9 @@ def plot_curves(eps: list[dict], path: Path) -> None:
 
 
 def plot_trajectory(ep: dict, path) -> None:
-    """Top-down view: GT free space, walls/objects, GT and estimated trajectories. ``path``: a
-    file path or a binary file object (PNG)."""
+    """Top-down view: GT free space, walls/objects, GT and estimated trajectories, and the ROI
+    and NBV goals when ``ep["goals"]`` has them ({"roi": [[x, y], ...], "nbv": [...]}, ROIs
+    numbered in order). ``path``: a file path or a binary file object (PNG)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -350,6 +351,15 @@ def plot_trajectory(ep: dict, path) -> None:
         ax.plot(tg[0, 0], tg[0, 1], "go", label="start")
     if len(te) and ep["config"]["pose_mode"] != "gt":
         ax.plot(te[:, 0], te[:, 1], "r--", lw=0.8, label="estimated")
+    goals = ep.get("goals") or {}
+    roi, nbv = np.asarray(goals.get("roi", []), float), np.asarray(goals.get("nbv", []), float)
+    if len(nbv):
+        ax.plot(nbv[:, 0], nbv[:, 1], "c^", ms=4, alpha=0.8, label=f"NBV goals ({len(nbv)})")
+    if len(roi):
+        ax.plot(roi[:, 0], roi[:, 1], "m*", ms=10, label=f"ROI goals ({len(roi)})")
+        for i, (x, y) in enumerate(roi, 1):
+            ax.annotate(str(i), (x, y), xytext=(3, 3), textcoords="offset points",
+                        fontsize=7, color="m")  # fmt: skip
     f = ep["final"]
     ax.set_title(f"{ep['episode']}: SC {f['sc']['0.05']:.2f}, MC {f['mc']:.2f}, "
                  f"{f['distance_m']:.0f} m, {ep['termination']}", fontsize=9)  # fmt: skip

@@ -39,6 +39,8 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
     out: dict = {"split": split, "seed": seed, "pose_source": "graph"}
     grid = cloud = objects = None
     gt_poses, est_poses, mission = [], [], None
+    goals: dict[str, list] = {"roi": [], "nbv": []}
+    from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import OccupancyGrid, Odometry
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import String
@@ -58,6 +60,10 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
                 deserialize_message(bytes(raw), Odometry)).T))  # fmt: skip
         elif topic == "/scanbot/mission":
             mission = json.loads(deserialize_message(bytes(raw), String).data)
+        elif topic in ("/scanbot/roi_goal", "/scanbot/nbv_goal"):
+            pos = deserialize_message(bytes(raw), PoseStamped).pose.position
+            goals["roi" if topic.endswith("roi_goal") else "nbv"].append([pos.x, pos.y])
+    out["goals"] = goals
     if grid is not None:
         occ = cv.occupancy_to_grid(deserialize_message(bytes(grid), OccupancyGrid))
         out["mc"] = metrics.map_completeness(occ, gt.free_space_grid(scene))
@@ -203,7 +209,8 @@ def main(argv=None) -> int:
           "trajectory_gt": tg.tolist(), "trajectory_est": te.tolist(),
           "final": {"sc": m.get("sc", {"0.05": float("nan")}), "mc": m.get("mc", float("nan")),
                     "distance_m": m.get("distance_m", 0.0)},
-          "termination": (m.get("mission") or {}).get("termination")}  # fmt: skip
+          "termination": (m.get("mission") or {}).get("termination"),
+          "goals": m.get("goals", {})}  # fmt: skip
     plot_trajectory(ep, run_dir / "trajectory.png")
     (run_dir / "metrics.json").write_text(json.dumps(m, indent=2) + "\n")
     sc = m.get("sc", {}).get("0.05", float("nan"))

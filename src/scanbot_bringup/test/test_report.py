@@ -212,3 +212,27 @@ def test_compare_command(tmp_path, capsys):
     other = tmp_path / "other"
     _write(other, [_new_episode(s, "learned", "realistic", 0.5) for s in range(1, 3)])
     fails([str(base), str(other), "--methods", "learned"], "no common scenes")
+
+
+def test_trajectory_plot_marks_roi_and_nbv_goals(tmp_path):
+    from PIL import Image
+
+    from scanbot_bringup.report import plot_trajectory
+    from scanbot_sim_bridge.core.scene import generate_scene
+
+    s = generate_scene("small", 3).start
+    traj = [[s.x_m + 0.1 * i, s.y_m, s.yaw_rad] for i in range(20)]
+    ep = {"episode": "t", "scene": {"split": "small", "seed": 3}, "config": {"pose_mode": "gt"},
+          "trajectory_gt": traj, "trajectory_est": traj, "termination": "budget",
+          "final": {"sc": {"0.05": 0.5}, "mc": 0.5, "distance_m": 2.0}}  # fmt: skip
+    plot_trajectory(ep, tmp_path / "plain.png")
+    ep["goals"] = {"roi": [[s.x_m + 1.0, s.y_m + 1.0], [s.x_m + 2.0, s.y_m]],
+                   "nbv": [[s.x_m + 1.5, s.y_m + 0.5]]}  # fmt: skip
+    plot_trajectory(ep, tmp_path / "goals.png")
+
+    def magenta(p):
+        a = np.asarray(Image.open(p).convert("RGB")).astype(int)
+        return int(((a[..., 0] > 150) & (a[..., 1] < 80) & (a[..., 2] > 150)).sum())
+
+    assert magenta(tmp_path / "plain.png") == 0
+    assert magenta(tmp_path / "goals.png") > 30

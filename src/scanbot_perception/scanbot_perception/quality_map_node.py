@@ -159,7 +159,8 @@ class QualityMapNode(Node):
             return response
         out = Path(self.get_parameter("output_dir").value)
         try:
-            png = render_png(self.map.channels(), self.map.names, out / "quality_map.png")
+            png = render_png(self.map.channels(), self.map.names, out / "quality_map.png",
+                             cell_m=self.map_cfg.cell_size_m)  # fmt: skip
             npz = out / "quality_map.npz"
             np.savez_compressed(
                 npz, channels=self.map.to_uint8(), names=np.array(self.map.names),

@@ -310,6 +310,33 @@ def test_render_png(tmp_path):
     assert np.asarray(img).std() > 0
 
 
+def test_render_png_crops_to_the_known_area_with_a_scale_bar(tmp_path):
+    """A 2 × 1 m explored patch of a 36 m map fills the tile (it did not: a speck before)."""
+    from PIL import Image
+
+    from scanbot_perception.core.render import known_bbox, render_png
+
+    names = ("obstacle", "exploration", "quality_0", "trajectory")
+    ch = np.zeros((4, 720, 720), np.float32)  # 36 m at 5 cm
+    ch[1, 400:420, 300:340] = 1.0  # explored: rows 400–419, cols 300–339
+    ch[0, 400, 300:340] = 1.0
+    ch[2, 405:410, 310:320] = 0.7
+    assert known_bbox(ch, names) == (400, 420, 300, 340)
+    assert known_bbox(ch, names, margin=20) == (380, 440, 280, 360)
+    assert known_bbox(np.zeros_like(ch), names) is None
+    full = np.asarray(Image.open(render_png(ch, names, tmp_path / "full.png")))
+    crop = np.asarray(Image.open(render_png(ch, names, tmp_path / "crop.png", cell_m=0.05)))
+    tile = (slice(14, 14 + 160), slice(0, 160))  # the overview tile of the cropped sheet
+    explored_share = (crop[tile].max(axis=2) > 0).mean()
+    assert explored_share > 0.3, explored_share  # the patch fills the tile, not a speck
+    full_tile = full[14 : 14 + 240, 0:240]
+    assert (full_tile.max(axis=2) > 0).mean() < 0.01
+    yellow = (crop[..., 0] > 200) & (crop[..., 1] > 200) & (crop[..., 2] < 80)
+    assert yellow.sum() > 20, "the scale bar"
+    with pytest.raises(ValueError, match="cell_m"):
+        render_png(ch, names, tmp_path / "bad.png", cell_m=0.0)
+
+
 def test_observation_rebuilt_from_the_published_map_equals_the_maps_own():
     from scanbot_perception.core.quality_map import observation_from_channels
 
