@@ -43,7 +43,11 @@ def test_the_graph_scans_a_small_house_to_sc_0_8_and_leaves_every_output(graph_s
     assert m["mission"]["state"] == "finished", m
     assert m["sc"]["0.05"] >= 0.8, m
     assert m["mc"] >= 0.9 and m["distance_m"] > 5.0, m
-    assert "[progress]" in stdout
+    assert "[progress]" in stdout  # not a terminal: plain lines
+    logs = run / "logs"
+    assert {"launcher.log", "mission.log", "slam_fusion.log", "navigator.log",
+            "recorder.log"} <= {f.name for f in logs.iterdir()}, log  # fmt: skip
+    assert "[progress]" in (logs / "mission.log").read_text()
     # the bag opens with rosbags and with mcap + mcap-ros2-support
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -58,10 +62,17 @@ def test_the_graph_scans_a_small_house_to_sc_0_8_and_leaves_every_output(graph_s
             "/sim/ground_truth/odom",
         } <= topics
         assert r.message_count > 100
+        offered = {c.topic: c.ext.offered_qos_profiles for c in r.connections}
+    # replay must re-latch the static transform and the maps (rosbag2 #1049)
+    for topic in ("/tf_static", "/scanbot/occupancy", "/scanbot/map_cloud"):
+        assert offered[topic][0].durability.name == "TRANSIENT_LOCAL", (topic, offered[topic])
     first = sorted((run / "bag").glob("*.mcap"))[0]
     with open(first, "rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         assert next(iter(reader.iter_decoded_messages())) is not None
+        fh.seek(0)
+        chunks = make_reader(fh).get_summary().chunk_indexes
+        assert chunks and {c.compression for c in chunks} == {"zstd"}
 
 
 def test_replay_of_the_bag_reproduces_the_live_metrics(graph_scan):

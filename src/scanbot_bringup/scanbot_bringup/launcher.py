@@ -10,6 +10,11 @@ name, and supervises:
   lines, then shuts everything down;
 - Ctrl-C (SIGINT) or SIGTERM shuts everything down: SIGINT to each node, SIGTERM after
   ``grace_s``, SIGKILL after twice that.
+
+With ``log_dir`` every node's whole output goes to ``<log_dir>/<node>.log`` (and the launcher's
+own lines to ``launcher.log``), whatever the console shows; ``console`` is a
+:mod:`scanbot_bringup.console` console (plain lines by default; the live status line on a
+terminal).
 """
 
 from __future__ import annotations
@@ -24,6 +29,9 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from pathlib import Path
+
+from scanbot_bringup.console import PlainConsole
 from scanbot_bringup.graph import Graph, find_executable, node_command
 from scanbot_common import dds
 
@@ -38,18 +46,26 @@ class LaunchResult:
 
 
 class _Proc:
-    def __init__(self, spec, popen: subprocess.Popen, tail: int, sink):
+    def __init__(self, spec, popen: subprocess.Popen, tail: int, console, log_path=None):
         self.spec, self.popen = spec, popen
         self.lines: collections.deque[str] = collections.deque(maxlen=tail)
-        self._sink = sink
+        self._console = console
+        self.log_path = log_path
+        self._log = open(log_path, "a", buffering=1) if log_path else None  # noqa: SIM115
         self.thread = threading.Thread(target=self._pump, daemon=True)
         self.thread.start()
 
     def _pump(self):
-        for raw in self.popen.stdout:
-            line = raw.rstrip("\n")
-            self.lines.append(line)
-            self._sink(f"[{self.spec.name}] {line}")
+        try:
+            for raw in self.popen.stdout:
+                line = raw.rstrip("\n")
+                self.lines.append(line)
+                if self._log is not None:
+                    self._log.write(line + "\n")
+                self._console.node_line(self.spec.name, line)
+        finally:
+            if self._log is not None:
+                self._log.close()
 
 
 class Launcher:
@@ -65,6 +81,8 @@ class Launcher:
         tail_lines: int = 20,
         out=None,
         extra_env: dict[str, str] | None = None,
+        log_dir=None,
+        console=None,
     ):
         self.graph = graph
         self.env = dds.node_environment(domain_id=domain_id, discovery_range=discovery_range)
@@ -72,7 +90,9 @@ class Launcher:
         self.use_sim_time = use_sim_time
         self.grace_s = grace_s
         self.tail_lines = tail_lines
-        self._out = out or sys.stdout
+        self.console = console or PlainConsole(out or sys.stdout)
+        self.log_dir = Path(log_dir) if log_dir is not None else None
+        self._launcher_log = None
         self._lock = threading.Lock()
         self.procs: list[_Proc] = []
         self._stop = threading.Event()
@@ -80,9 +100,14 @@ class Launcher:
 
     def _print(self, line: str) -> None:
         with self._lock:
-            print(line, file=self._out, flush=True)
+            if self._launcher_log is not None:
+                self._launcher_log.write(line + "\n")
+        self.console.message(line)
 
     def start(self) -> None:
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            self._launcher_log = open(self.log_dir / "launcher.log", "a", buffering=1)  # noqa: SIM115
         commands = []
         for spec in self.graph.nodes:  # resolve everything before starting anything
             exe = find_executable(spec.pkg, spec.exec)
@@ -99,7 +124,8 @@ class Launcher:
                 bufsize=1,
                 start_new_session=True,  # our Ctrl-C must not hit them before we decide
             )
-            self.procs.append(_Proc(spec, popen, self.tail_lines, self._print))
+            log = self.log_dir / f"{spec.name}.log" if self.log_dir is not None else None
+            self.procs.append(_Proc(spec, popen, self.tail_lines, self.console, log))
             self._print(f"[launcher] started {spec.name} (pid {popen.pid})")
 
     def request_stop(self, reason: str) -> None:
@@ -138,9 +164,17 @@ class Launcher:
             self._print(f"[launcher] ERROR: {result.reason}; its last log lines:")
             for line in result.last_lines:
                 self._print(f"[launcher]   | {line}")
+            failed = next(p for p in self.procs if p.spec.name == result.failed_node)
+            if failed.log_path is not None:
+                self._print(f"[launcher]   (its whole log: {failed.log_path})")
         self.shutdown()
         result.exit_codes = {p.spec.name: p.popen.returncode for p in self.procs}
         self._print(f"[launcher] {'finished' if result.ok else 'FAILED'}: {result.reason}")
+        self.console.close()
+        with self._lock:
+            if self._launcher_log is not None:
+                self._launcher_log.close()
+                self._launcher_log = None
         return result
 
     def shutdown(self) -> None:

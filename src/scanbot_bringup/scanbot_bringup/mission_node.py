@@ -26,6 +26,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from scanbot_bringup.console import format_progress
 from scanbot_bringup.config import MissionNodeConfig
 from scanbot_bringup.core.mission import CommandKind, Mission, MissionConfig
 from scanbot_common import conversions as cv
@@ -118,10 +119,9 @@ class MissionRunner:
         if time.monotonic() - self._last_progress >= n.cfg.progress_period_s:
             self._last_progress = time.monotonic()
             st = n.state()
-            n.get_logger().info(
-                f"[progress] state {st['state']}, distance {st['distance_m']:.1f} m, explored "
-                f"{st['explored_m2']:.1f} m², ROIs {st['rois']}, NBVs {st['nbvs']}"
-            )
+            n.get_logger().info(format_progress(  # the scan's status line parses it
+                st["state"], st["distance_m"], n.mission.cfg.max_distance_m, st["explored_m2"],
+                st["rois"], st["nbvs"], st["time_s"]))  # fmt: skip
             n.publish_state()
 
     def wait_ready(self) -> bool:

@@ -10,6 +10,10 @@ ground truth and leaves in the run directory:
     trajectory.png                            top-down ground-truth and estimated trajectory
     metrics.json                              MC, SC@2.5/5/10 cm, distance, time, termination
     bag/                                      the rosbag2 recording of the run (one MCAP file)
+    logs/<node>.log                           every node's whole output (and launcher.log)
+
+On a terminal the graph's output is one live status line (``--console status``; warnings and
+errors above it); elsewhere every node's lines as they come (``--console plain``).
 """
 
 from __future__ import annotations
@@ -159,6 +163,8 @@ def main(argv=None) -> int:
     p.add_argument("--max-distance-m", type=float, default=60.0)
     p.add_argument("--timeout-s", type=float, default=3600.0, help="wall-clock limit")
     p.add_argument("--domain-id", type=int, default=None, help="default: a free private one")
+    p.add_argument("--console", choices=("auto", "status", "plain"), default="auto",
+                   help="auto: one live status line on a terminal, plain lines otherwise")
     a = p.parse_args(argv)
     from scanbot_bringup.graph import find_pkg_share, load_graph
     from scanbot_bringup.launcher import Launcher
@@ -188,13 +194,19 @@ def main(argv=None) -> int:
          "max_distance_m": str(a.max_distance_m)},
     )  # fmt: skip
     print(f"scan: {a.split} house, seed {a.seed}, run directory {run_dir}", flush=True)
+    from scanbot_bringup.console import make_console
+
+    def launch(domain: int):
+        return Launcher(graph, domain, use_sim_time=True, log_dir=run_dir / "logs",
+                        console=make_console(a.console)).run(a.timeout_s)  # fmt: skip
+
     if a.domain_id is None:
         with allocate_domain_id() as domain:
-            res = Launcher(graph, domain, use_sim_time=True).run(a.timeout_s)
+            res = launch(domain)
     else:
-        res = Launcher(graph, a.domain_id, use_sim_time=True).run(a.timeout_s)
+        res = launch(a.domain_id)
     if not res.ok:
-        print(f"scan FAILED: {res.reason}", file=sys.stderr)
+        print(f"scan FAILED: {res.reason} (every node's log: {run_dir / 'logs'})", file=sys.stderr)
         return 1
     from scanbot_bringup.core.bag import consolidate_bag
 

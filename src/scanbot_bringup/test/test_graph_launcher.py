@@ -177,3 +177,24 @@ def test_shipped_graph_files_parse_and_resolve():
         for n in g.nodes:
             exe = find_executable(n.pkg, n.exec)
             node_command(n, exe)  # every params file exists
+
+
+def test_every_node_log_is_kept_in_the_log_dir_and_named_on_failure(prefix, tmp_path):
+    _, add = prefix
+    add("worker", WORKER)
+    add("crasher", 'import sys, time\nprint("line one", flush=True)\ntime.sleep(0.5)\n'
+                   'print("about to fail", flush=True)\nsys.exit(3)\n')  # fmt: skip
+    from scanbot_bringup.console import StatusConsole
+
+    out = io.StringIO()
+    logs = tmp_path / "run" / "logs"
+    g = _graph("{pkg: fakepkg, exec: worker, on_exit: shutdown}", "{pkg: fakepkg, exec: crasher}")
+    res = Launcher(g, domain_id=3, log_dir=logs, console=StatusConsole(out)).run(timeout_s=60)
+    assert not res.ok and res.failed_node == "crasher"
+    assert (logs / "crasher.log").read_text() == "line one\nabout to fail\n"
+    assert "worker up" in (logs / "worker.log").read_text()
+    assert "worker got SIGINT" in (logs / "worker.log").read_text()
+    assert "died with exit code 3" in (logs / "launcher.log").read_text()
+    shown = out.getvalue()
+    assert "line one" not in shown.split("last log lines")[0], "info lines stay in the log files"
+    assert "about to fail" in shown and str(logs / "crasher.log") in shown
