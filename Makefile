@@ -16,7 +16,7 @@ setup:
 
 build: setup
 	@mkdir -p log
-	@colcon --log-base log build $(COLCON_FLAGS) --event-handlers console_cohesion- summary- \
+	@scripts/colcon_build.sh $(COLCON_FLAGS) --event-handlers console_cohesion- summary- \
 	  > log/colcon_build.txt 2>&1 || (cat log/colcon_build.txt; exit 1)
 	@echo "build: ok ($$(ls -d src/*/ | wc -l) packages)"
 

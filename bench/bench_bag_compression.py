@@ -23,7 +23,6 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from _report import write  # noqa: E402
-
 from rosbags.rosbag2 import Reader  # noqa: E402
 
 from scanbot_bringup.core.bag import BagRecorder, consolidate_bag, read_bag  # noqa: E402

@@ -18,6 +18,12 @@ fi
 # --- system packages: open3d needs libusb-1.0 at import time
 need_apt=()
 ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' || need_apt+=(libusb-1.0-0)
+# the interface package (src/tf2_msgs) compiles a Python C extension: Python.h
+"$PYTHON" -c 'import sysconfig, os, sys; sys.exit(not os.path.isfile(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' \
+  || need_apt+=("python$("$PYTHON" -c 'import sys; print("%d.%d" % sys.version_info[:2])')-dev")
+command -v cmake >/dev/null || need_apt+=(cmake)
+command -v g++ >/dev/null || need_apt+=(g++)
+command -v make >/dev/null || need_apt+=(make)
 if [ ${#need_apt[@]} -gt 0 ]; then
   SUDO=""
   [ "$(id -u)" -eq 0 ] || SUDO="sudo"
@@ -39,4 +45,6 @@ mkdir -p log
   > log/setup_pip.txt 2>&1 || { grep -v "^WARNING: Location" log/setup_pip.txt >&2; exit 1; }
 "$VENV/bin/python" -c "import rclpy, open3d, torch, pybullet, kiss_icp, rosbags, mcap_ros2" \
   || { echo "setup: the installed packages do not import" >&2; exit 1; }
+# the ROS wheels' CMake files name their build container's Python/numpy headers: fix them
+"$VENV/bin/python" scripts/fix_ros_cmake.py "$VENV"
 echo "$want" > "$stamp"

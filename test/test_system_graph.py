@@ -75,6 +75,45 @@ def test_the_graph_scans_a_small_house_to_sc_0_8_and_leaves_every_output(graph_s
         assert chunks and {c.compression for c in chunks} == {"zstd"}
 
 
+def test_the_bag_holds_the_rep105_tree_published_live(graph_scan):
+    """map→odom (slam_fusion) ∘ odom→base_link (sim) ∘ base_link→camera (/tf_static) as the
+    graph published them; map→odom ∘ odom→base_link at a pose stamp is the estimated pose."""
+    import numpy as np
+    from rosbags.rosbag2 import Reader
+
+    from scanbot_bringup.core.bag import TYPESTORE
+    from scanbot_common.core import transforms as tr
+
+    run, *_ = graph_scan
+    edges: dict[tuple[str, str, str], dict[int, np.ndarray]] = {}
+    poses: dict[int, np.ndarray] = {}
+
+    def matrix(t):
+        q, v = t.rotation, t.translation
+        return tr.make_transform(tr.quat_to_matrix([q.x, q.y, q.z, q.w]), [v.x, v.y, v.z])
+
+    with Reader(run / "bag") as r:
+        for c, _, raw in r.messages():
+            if c.topic in ("/tf", "/tf_static"):
+                for t in TYPESTORE.deserialize_cdr(raw, c.msgtype).transforms:
+                    stamp = t.header.stamp.sec * 10**9 + t.header.stamp.nanosec
+                    key = (c.topic, t.header.frame_id, t.child_frame_id)
+                    edges.setdefault(key, {})[stamp] = matrix(t.transform)
+            elif c.topic == "/scanbot/pose":
+                o = TYPESTORE.deserialize_cdr(raw, c.msgtype)
+                p, q = o.pose.pose.position, o.pose.pose.orientation
+                stamp = o.header.stamp.sec * 10**9 + o.header.stamp.nanosec
+                poses[stamp] = tr.make_transform(tr.quat_to_matrix([q.x, q.y, q.z, q.w]),
+                                                 [p.x, p.y, p.z])  # fmt: skip
+    assert {("/tf", "map", "odom"), ("/tf", "odom", "base_link"),
+            ("/tf_static", "base_link", "camera_depth_optical_frame")} <= set(edges), set(edges)  # fmt: skip
+    m2o, o2b = edges[("/tf", "map", "odom")], edges[("/tf", "odom", "base_link")]
+    common = sorted(set(m2o) & set(o2b) & set(poses))
+    assert len(common) > 20, (len(m2o), len(o2b), len(poses))
+    for stamp in common[:: max(1, len(common) // 20)]:
+        np.testing.assert_allclose(m2o[stamp] @ o2b[stamp], poses[stamp], atol=1e-6)
+
+
 def test_replay_of_the_bag_reproduces_the_live_metrics(graph_scan):
     # the same perception cores offline reproduce the live run's MC and SC within 0.05 (a
     # frame the best-effort sensor QoS dropped in one process but not the other, and the last

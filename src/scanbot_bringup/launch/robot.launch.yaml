@@ -36,6 +36,7 @@ launch:
     name: navigator
     param:
     - {from: "$(find-pkg-share scanbot_navigation)/config/navigator.yaml"}
+    - {name: node.odom_topic, value: $(var odom_topic)}
     remap:
     - {from: /cmd_vel, to: $(var cmd_vel_topic)}
 - node:
@@ -58,7 +59,7 @@ launch:
     - name: bag_path
       value: $(var run_dir)/bag
     - name: topics
-      value: ["$(var depth_topic):sensor_msgs/msg/Image", "$(var camera_info_topic):sensor_msgs/msg/CameraInfo", "$(var odom_topic):nav_msgs/msg/Odometry", "/scanbot/pose:nav_msgs/msg/Odometry", "/scanbot/occupancy:nav_msgs/msg/OccupancyGrid", "/scanbot/map_cloud:sensor_msgs/msg/PointCloud2", "/scanbot/roi_goal:geometry_msgs/msg/PoseStamped", "/scanbot/nbv_goal:geometry_msgs/msg/PoseStamped", "/scanbot/navigation_result:std_msgs/msg/String", "/scanbot/mission:std_msgs/msg/String"]
+      value: ["/tf:tf2_msgs/msg/TFMessage", "/tf_static:tf2_msgs/msg/TFMessage", "$(var depth_topic):sensor_msgs/msg/Image", "$(var camera_info_topic):sensor_msgs/msg/CameraInfo", "$(var odom_topic):nav_msgs/msg/Odometry", "/scanbot/pose:nav_msgs/msg/Odometry", "/scanbot/occupancy:nav_msgs/msg/OccupancyGrid", "/scanbot/map_cloud:sensor_msgs/msg/PointCloud2", "/scanbot/roi_goal:geometry_msgs/msg/PoseStamped", "/scanbot/nbv_goal:geometry_msgs/msg/PoseStamped", "/scanbot/navigation_result:std_msgs/msg/String", "/scanbot/mission:std_msgs/msg/String"]
 - node:
     pkg: scanbot_bringup
     exec: mission

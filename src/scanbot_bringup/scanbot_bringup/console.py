@@ -63,8 +63,15 @@ def status_text(p: dict, elapsed_s: float, rate_m_per_s: float | None) -> str:
     what is left assumes the rest of the distance budget is driven at ``rate_m_per_s`` (metres
     per wall second) — an upper bound, since the mission may end on coverage first."""
     d, budget = p["distance_m"], p.get("budget_m")
-    dist = f"{d:.1f} m" if budget is None or not math.isfinite(budget) else (
-        f"{d:.1f}/{budget:g} m ({100 * min(d / budget, 1.0):.0f}%)" if budget > 0 else f"{d:.1f} m")
+    dist = (
+        f"{d:.1f} m"
+        if budget is None or not math.isfinite(budget)
+        else (
+            f"{d:.1f}/{budget:g} m ({100 * min(d / budget, 1.0):.0f}%)"
+            if budget > 0
+            else f"{d:.1f} m"
+        )
+    )
     left = "--:--"
     if budget is not None and math.isfinite(budget) and rate_m_per_s and rate_m_per_s > 0:
         left = _clock(max(budget - d, 0.0) / rate_m_per_s)

@@ -28,7 +28,6 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
-
 from pathlib import Path
 
 from scanbot_bringup.console import PlainConsole

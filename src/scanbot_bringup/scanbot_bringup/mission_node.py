@@ -26,8 +26,8 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from scanbot_bringup.console import format_progress
 from scanbot_bringup.config import MissionNodeConfig
+from scanbot_bringup.console import format_progress
 from scanbot_bringup.core.mission import CommandKind, Mission, MissionConfig
 from scanbot_common import conversions as cv
 from scanbot_common import qos

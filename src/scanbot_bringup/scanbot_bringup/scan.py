@@ -163,8 +163,12 @@ def main(argv=None) -> int:
     p.add_argument("--max-distance-m", type=float, default=60.0)
     p.add_argument("--timeout-s", type=float, default=3600.0, help="wall-clock limit")
     p.add_argument("--domain-id", type=int, default=None, help="default: a free private one")
-    p.add_argument("--console", choices=("auto", "status", "plain"), default="auto",
-                   help="auto: one live status line on a terminal, plain lines otherwise")
+    p.add_argument(
+        "--console",
+        choices=("auto", "status", "plain"),
+        default="auto",
+        help="auto: one live status line on a terminal, plain lines otherwise",
+    )
     a = p.parse_args(argv)
     from scanbot_bringup.graph import find_pkg_share, load_graph
     from scanbot_bringup.launcher import Launcher

@@ -9,8 +9,8 @@ import textwrap
 import time
 
 import numpy as np
-import yaml
 import pytest
+import yaml
 from rosbags.rosbag2 import Reader
 
 from scanbot_bringup.core.bag import TYPESTORE, BagRecorder, consolidate_bag, read_bag

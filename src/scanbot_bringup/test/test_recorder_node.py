@@ -26,9 +26,20 @@ def _spin_then_close(ex, rec, pub_node, done, limit_s=2.0) -> None:
     pub_node.destroy_node()
 
 
-def test_records_topics_and_builds_tf(rclpy_context, tmp_path):
+def test_records_topics_and_the_live_tf_with_their_qos(rclpy_context, tmp_path):
+    """/odom and the graph's own /tf and /tf_static go into the bag as published; the static
+    transform, latched before the recorder started, still arrives (transient local)."""
+    from nav_msgs.msg import Odometry
+    from tf2_msgs.msg import TFMessage
+
+    pub_node = rclpy.create_node("pub", context=rclpy_context)
+    static_pub = pub_node.create_publisher(TFMessage, "/tf_static", qos.TF_STATIC)
+    T_cam = se2_to_matrix(0.0, 0.0, 0.0)
+    T_cam[2, 3] = 1.25
+    static_pub.publish(cv.tf_message(cv.transform_to_tf(T_cam, "base_link", "camera")))
     bag = tmp_path / "bag"
-    topics = ["/odom:nav_msgs/msg/Odometry", "/scanbot/pose:nav_msgs/msg/Odometry"]
+    topics = ["/odom:nav_msgs/msg/Odometry", "/tf:tf2_msgs/msg/TFMessage",
+              "/tf_static:tf2_msgs/msg/TFMessage"]  # fmt: skip
     rec = RecorderNode(
         context=rclpy_context,
         parameter_overrides=[
@@ -37,48 +48,44 @@ def test_records_topics_and_builds_tf(rclpy_context, tmp_path):
             Parameter("segment_s", value=0.2),
         ],
     )
-    from nav_msgs.msg import Odometry
-
-    pub_node = rclpy.create_node("pub", context=rclpy_context)
     odom_pub = pub_node.create_publisher(Odometry, "/odom", qos.COMMAND)
-    pose_pub = pub_node.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
+    tf_pub = pub_node.create_publisher(TFMessage, "/tf", qos.TF)
     ex = SingleThreadedExecutor(context=rclpy_context)
     ex.add_node(rec)
     ex.add_node(pub_node)
     deadline = time.monotonic() + 10
-    while (odom_pub.get_subscription_count() == 0 or pose_pub.get_subscription_count() == 0) and (
+    while (odom_pub.get_subscription_count() == 0 or tf_pub.get_subscription_count() == 0) and (
         time.monotonic() < deadline
     ):
         ex.spin_once(timeout_sec=0.05)
     T_odom = se2_to_matrix(1.0, 0.0, 0.0)
-    T_map = se2_to_matrix(3.0, 2.0, 0.5)
     for i in range(20):
         odom_pub.publish(cv.transform_to_odometry(T_odom, "odom", "base_link", i))
-        pose_pub.publish(cv.transform_to_odometry(T_map, "map", "base_link", i))
+        tf_pub.publish(cv.tf_message(cv.transform_to_tf(T_odom, "odom", "base_link", i)))
         for _ in range(3):
             ex.spin_once(timeout_sec=0.02)
-    _spin_then_close(ex, rec, pub_node, lambda: sum(rec.counts.values()) >= 40)
+    _spin_then_close(
+        ex, rec, pub_node, lambda: sum(rec.counts.values()) >= 41 and "/tf_static" in rec.counts
+    )
 
     with Reader(bag) as r:
         offered = {c.topic: c.ext.offered_qos_profiles for c in r.connections}
         counts = {c.topic: 0 for c in r.connections}
-        tf = []
+        edges = set()
         for c, _, raw in r.messages():
             counts[c.topic] += 1
-            if c.topic == "/tf":
-                tf.append(TYPESTORE.deserialize_cdr(raw, c.msgtype).transforms[0])
-    assert counts["/odom"] == 20 and counts["/scanbot/pose"] == 20
-    assert counts["/tf_static"] == 1
+            if c.topic in ("/tf", "/tf_static"):
+                for t in TYPESTORE.deserialize_cdr(raw, c.msgtype).transforms:
+                    edges.add((c.topic, t.header.frame_id, t.child_frame_id))
+    assert counts["/odom"] == 20 and counts["/tf"] == 20
+    assert counts["/tf_static"] == 1, "the latched camera mount published before recording"
+    assert edges == {("/tf", "odom", "base_link"), ("/tf_static", "base_link", "camera")}
     # the bag states what the publishers offer (replay must re-latch /tf_static)
     assert offered["/tf_static"][0].durability == QosDurability.TRANSIENT_LOCAL
+    assert offered["/tf"][0].depth == 100
     (o,) = offered["/odom"]
     assert (o.reliability, o.durability, o.depth) == (
         QosReliability.RELIABLE, QosDurability.VOLATILE, qos.COMMAND.depth)  # fmt: skip
-    frames = {(t.header.frame_id, t.child_frame_id) for t in tf}
-    assert frames == {("odom", "base_link"), ("map", "odom")}
-    # map→odom ∘ odom→base_link must give the published map→base_link
-    m2o = next(t for t in tf if t.header.frame_id == "map").transform.translation
-    assert abs(m2o.x + 1.0 * 0.8775825618903728 - 3.0) < 1e-6  # x_map = x_mo + cos(0.5)·1
 
 
 def test_parse_topic_rejects_bad_specs():

@@ -7,7 +7,6 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
 from scanbot_bringup.core.bag import BagRecorder
-from scanbot_bringup.recorder_node import tf_message
 from scanbot_bringup.replay import main as replay_main
 from scanbot_bringup.replay import replay
 from scanbot_common import conversions as cv
@@ -28,7 +27,9 @@ def _write_bag(path, with_gt: bool, frames: int = 12):
                        "/sim/scene": "std_msgs/msg/String"})  # fmt: skip
     for t, m in topics.items():
         rec.add_topic(t, m)
-    rec.write_message("/tf_static", 0, tf_message(0, "base_link", "cam", world.T_base_camera))
+
+    static = cv.tf_message(cv.transform_to_tf(world.T_base_camera, "base_link", "cam"))
+    rec.write("/tf_static", 0, serialize_message(static))
     if with_gt:
         rec.write("/sim/scene", 0, serialize_message(String(data=scene.to_json())))
     for _frame in range(frames):

@@ -12,10 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose, PoseStamped
+from geometry_msgs.msg import Pose, PoseStamped, TransformStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
 from std_msgs.msg import Header, MultiArrayDimension, UInt8MultiArray
+from tf2_msgs.msg import TFMessage
 
 from scanbot_common.core import cloud_codec, image_codec, layout, transforms
 from scanbot_common.core.camera import CameraIntrinsics
@@ -292,6 +293,39 @@ def pose_stamped_to_transform(msg: PoseStamped) -> StampedTransform:
 
 def transform_to_pose_stamped(T: np.ndarray, frame_id: str, stamp_ns: int = 0) -> PoseStamped:
     return PoseStamped(header=make_header(frame_id, stamp_ns), pose=matrix_to_pose(T))
+
+
+def transform_to_tf(T: np.ndarray, frame_id: str, child_frame_id: str,
+                    stamp_ns: int = 0) -> TransformStamped:  # fmt: skip
+    """4×4 ``T_<frame_id>_<child_frame_id>`` → geometry_msgs/TransformStamped (one /tf edge)."""
+    if not frame_id or not child_frame_id or frame_id == child_frame_id:
+        raise ValueError(f"TransformStamped: frames {frame_id!r} → {child_frame_id!r} must be "
+                         "two different non-empty names")  # fmt: skip
+    pose = matrix_to_pose(T)
+    msg = TransformStamped(header=make_header(frame_id, stamp_ns), child_frame_id=child_frame_id)
+    tr, p = msg.transform.translation, pose.position
+    tr.x, tr.y, tr.z = p.x, p.y, p.z
+    msg.transform.rotation = pose.orientation
+    return msg
+
+
+def tf_to_transform(msg: TransformStamped) -> StampedTransform:
+    """geometry_msgs/TransformStamped → :class:`StampedTransform`; ValueError on NaN, a
+    non-unit quaternion or missing frame names."""
+    if not msg.header.frame_id or not msg.child_frame_id:
+        raise ValueError("TransformStamped: empty frame_id or child_frame_id")
+    t, q = msg.transform.translation, msg.transform.rotation
+    T = np.eye(4)
+    T[:3, 3] = transforms.check_finite([t.x, t.y, t.z], "TransformStamped.translation")
+    T[:3, :3] = transforms.quat_to_matrix([q.x, q.y, q.z, q.w], "TransformStamped.rotation")
+    return StampedTransform(
+        T, msg.header.frame_id, msg.child_frame_id, time_to_ns(msg.header.stamp)
+    )
+
+
+def tf_message(*edges: TransformStamped) -> TFMessage:
+    """The /tf or /tf_static message of these edges."""
+    return TFMessage(transforms=list(edges))
 
 
 # ---------------------------------------------------------------- multi-channel maps

@@ -3,6 +3,7 @@
 SENSOR: best effort, keep last 5 (depth, camera_info, frame clouds: a late frame is worthless).
 LATCHED: reliable, transient local, depth 1 (maps, category table: late joiners get the latest).
 COMMAND: reliable, keep last 10 (cmd_vel, goals, results, odometry, poses, diagnostics).
+TF / TF_STATIC: tf2's (/tf reliable depth 100; /tf_static as LATCHED).
 """
 
 from __future__ import annotations
@@ -27,6 +28,16 @@ COMMAND = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+#: tf2's own profiles (tf2_ros TransformBroadcaster / StaticTransformBroadcaster), so RViz,
+#: Foxglove and every tf2 listener match them.
+TF = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+TF_STATIC = LATCHED
 
 PROFILES = {"sensor": SENSOR, "latched": LATCHED, "command": COMMAND}
 

@@ -282,3 +282,36 @@ def test_multiarray_rejects_bad_layouts():
     msg.layout.dim = [MultiArrayDimension(size=2, stride=2)]
     with pytest.raises(ValueError, match="3 dims"):
         cv.multiarray_to_chw(msg)
+
+
+@given(
+    st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.floats(-10, 10), st.floats(-math.pi, math.pi),
+    st.floats(-0.5, 0.5), st.integers(0, 2**62),
+)  # fmt: skip
+def test_tf_edge_round_trips(x, y, z, yaw, tilt, stamp):
+    from scanbot_common.core.transforms import make_transform
+
+    c, s_, ct, stt = math.cos(yaw), math.sin(yaw), math.cos(tilt), math.sin(tilt)
+    Rz = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1.0]])
+    Ry = np.array([[ct, 0, stt], [0, 1.0, 0], [-stt, 0, ct]])
+    T = make_transform(Rz @ Ry, [x, y, z])
+    msg = cv.transform_to_tf(T, "map", "odom", stamp)
+    back = cv.tf_to_transform(msg)
+    assert (back.frame_id, back.child_frame_id, back.stamp_ns) == ("map", "odom", stamp)
+    np.testing.assert_allclose(back.T, T, atol=1e-9)
+    assert cv.tf_message(msg, msg).transforms[1].child_frame_id == "odom"
+
+
+def test_tf_edges_reject_bad_frames_and_rotations():
+    from geometry_msgs.msg import TransformStamped
+
+    with pytest.raises(ValueError, match="frames"):
+        cv.transform_to_tf(np.eye(4), "map", "map")
+    with pytest.raises(ValueError, match="frames"):
+        cv.transform_to_tf(np.eye(4), "", "odom")
+    bad = cv.transform_to_tf(np.eye(4), "map", "odom")
+    bad.transform.rotation.w = float("nan")
+    with pytest.raises(ValueError):
+        cv.tf_to_transform(bad)
+    with pytest.raises(ValueError, match="empty"):
+        cv.tf_to_transform(TransformStamped())

@@ -47,6 +47,10 @@ navigator:
       control_rate_hz: 10.0
       diagnostics_rate_hz: 1.0
       occupancy_topic: "/scanbot/occupancy"
+      pose_source: "odometry_tf"   # odometry ∘ map→odom from /tf (Nav2-style) | pose_topic
+      odom_topic: "/odom"
+      odom_frame: "odom"
+      map_odom_timeout_s: 2.0
       pose_topic: "/scanbot/pose"
       roi_goal_topic: "/scanbot/roi_goal"
       nbv_goal_topic: "/scanbot/nbv_goal"

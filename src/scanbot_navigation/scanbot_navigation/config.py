@@ -205,6 +205,15 @@ class NodeConfig:
     control_rate_hz: float = 10.0
     diagnostics_rate_hz: float = 1.0
     occupancy_topic: str = "/scanbot/occupancy"
+    #: where the control loop's pose comes from: "odometry_tf" (as Nav2: every odometry
+    #: message on odom_topic composed with the latest map→odom from /tf, so the pose is fresh
+    #: at the odometry rate between SLAM updates) or "pose_topic" (the SLAM pose on pose_topic
+    #: alone, at its own rate)
+    pose_source: str = "odometry_tf"
+    odom_topic: str = "/odom"
+    odom_frame: str = "odom"
+    #: with odometry_tf: a map→odom older than this (node clock) no longer places the robot
+    map_odom_timeout_s: float = 2.0
     pose_topic: str = "/scanbot/pose"
     roi_goal_topic: str = "/scanbot/roi_goal"
     nbv_goal_topic: str = "/scanbot/nbv_goal"
@@ -222,6 +231,11 @@ class NodeConfig:
         _check(bool(self.map_frame), "map_frame", "must not be empty", self.map_frame)
         _finite_pos("control_rate_hz", self.control_rate_hz)
         _finite_pos("diagnostics_rate_hz", self.diagnostics_rate_hz)
+        _finite_pos("map_odom_timeout_s", self.map_odom_timeout_s)
+        _check(self.pose_source in ("odometry_tf", "pose_topic"), "pose_source",
+               "must be odometry_tf or pose_topic", self.pose_source)  # fmt: skip
+        _check(bool(self.odom_frame) and self.odom_frame != self.map_frame, "odom_frame",
+               "must be a non-empty frame other than map_frame", self.odom_frame)  # fmt: skip
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name.endswith("_topic"):

@@ -1,5 +1,9 @@
 """The navigator node: occupancy + pose + goals in; /cmd_vel, path, per-goal results out.
 
+The control loop's pose (``node.pose_source``): by default every odometry message composed
+with the latest map→odom on /tf (REP-105, as Nav2 controls), so between two SLAM updates the
+robot is still placed at the odometry rate; or the SLAM pose topic alone.
+
 Thin wrapper of :class:`scanbot_navigation.core.navigator.Navigator`. Results are
 ``std_msgs/String`` JSON (one object per goal: goal_id, source, status, reason, distance_m,
 turns_left, turns_right, replans, ...), and the latest one is repeated in ``/diagnostics``.
@@ -18,17 +22,19 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
 
 from scanbot_common.conversions import (
     make_header,
     occupancy_to_grid,
     odometry_to_transform,
     pose_stamped_to_transform,
+    tf_to_transform,
     transform_to_pose_stamped,
 )
 from scanbot_common.core.transforms import check_finite, matrix_to_se2, se2_to_matrix
 from scanbot_common.node_utils import run_node
-from scanbot_common.qos import qos_from_name
+from scanbot_common.qos import TF, qos_from_name
 from scanbot_navigation.config import NavigatorConfig
 from scanbot_navigation.core.navigator import Navigator, NavResult
 
@@ -58,9 +64,15 @@ class NavigatorNode(Node):
         self.create_subscription(
             OccupancyGrid, nc.occupancy_topic, self._on_occupancy, qos_from_name(nc.occupancy_qos)
         )
-        self.create_subscription(
-            Odometry, nc.pose_topic, self._on_pose, qos_from_name(nc.pose_qos)
-        )
+        if nc.pose_source == "pose_topic":
+            self.create_subscription(
+                Odometry, nc.pose_topic, self._on_pose, qos_from_name(nc.pose_qos)
+            )
+        else:
+            self.create_subscription(
+                Odometry, nc.odom_topic, self._on_odom, qos_from_name(nc.pose_qos)
+            )
+            self.create_subscription(TFMessage, "/tf", self._on_tf, TF)
         goal_qos = qos_from_name(nc.goal_qos)
         self.create_subscription(
             PoseStamped, nc.roi_goal_topic, lambda m: self._on_goal(m, "roi"), goal_qos
@@ -78,6 +90,9 @@ class NavigatorNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._pose: tuple[float, float, float] | None = None
         self._pose_time_s = -math.inf
+        self._T_map_odom = None  # latest map→odom (pose_source odometry_tf) and when it came
+        self._map_odom_time_s = -math.inf
+        self.pose_updates = 0  # poses the control loop has been given
         self._stopped = True
         self._last_level = DiagnosticStatus.OK
         self._pending: _PendingGoal | None = None
@@ -130,8 +145,55 @@ class NavigatorNode(Node):
                 throttle_duration_sec=5.0,
             )
             return
-        self._pose = matrix_to_se2(st.T)
+        self._set_pose(st.T)
+
+    def _pose_input(self) -> str:
+        nc = self.cfg.node
+        if nc.pose_source == "pose_topic":
+            return nc.pose_topic
+        return f"{nc.odom_topic} + map→odom on /tf"
+
+    def _set_pose(self, T_map_base) -> None:
+        self._pose = matrix_to_se2(T_map_base)
         self._pose_time_s = self._now_s()
+        self.pose_updates += 1
+
+    def _on_tf(self, msg: TFMessage) -> None:
+        nc = self.cfg.node
+        for edge in msg.transforms:
+            if edge.header.frame_id != nc.map_frame or edge.child_frame_id != nc.odom_frame:
+                continue
+            try:
+                self._T_map_odom = tf_to_transform(edge).T
+            except ValueError as e:
+                self.get_logger().warning(f"map→odom ignored: {e}", throttle_duration_sec=5.0)
+                continue
+            self._map_odom_time_s = self._now_s()
+
+    def _on_odom(self, msg: Odometry) -> None:
+        """odom→base_link composed with the latest map→odom: the pose at the odometry rate."""
+        nc = self.cfg.node
+        try:
+            st = odometry_to_transform(msg)
+        except ValueError as e:
+            self.get_logger().warning(f"odometry ignored: {e}", throttle_duration_sec=5.0)
+            return
+        if st.frame_id != nc.odom_frame:
+            self.get_logger().warning(
+                f"odometry ignored: frame {st.frame_id!r} is not {nc.odom_frame!r}",
+                throttle_duration_sec=5.0,
+            )
+            return
+        if self._T_map_odom is None:
+            return  # not localised yet
+        if self._now_s() - self._map_odom_time_s > nc.map_odom_timeout_s:
+            self.get_logger().warning(
+                f"map→odom on /tf is {self._now_s() - self._map_odom_time_s:.1f} s old "
+                f"(> {nc.map_odom_timeout_s} s): not placing the robot on odometry alone",
+                throttle_duration_sec=5.0,
+            )
+            return
+        self._set_pose(self._T_map_odom @ st.T)
 
     def _on_goal(self, msg: PoseStamped, source: str) -> None:
         q = msg.pose.orientation
@@ -191,13 +253,12 @@ class NavigatorNode(Node):
             self.cmd_pub.publish(Twist())  # hold still until the pose is back
             if now - max(self._pose_time_s, self.nav.goal.t0) > rec.pose_lost_abort_s:
                 res = self.nav.cancel(
-                    f"no pose on {self.cfg.node.pose_topic} for {rec.pose_lost_abort_s:.1f} s",
-                    now,
+                    f"no pose from {self._pose_input()} for {rec.pose_lost_abort_s:.1f} s", now
                 )
                 self._publish_result(res)
             else:
                 self.get_logger().warning(
-                    f"no pose on {self.cfg.node.pose_topic} for {rec.pose_timeout_s:.1f} s: "
+                    f"no pose from {self._pose_input()} for {rec.pose_timeout_s:.1f} s: "
                     "holding the goal, base stopped", throttle_duration_sec=5.0,
                 )  # fmt: skip
             return
@@ -237,7 +298,12 @@ class NavigatorNode(Node):
         self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        st = self.nav.status()
+        st = dict(self.nav.status())
+        st["pose_source"] = self._pose_input()
+        st["pose_updates"] = self.pose_updates
+        if self.cfg.node.pose_source == "odometry_tf":
+            age = self._now_s() - self._map_odom_time_s
+            st["map_odom_age_s"] = round(age, 3) if math.isfinite(age) else "never"
         status = DiagnosticStatus(
             level=self._last_level, name="scanbot/navigator", hardware_id="scanbot",
             message=str(st["state"]),

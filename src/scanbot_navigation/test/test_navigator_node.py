@@ -11,11 +11,17 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
 
-from scanbot_common.conversions import grid_to_occupancy, transform_to_odometry
+from scanbot_common.conversions import (
+    grid_to_occupancy,
+    tf_message,
+    transform_to_odometry,
+    transform_to_tf,
+)
 from scanbot_common.core.grid import GridMap
 from scanbot_common.core.transforms import se2_to_matrix
-from scanbot_common.qos import COMMAND, LATCHED
+from scanbot_common.qos import COMMAND, LATCHED, TF
 from scanbot_navigation.navigator_node import NavigatorNode
 
 
@@ -30,8 +36,10 @@ def goal_msg(x, y, frame="map", yaw=0.0):
 class Harness:
     """The navigator node and a probe node that feeds it and records what it publishes."""
 
-    def __init__(self, ctx):
-        self.node = NavigatorNode(context=ctx)
+    def __init__(self, ctx, pose_source="pose_topic", node_cls=NavigatorNode):
+        self.node = node_cls(
+            context=ctx, parameter_overrides=[Parameter("node.pose_source", value=pose_source)]
+        )
         self.probe = probe = rclpy.create_node("probe", context=ctx)
         self.ex = SingleThreadedExecutor(context=ctx)
         self.ex.add_node(self.node)
@@ -43,6 +51,8 @@ class Harness:
         probe.create_subscription(Twist, "/cmd_vel", self.cmds.append, COMMAND)
         self.map_pub = probe.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
         self.pose_pub = probe.create_publisher(Odometry, "/scanbot/pose", COMMAND)
+        self.odom_pub = probe.create_publisher(Odometry, "/odom", COMMAND)
+        self.tf_pub = probe.create_publisher(TFMessage, "/tf", TF)
         self.roi_pub = probe.create_publisher(PoseStamped, "/scanbot/roi_goal", COMMAND)
         self.nbv_pub = probe.create_publisher(PoseStamped, "/scanbot/nbv_goal", COMMAND)
 
@@ -148,5 +158,59 @@ def test_a_goal_that_overtakes_the_first_grid_is_started_when_the_grid_arrives(r
         assert spin_until(lambda: node.nav.goal is not None and len(paths) > 0)
         assert (node.nav.goal.x, node.nav.goal.y) == (1.5, 1.0) and node.nav.goal.source == "nbv"
         assert len(results) == 1
+    finally:
+        h.close()
+
+
+def test_the_control_loop_gets_a_fresh_pose_every_step_from_odometry_and_map_to_odom(
+    rclpy_context,
+):
+    """pose_source odometry_tf (the default): the SLAM pose comes once (map→odom), odometry
+    keeps coming at 50 Hz, and every 10 Hz control step drives on a pose younger than one
+    odometry period; the pose is map→odom ∘ odom→base_link, and a map→odom older than its
+    timeout places the robot no more."""
+    from scanbot_navigation.config import NodeConfig
+
+    assert NodeConfig().pose_source == "odometry_tf"
+    ages, poses = [], []
+
+    class Watched(NavigatorNode):
+        def _on_control(self):  # what each control step is given
+            ages.append(self._now_s() - self._pose_time_s)
+            poses.append(self._pose)
+            super()._on_control()
+
+    h = Harness(rclpy_context, pose_source="odometry_tf", node_cls=Watched)
+    try:
+        g = GridMap(np.zeros((100, 100), np.int8), 0.05, (0.0, 0.0))
+        h.map_pub.publish(grid_to_occupancy(g))
+        T_map_odom = se2_to_matrix(1.0, 2.0, math.pi / 2)
+        h.tf_pub.publish(tf_message(transform_to_tf(T_map_odom, "map", "odom")))
+        assert h.spin_until(lambda: h.node._T_map_odom is not None)
+        ages.clear()
+        poses.clear()
+        h.nbv_pub.publish(goal_msg(3.5, 3.5))
+        t_end = time.monotonic() + 2.0
+        x = 0.0
+        while time.monotonic() < t_end:
+            x += 0.005  # odometry creeping forward at 50 Hz
+            h.odom_pub.publish(transform_to_odometry(se2_to_matrix(x, 0.0, 0.0), "odom",
+                                                     "base_link"))  # fmt: skip
+            end = time.monotonic() + 0.02
+            while time.monotonic() < end:
+                h.ex.spin_once(timeout_sec=0.005)
+        steps = [a for a in ages if math.isfinite(a)]
+        assert len(steps) >= 10, ages
+        assert max(steps[1:]) < 0.1, steps  # fresher than one control period, every step
+        assert len({p for p in poses if p is not None}) >= len(steps) - 2, "a new pose each step"
+        px, py, pyaw = h.node._pose
+        assert abs(px - 1.0) < 1e-6 and abs(py - (2.0 + x)) < 0.02  # map→odom ∘ odometry
+        assert abs(pyaw - math.pi / 2) < 1e-6
+        # a stale map→odom: the pose is no longer refreshed from odometry
+        h.node._map_odom_time_s -= 10.0
+        before = h.node.pose_updates
+        h.odom_pub.publish(transform_to_odometry(se2_to_matrix(x, 0.0, 0.0), "odom", "base_link"))
+        h.spin_until(lambda: False, timeout=0.3)
+        assert h.node.pose_updates == before
     finally:
         h.close()

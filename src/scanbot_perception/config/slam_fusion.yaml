@@ -13,7 +13,9 @@ slam_fusion:
     object_map_topic: "/scanbot/object_map"
     save_service: "/scanbot/save"
     map_frame: "map"
+    odom_frame: "odom"
     base_frame: "base_link"
+    publish_tf: true          # REP-105 map→odom on /tf with every pose
     camera_xyz_m: [0.0, 0.0, 1.25]
     camera_rpy_rad: [-1.570796, 0.0, -1.570796]
     odom_origin_xyyaw: [0.0, 0.0, 0.0]

@@ -319,7 +319,11 @@ class SlamFusionConfig:
     object_map_topic: str = "/scanbot/object_map"
     save_service: str = "/scanbot/save"
     map_frame: str = "map"
+    odom_frame: str = "odom"
     base_frame: str = "base_link"
+    #: REP-105: publish map→odom on /tf with every estimated pose (the estimate composed with
+    #: the inverse of the odometry of the same stamp, from ``odom_topic`` in every pose mode)
+    publish_tf: bool = True
     #: Camera pose in base_link: translation (metres) and roll/pitch/yaw (radians) of the
     #: REP-103 optical frame (x right, y down, z forward). Default: 1.25 m up, looking along +x.
     camera_xyz_m: tuple[float, float, float] = (0.0, 0.0, 1.25)

@@ -19,11 +19,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.cloud_codec import FLOAT32, UINT32, fields_to_dtype
-from scanbot_common.core.transforms import se2_to_matrix
+from scanbot_common.core.transforms import invert, se2_to_matrix
 from scanbot_common.node_utils import declare_config, run_node
 from scanbot_perception.config import (
     CloudConfig,
@@ -112,6 +113,13 @@ class SlamFusionNode(Node):
             cfg.external_pose_topic if self.pose_cfg.mode == "external" else cfg.odom_topic
         )
         self.create_subscription(Odometry, odom_topic, self._on_odom, qos.COMMAND)
+        #: the raw odometry (odom→base_link) for map→odom on /tf
+        self.raw_odom = StampedBuffer()
+        self.tf_pub = None
+        if cfg.publish_tf:
+            self.tf_pub = self.create_publisher(TFMessage, "/tf", qos.TF)
+            if self.pose_cfg.mode == "external":  # the pose comes from elsewhere: odom too
+                self.create_subscription(Odometry, cfg.odom_topic, self._on_raw_odom, qos.COMMAND)
         self.pose_pub = self.create_publisher(Odometry, cfg.pose_topic, qos.COMMAND)
         self.cloud_pub = self.create_publisher(PointCloud2, cfg.frame_cloud_topic, qos.SENSOR)
         self.map_pub = self.create_publisher(PointCloud2, cfg.map_cloud_topic, qos.LATCHED)
@@ -146,6 +154,8 @@ class SlamFusionNode(Node):
             self.rejects("bad_odometry", str(exc))
             return
         T = st.T if self._T_map_odom is None else self._T_map_odom @ st.T
+        if self.pose_cfg.mode != "external":
+            self.raw_odom.push(st.stamp_ns, st.T)
         if not self.odom.push(st.stamp_ns, T):
             self.rejects(
                 "odometry_stamp_not_newer",
@@ -153,6 +163,14 @@ class SlamFusionNode(Node):
             )
             return
         self._try_pending()
+
+    def _on_raw_odom(self, msg: Odometry) -> None:
+        try:
+            st = cv.odometry_to_transform(msg)
+        except ValueError as exc:
+            self.rejects("bad_odometry", str(exc))
+            return
+        self.raw_odom.push(st.stamp_ns, st.T)  # an older stamp is dropped (TF only)
 
     def _on_instances(self, msg: Image) -> None:
         try:
@@ -262,6 +280,19 @@ class SlamFusionNode(Node):
             )
         )
         self.cloud_pub.publish(cv.points_to_cloud(pts, self.cfg.map_frame, stamp, inst))
+        self._publish_map_odom(stamp, est.T_map_base)
+
+    def _publish_map_odom(self, stamp: int, T_map_base: np.ndarray) -> None:
+        """REP-105: map→odom = T_map_base · T_odom_base⁻¹ with the odometry of this stamp."""
+        if self.tf_pub is None:
+            return
+        T_odom_base = self.raw_odom.at(stamp, int(self.cfg.max_odom_age_s * 1e9))
+        if T_odom_base is None:
+            self.rejects("no_odometry_for_tf", f"no {self.cfg.odom_topic} near stamp {stamp}")
+            return
+        c = self.cfg
+        self.tf_pub.publish(cv.tf_message(cv.transform_to_tf(
+            T_map_base @ invert(T_odom_base), c.map_frame, c.odom_frame, stamp)))  # fmt: skip
 
     # ------------------------------------------------------------------ outputs
 

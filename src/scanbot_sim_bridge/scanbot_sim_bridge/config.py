@@ -334,6 +334,9 @@ class SimBridgeConfig:
     odom_frame: str = "odom"
     base_frame: str = "base_link"
     camera_frame: str = "camera_depth_optical_frame"
+    #: REP-105 transforms: /tf odom→base_link with every odometry message, /tf_static
+    #: base_link→camera (latched) at start
+    publish_tf: bool = True
     sensor_qos: str = "sensor"
     latched_qos: str = "latched"
     command_qos: str = "command"

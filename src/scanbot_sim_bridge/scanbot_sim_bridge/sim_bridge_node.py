@@ -33,8 +33,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 
 from scanbot_common import conversions as conv
+from scanbot_common import qos as qos_profiles
 from scanbot_common.node_utils import run_node
 from scanbot_common.qos import qos_from_name
 from scanbot_sim_bridge.config import SimBridgeConfig
@@ -93,6 +95,11 @@ class SimBridgeNode(Node):
         self.pub_odom = self.create_publisher(Odometry, "/odom", command)
         self.pub_gt = self.create_publisher(Odometry, "/sim/ground_truth/odom", command)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", command)
+        self.pub_tf = self.pub_tf_static = None
+        if c.publish_tf:
+            self.pub_tf = self.create_publisher(TFMessage, "/tf", qos_profiles.TF)
+            self.pub_tf_static = self.create_publisher(TFMessage, "/tf_static",
+                                                       qos_profiles.TF_STATIC)  # fmt: skip
         if c.cmd_vel_stamped:
             self.create_subscription(TwistStamped, "/cmd_vel", self._on_cmd_vel_stamped, command)
         else:
@@ -160,6 +167,9 @@ class SimBridgeNode(Node):
             String(data=json.dumps({str(k): v for k, v in scene.categories().items()}))
         )
         self.pub_scene.publish(String(data=scene.to_json()))
+        if self.pub_tf_static is not None:  # the camera mount, latched for late joiners
+            self.pub_tf_static.publish(conv.tf_message(conv.transform_to_tf(
+                self.world.T_base_camera, cfg.base_frame, cfg.camera_frame)))  # fmt: skip
         self.get_logger().info(
             f"scene {scene.split}/{scene.seed} (generator {scene.generator_version}): "
             f"{len(scene.rooms)} rooms, {len(scene.objects)} objects, "
@@ -310,6 +320,9 @@ class SimBridgeNode(Node):
                 (self.pub_gt, conv.transform_to_odometry(
                     step.T_map_base, c.map_frame, c.base_frame, ns, step.v_mps, step.w_radps)),
             )  # fmt: skip
+            if self.pub_tf is not None:
+                self._odom_msgs += ((self.pub_tf, conv.tf_message(conv.transform_to_tf(
+                    step.T_odom_base, c.odom_frame, c.base_frame, ns))),)  # fmt: skip
             for pub, msg in self._odom_msgs:
                 pub.publish(msg)
         if publish_due(w.steps, c.camera_rate_hz, r):

@@ -28,8 +28,14 @@ import time
 from pathlib import Path
 
 import yaml
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
-from rosbags.interfaces import QosTime
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
@@ -207,8 +213,10 @@ class BagRecorder:
             "compression_mode": "",
             "relative_file_paths": [s["relative_file_paths"][0] for s in segs],
             "files": [s["files"][0] for s in segs],
-            "custom_data": {"recorder": "scanbot_bringup.core.bag",
-                            "mcap_chunk_compression": self.compression},
+            "custom_data": {
+                "recorder": "scanbot_bringup.core.bag",
+                "mcap_chunk_compression": self.compression,
+            },
             "ros_distro": "jazzy",
         }
         tmp = self.path / "metadata.yaml.tmp"
@@ -267,8 +275,11 @@ def consolidate_bag(path, compression: str | None = None) -> Path:
     shutil.rmtree(work)
     merged["relative_file_paths"] = [name]
     merged["files"][0]["path"] = name
-    merged["custom_data"] = {**(info.get("custom_data") or {}), "consolidated_from": str(len(files)),
-                             "mcap_chunk_compression": compression}  # rosbag2: string values
+    merged["custom_data"] = {
+        **(info.get("custom_data") or {}),
+        "consolidated_from": str(len(files)),
+        "mcap_chunk_compression": compression,
+    }  # rosbag2: string values
     merged["ros_distro"] = info.get("ros_distro", "jazzy")
     tmp = path / "metadata.yaml.tmp"
     tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": merged}, sort_keys=False))

@@ -69,8 +69,13 @@ def _scale_bar_m(width_m: float) -> float:
 
 
 def render_png(
-    channels: np.ndarray, names: tuple[str, ...], path: str | Path, max_tile_px: int = 240,
-    cell_m: float | None = None, crop_margin_m: float = 1.0, min_tile_px: int = 160,
+    channels: np.ndarray,
+    names: tuple[str, ...],
+    path: str | Path,
+    max_tile_px: int = 240,
+    cell_m: float | None = None,
+    crop_margin_m: float = 1.0,
+    min_tile_px: int = 160,
 ) -> Path:
     """Write the composite and every channel (labelled, grey scale) as one PNG; returns path.
 
