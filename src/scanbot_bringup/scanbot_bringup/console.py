@@ -26,6 +26,8 @@ PROGRESS_RE = re.compile(
     r"(?: / (?P<budget_m>[-+0-9.e]+|inf|nan))? m, explored (?P<explored_m2>[-+0-9.e]+|nan) m², "
     r"ROIs (?P<rois>\d+), NBVs (?P<nbvs>\d+)(?:, sim time (?P<sim_time_s>[-+0-9.e]+|nan) s)?"
 )
+#: distance driven before the status line estimates the time left (metres)
+MIN_RATE_DISTANCE_M = 2.0
 #: rcutils' default console format starts "[SEVERITY] [stamp] [logger]: ".
 SEVERITY_RE = re.compile(r"^\[(WARN|ERROR|FATAL)\]")
 
@@ -73,7 +75,9 @@ def status_text(p: dict, elapsed_s: float, rate_m_per_s: float | None) -> str:
         )
     )
     left = "--:--"
-    if budget is not None and math.isfinite(budget) and rate_m_per_s and rate_m_per_s > 0:
+    if p["state"] == "finished":
+        left = "0:00"
+    elif budget is not None and math.isfinite(budget) and rate_m_per_s and rate_m_per_s > 0:
         left = _clock(max(budget - d, 0.0) / rate_m_per_s)
     return (f"scan: {p['state']} | {dist} | explored {p['explored_m2']:.0f} m² | "
             f"ROIs {p['rois']} NBVs {p['nbvs']} | {_clock(elapsed_s)} elapsed, ≤{left} left")  # fmt: skip
@@ -128,7 +132,9 @@ class StatusConsole(PlainConsole):
                 now = self._clock()
                 if self._first is None:
                     self._first = (now, p["distance_m"])
-                elif now > self._first[0] and p["distance_m"] > self._first[1]:
+                elif p["distance_m"] - self._first[1] >= MIN_RATE_DISTANCE_M:
+                    # the pace so far (after the first metres: a rate from the first
+                    # decimetres, while the robot is still accelerating, is meaningless)
                     self._rate = (p["distance_m"] - self._first[1]) / (now - self._first[0])
                 self._progress = p
                 self._draw()

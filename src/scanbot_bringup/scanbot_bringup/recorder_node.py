@@ -41,10 +41,10 @@ DEFAULT_TOPICS = [
     "/scanbot/pose:nav_msgs/msg/Odometry",
     # the grid comes with every camera frame (0.5 MB each on a 36 m map): 1 Hz is plenty offline
     "/scanbot/occupancy:nav_msgs/msg/OccupancyGrid@1.0",
-    # the whole map every 5 s (MB each, and float points compress only ~2.4×): every 30 s in the
-    # bag, the final one always (the depth frames and poses are all there for a replay)
+    # the whole map and object map every 5 s (MB each; float points compress only ~2.4×): every
+    # 30 s in the bag, the final ones always (the depth frames and poses are all in for replay)
     "/scanbot/map_cloud:sensor_msgs/msg/PointCloud2@30.0",
-    "/scanbot/object_map:sensor_msgs/msg/PointCloud2",
+    "/scanbot/object_map:sensor_msgs/msg/PointCloud2@30.0",
     "/scanbot/roi_goal:geometry_msgs/msg/PoseStamped",
     "/scanbot/nbv_goal:geometry_msgs/msg/PoseStamped",
     "/scanbot/path:nav_msgs/msg/Path",

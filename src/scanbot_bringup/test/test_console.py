@@ -64,6 +64,10 @@ def test_status_console_redraws_one_line_and_prints_warnings_above():
     assert out.getvalue() == "", "info lines go to the log file only"
     con.node_line("mission", "[INFO] [1.0] [mission]: " + format_progress(
         "global", 0.0, 60.0, 5.0, 0, 0, 1.0))  # fmt: skip
+    clock.t = 1.0
+    con.node_line("mission", "[INFO] [1.5] [mission]: " + format_progress(
+        "navigating", 0.2, 60.0, 6.0, 1, 0, 2.0))  # fmt: skip
+    assert out.getvalue().endswith("--:-- left"), "no estimate from the first decimetres"
     clock.t = 10.0
     con.node_line("mission", "[INFO] [2.0] [mission]: " + format_progress(
         "navigating", 5.0, 60.0, 20.0, 1, 0, 20.0))  # fmt: skip

@@ -115,6 +115,7 @@ class SlamFusionNode(Node):
         self.create_subscription(Odometry, odom_topic, self._on_odom, qos.COMMAND)
         #: the raw odometry (odom→base_link) for map→odom on /tf
         self.raw_odom = StampedBuffer()
+        self._tf_pending: tuple[int, np.ndarray] | None = None  # a pose waiting for its odometry
         self.tf_pub = None
         if cfg.publish_tf:
             self.tf_pub = self.create_publisher(TFMessage, "/tf", qos.TF)
@@ -156,6 +157,8 @@ class SlamFusionNode(Node):
         T = st.T if self._T_map_odom is None else self._T_map_odom @ st.T
         if self.pose_cfg.mode != "external":
             self.raw_odom.push(st.stamp_ns, st.T)
+            if self._tf_pending is not None and st.stamp_ns >= self._tf_pending[0]:
+                self._publish_map_odom(*self._tf_pending)
         if not self.odom.push(st.stamp_ns, T):
             self.rejects(
                 "odometry_stamp_not_newer",
@@ -171,6 +174,8 @@ class SlamFusionNode(Node):
             self.rejects("bad_odometry", str(exc))
             return
         self.raw_odom.push(st.stamp_ns, st.T)  # an older stamp is dropped (TF only)
+        if self._tf_pending is not None and st.stamp_ns >= self._tf_pending[0]:
+            self._publish_map_odom(*self._tf_pending)
 
     def _on_instances(self, msg: Image) -> None:
         try:
@@ -283,9 +288,16 @@ class SlamFusionNode(Node):
         self._publish_map_odom(stamp, est.T_map_base)
 
     def _publish_map_odom(self, stamp: int, T_map_base: np.ndarray) -> None:
-        """REP-105: map→odom = T_map_base · T_odom_base⁻¹ with the odometry of this stamp."""
+        """REP-105: map→odom = T_map_base · T_odom_base⁻¹ with the odometry of this stamp. When
+        that odometry is not in yet (external poses arrive on their own topic), the edge waits
+        for it (a newer pose supersedes a waiting one)."""
         if self.tf_pub is None:
             return
+        last = self.raw_odom.last_stamp
+        if last is None or last < stamp:
+            self._tf_pending = (stamp, T_map_base)
+            return
+        self._tf_pending = None
         T_odom_base = self.raw_odom.at(stamp, int(self.cfg.max_odom_age_s * 1e9))
         if T_odom_base is None:
             self.rejects("no_odometry_for_tf", f"no {self.cfg.odom_topic} near stamp {stamp}")

@@ -402,3 +402,44 @@ def test_odometry_origin_puts_the_estimate_in_the_map_frame(rclpy_context, tmp_p
     with pytest.raises(ValueError, match="odom_origin_xyyaw"):
         SlamFusionNode(context=rclpy_context, parameter_overrides=[
             Parameter("odom_origin_xyyaw", value=[1.0, float("nan"), 0.0])])  # fmt: skip
+
+
+def test_map_to_odom_is_published_with_the_odometry_of_the_pose_stamp(rclpy_context, tmp_path):
+    """External poses (GT / a robot's localisation) arrive on their own topic, the odometry on
+    /odom — here after the pose: the map→odom edge waits for the odometry of its stamp, so
+    map→odom ∘ odom→base_link is exactly the published pose."""
+    from tf2_msgs.msg import TFMessage
+
+    node = SlamFusionNode(
+        context=rclpy_context,
+        parameter_overrides=[
+            Parameter("pose.mode", value="external"),
+            Parameter("tsdf.block_count", value=2000),
+            Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
+            Parameter("output_dir", value=str(tmp_path / "run")),
+        ],
+    )
+    h = Harness(rclpy_context, node)
+    try:
+        depth_pub = h.pub(Image, "/camera/depth/image_raw", qos.SENSOR)
+        info_pub = h.pub(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
+        gt_pub = h.pub(Odometry, "/sim/ground_truth/odom", qos.COMMAND)
+        odom_pub = h.pub(Odometry, "/odom", qos.COMMAND)
+        h.listen(TFMessage, "/tf", qos.TF)
+        info = cv.intrinsics_to_camera_info(INTR, "camera_depth_optical_frame")
+        assert h.spin_until(lambda: node.intrinsics is not None,
+                            resend=lambda: info_pub.publish(info))  # fmt: skip
+        T_map_base = base_pose(-1.0, -1.0, 0.4)
+        T_odom_base = base_pose(0.3, -0.2, -0.1)  # the drifting odometry's own frame
+        gt_pub.publish(cv.transform_to_odometry(T_map_base, "map", "base_link", 2 * SEC))
+        depth, _ = _depth_msg(2 * SEC, T_map_base)
+        assert h.spin_until(lambda: node.frames == 1, resend=lambda: depth_pub.publish(depth))
+        assert node._tf_pending is not None and not h.got["/tf"], "waits for the odometry"
+        odom_pub.publish(_odom(2 * SEC, T_odom_base))
+        assert h.spin_until(lambda: h.got["/tf"])
+        (edge,) = h.got["/tf"][-1].transforms
+        st = cv.tf_to_transform(edge)
+        assert (st.frame_id, st.child_frame_id, st.stamp_ns) == ("map", "odom", 2 * SEC)
+        np.testing.assert_allclose(st.T @ T_odom_base, T_map_base, atol=1e-9)
+    finally:
+        h.close()

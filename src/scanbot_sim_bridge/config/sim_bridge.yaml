@@ -14,6 +14,7 @@ sim_bridge:
     odom_frame: odom
     base_frame: base_link
     camera_frame: camera_depth_optical_frame
+    depth_encoding: "16UC1"   # millimetres, as a structured-light camera (or 32FC1 metres)
     publish_tf: true   # /tf odom→base_link with the odometry, /tf_static the camera mount
     sensor_qos: sensor
     latched_qos: latched

@@ -334,6 +334,10 @@ class SimBridgeConfig:
     odom_frame: str = "odom"
     base_frame: str = "base_link"
     camera_frame: str = "camera_depth_optical_frame"
+    #: depth image encoding: "16UC1" millimetres (what a structured-light camera such as the
+    #: Fetch's Primesense produces; half the bytes of 32FC1 and it compresses in a bag) or
+    #: "32FC1" metres (REP-118 both; the perception reads either)
+    depth_encoding: str = "16UC1"
     #: REP-105 transforms: /tf odom→base_link with every odometry message, /tf_static
     #: base_link→camera (latched) at start
     publish_tf: bool = True
@@ -384,6 +388,8 @@ class SimBridgeConfig:
             "camera_rate_hz, odom_rate_hz, diagnostics_rate_hz: must not exceed "
             f"robot.sim_rate_hz {self.world.robot.sim_rate_hz}",
         )
+        _check(self.depth_encoding in ("16UC1", "32FC1"),
+               f"depth_encoding: {self.depth_encoding!r} is not 16UC1 or 32FC1")  # fmt: skip
         for n in ("map_frame", "odom_frame", "base_frame", "camera_frame"):
             _check(
                 isinstance(getattr(self, n), str) and getattr(self, n).strip() != "",

@@ -334,7 +334,12 @@ class SimBridgeNode(Node):
                     self.pub_inst,
                     conv.ids_to_instance_image(frame.instance_ids, c.camera_frame, ns),
                 ),
-                (self.pub_depth, conv.metres_to_depth_image(frame.depth_m, c.camera_frame, ns)),
+                (
+                    self.pub_depth,
+                    conv.metres_to_depth_image(
+                        frame.depth_m, c.camera_frame, ns, c.depth_encoding
+                    ),
+                ),  # fmt: skip
             )
             for pub, msg in msgs:
                 pub.publish(msg)

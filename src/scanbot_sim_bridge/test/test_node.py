@@ -16,9 +16,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 
 from scanbot_common import conversions as conv
-from scanbot_common.qos import COMMAND, LATCHED, SENSOR
+from scanbot_common.qos import COMMAND, LATCHED, SENSOR, TF, TF_STATIC
 from scanbot_sim_bridge.sim_bridge_node import SimBridgeNode
 
 PARAMS = {
@@ -38,7 +39,19 @@ class Probe:
     def __init__(self, ctx):
         self.node = Node("probe", context=ctx)
         self.got = {
-            k: [] for k in ("depth", "info", "inst", "cats", "odom", "gt", "clock", "diag")
+            k: []
+            for k in (
+                "depth",
+                "info",
+                "inst",
+                "cats",
+                "odom",
+                "gt",
+                "clock",
+                "diag",
+                "tf",
+                "tf_static",
+            )  # fmt: skip
         }
         sub = self.node.create_subscription
         sub(Image, "/camera/depth/image_raw", lambda m: self.got["depth"].append(m), SENSOR)
@@ -49,6 +62,8 @@ class Probe:
         sub(Odometry, "/sim/ground_truth/odom", lambda m: self.got["gt"].append(m), COMMAND)
         sub(Clock, "/clock", lambda m: self.got["clock"].append(m), 10)
         sub(DiagnosticArray, "/diagnostics", lambda m: self.got["diag"].append(m), COMMAND)
+        sub(TFMessage, "/tf", lambda m: self.got["tf"].append(m), TF)
+        sub(TFMessage, "/tf_static", lambda m: self.got["tf_static"].append(m), TF_STATIC)
         self.cmd = self.node.create_publisher(Twist, "/cmd_vel", COMMAND)
 
 
@@ -88,7 +103,7 @@ def test_publishes_every_stream_at_its_configured_sim_rate(graph):
     c = np.array([conv.time_to_ns(m.clock) for m in probe.got["clock"]]) / 1e9
     assert np.median(np.diff(c)) == pytest.approx(0.02, abs=1e-6), "/clock every 50 Hz step"
     img = probe.got["depth"][-1]
-    assert (img.encoding, img.width, img.height) == ("32FC1", 40, 30)
+    assert (img.encoding, img.width, img.height) == ("16UC1", 40, 30)  # mm, as the device
     assert img.header.frame_id == "camera_depth_optical_frame"
     depth = conv.depth_image_to_metres(img)
     assert np.isfinite(depth).mean() > 0.9
@@ -101,6 +116,24 @@ def test_publishes_every_stream_at_its_configured_sim_rate(graph):
     gt = probe.got["gt"][-1]
     assert (gt.header.frame_id, gt.child_frame_id) == ("map", "base_link")
     assert probe.got["odom"][-1].header.frame_id == "odom"
+    # REP-105: odom→base_link with every odometry message (same stamp, same pose), and the
+    # camera mount latched on /tf_static
+    last = probe.got["odom"][-1]
+    stamp = conv.time_to_ns(last.header.stamp)
+
+    def tf_at(stamp_ns):
+        return next((m.transforms[0] for m in probe.got["tf"]
+                     if conv.time_to_ns(m.transforms[0].header.stamp) == stamp_ns), None)  # fmt: skip
+
+    assert spin_until(ex, lambda: tf_at(stamp) is not None)
+    edge = tf_at(stamp)
+    assert (edge.header.frame_id, edge.child_frame_id) == ("odom", "base_link")
+    np.testing.assert_allclose(conv.tf_to_transform(edge).T,
+                               conv.odometry_to_transform(last).T, atol=1e-12)  # fmt: skip
+    assert spin_until(ex, lambda: probe.got["tf_static"])
+    cam = probe.got["tf_static"][-1].transforms[0]
+    assert (cam.header.frame_id, cam.child_frame_id) == ("base_link", "camera_depth_optical_frame")
+    np.testing.assert_allclose(conv.tf_to_transform(cam).T, sim.world.T_base_camera, atol=1e-12)
     assert spin_until(ex, lambda: probe.got["diag"])
     status = probe.got["diag"][-1].status[0]
     values = {kv.key: kv.value for kv in status.values}
