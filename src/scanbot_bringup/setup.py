@@ -13,7 +13,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        (
+            "share/" + package_name + "/config",
+            glob("config/*.yaml") + glob("config/*.json") + glob("config/*.rviz"),
+        ),
         ("share/" + package_name + "/launch", glob("launch/*.launch.yaml")),
     ],
     package_data={package_name: ["*.xml", "*.yaml", "*.json"]},

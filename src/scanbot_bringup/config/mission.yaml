@@ -6,6 +6,7 @@ mission:
     navigation_result_topic: /scanbot/navigation_result
     nbv_goal_topic: /scanbot/nbv_goal
     mission_topic: /scanbot/mission
+    progress_topic: /scanbot/progress   # the same state as a labelled Float64MultiArray, for plots
     global_select_service: /global_policy/select
     local_select_service: /local_policy/select
     save_services: [/scanbot/save, /scanbot/quality_map/save]

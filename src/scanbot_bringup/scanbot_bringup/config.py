@@ -13,6 +13,9 @@ class MissionNodeConfig:
     navigation_result_topic: str = "/scanbot/navigation_result"
     nbv_goal_topic: str = "/scanbot/nbv_goal"
     mission_topic: str = "/scanbot/mission"
+    #: the same state as numbers (std_msgs/Float64MultiArray, labelled in its layout:
+    #: PROGRESS_FIELDS) for plots — Foxglove's Plot panel, rqt_plot
+    progress_topic: str = "/scanbot/progress"
     global_select_service: str = "/global_policy/select"
     local_select_service: str = "/local_policy/select"
     save_services: tuple[str, ...] = ("/scanbot/save", "/scanbot/quality_map/save")

@@ -23,7 +23,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from std_msgs.msg import String
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_srvs.srv import Trigger
 
 from scanbot_bringup.config import MissionNodeConfig
@@ -34,6 +34,18 @@ from scanbot_common import qos
 from scanbot_common.core.select_protocol import is_not_ready
 from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix, wrap_angle
 from scanbot_common.node_utils import declare_config
+
+#: The entries of /scanbot/progress, in order (its layout's dimension label lists them too).
+PROGRESS_FIELDS = ("distance_m", "explored_m2", "rois", "nbvs", "failed_goals", "time_s")
+
+
+def progress_message(state: dict) -> Float64MultiArray:
+    """The mission state's numbers as a labelled Float64MultiArray (``data[i]`` =
+    ``PROGRESS_FIELDS[i]``), so a plot can follow them without parsing JSON."""
+    msg = Float64MultiArray(data=[float(state[k]) for k in PROGRESS_FIELDS])
+    msg.layout.dim = [MultiArrayDimension(label=",".join(PROGRESS_FIELDS),
+                                          size=len(PROGRESS_FIELDS), stride=len(PROGRESS_FIELDS))]  # fmt: skip
+    return msg
 
 
 class MissionNode(Node):
@@ -51,6 +63,7 @@ class MissionNode(Node):
         self.create_subscription(String, c.navigation_result_topic, self._on_result, qos.COMMAND)
         self.goal_pub = self.create_publisher(PoseStamped, c.nbv_goal_topic, qos.COMMAND)
         self.state_pub = self.create_publisher(String, c.mission_topic, qos.LATCHED)
+        self.progress_pub = self.create_publisher(Float64MultiArray, c.progress_topic, qos.COMMAND)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
         self.global_cli = self.create_client(Trigger, c.global_select_service)
         self.local_cli = self.create_client(Trigger, c.local_select_service)
@@ -98,6 +111,7 @@ class MissionNode(Node):
     def publish_state(self) -> None:
         st = self.state()
         self.state_pub.publish(String(data=json.dumps(st)))
+        self.progress_pub.publish(progress_message(st))
         d = DiagnosticStatus(level=DiagnosticStatus.OK, name=self.get_fully_qualified_name(),
                              message=st["state"], hardware_id="scanbot")  # fmt: skip
         d.values = [KeyValue(key=k, value=str(v)) for k, v in st.items()]

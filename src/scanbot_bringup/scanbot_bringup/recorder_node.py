@@ -50,6 +50,8 @@ DEFAULT_TOPICS = [
     "/scanbot/path:nav_msgs/msg/Path",
     "/scanbot/navigation_result:std_msgs/msg/String",
     "/scanbot/mission:std_msgs/msg/String",
+    "/scanbot/progress:std_msgs/msg/Float64MultiArray",
+    "/scanbot/markers:visualization_msgs/msg/MarkerArray",
     "/diagnostics:diagnostic_msgs/msg/DiagnosticArray",
 ]
 #: Topics recorded with the LATCHED profile (their publishers are transient-local).
