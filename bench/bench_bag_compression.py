@@ -1,4 +1,4 @@
-"""Bag size with and without MCAP chunk compression, on a recorded scan bag.
+"""Bag size with and without MCAP chunk compression, and the recorder's CPU, on a scan bag.
 
 Every message of BAG is written twice through the recorder's own writer
 (``scanbot_bringup.core.bag.BagRecorder``, one segment per second of messages, then
@@ -38,20 +38,27 @@ class _MessageClock:
 
 
 def rewrite(src: Path, dst: Path, compression: str) -> dict:
-    clock = _MessageClock()
-    t0 = time.perf_counter()
+    """Record every message of ``src`` into ``dst`` as the recorder does (1 s segments of the
+    messages' own time), then consolidate; the recording's CPU time is the recorder's cost."""
     with Reader(src) as reader:
-        rec = BagRecorder(dst, segment_s=1.0, clock=clock, compression=compression)
-        for c in reader.connections:
-            qos = c.ext.offered_qos_profiles
-            rec.add_topic(c.topic, c.msgtype, qos[0] if qos else None)
-        for conn, ts, raw in reader.messages():
-            clock.t = ts / 1e9
-            rec.write(conn.topic, ts, raw)
-        rec.close()
+        conns = [(c.topic, c.msgtype, c.ext.offered_qos_profiles) for c in reader.connections]
+        msgs = [(c.topic, ts, bytes(raw)) for c, ts, raw in reader.messages()]
+    clock = _MessageClock()
+    t0 = time.process_time()
+    rec = BagRecorder(dst, segment_s=1.0, clock=clock, compression=compression)
+    for topic, msgtype, qos in conns:
+        rec.add_topic(topic, msgtype, qos[0] if qos else None)
+    for topic, ts, raw in msgs:
+        clock.t = ts / 1e9
+        rec.write(topic, ts, raw)
+    rec.close()
+    record_cpu_s = time.process_time() - t0
+    segments = rec._seg_index
+    t1 = time.perf_counter()
     consolidate_bag(dst)
-    seconds = time.perf_counter() - t0
-    return {"bytes": sum(f.stat().st_size for f in dst.glob("*.mcap")), "write_s": seconds}
+    return {"bytes": sum(f.stat().st_size for f in dst.glob("*.mcap")),
+            "record_cpu_s": record_cpu_s, "segments": segments,
+            "consolidate_s": time.perf_counter() - t1}  # fmt: skip
 
 
 def main() -> None:
@@ -75,13 +82,14 @@ def main() -> None:
     md = f"""## Bag size: zstd MCAP chunk compression (`bench/bench_bag_compression.py`)
 
 A recorded `scan` bag ({count} messages, {sum(payload.values()) / 1e6:.1f} MB of CDR payload)
-rewritten by the recorder's writer both ways (1 s segments, then consolidated as `scan` does).
+recorded again by the recorder's writer both ways (1 s segments of the messages' own time,
+then consolidated as `scan` does).
 
-| | size | write time |
-|---|---|---|
-| uncompressed (before) | {plain["bytes"] / 1e6:.1f} MB | {plain["write_s"]:.1f} s |
-| zstd chunks (default) | {zstd["bytes"] / 1e6:.1f} MB | {zstd["write_s"]:.1f} s |
-| **ratio** (target ≥ 5×) | **{ratio:.1f}×** | |
+| | size | recorder CPU ({zstd["segments"]} segments of 1 s) | consolidation |
+|---|---|---|---|
+| uncompressed (before) | {plain["bytes"] / 1e6:.1f} MB | {plain["record_cpu_s"]:.1f} s | {plain["consolidate_s"]:.1f} s |
+| zstd chunks (default) | {zstd["bytes"] / 1e6:.1f} MB | {zstd["record_cpu_s"]:.1f} s | {zstd["consolidate_s"]:.1f} s |
+| **ratio** (target ≥ 5×) | **{ratio:.1f}×** | | |
 
 Largest topics (uncompressed payload):
 

@@ -69,8 +69,20 @@ TF_QOS = make_qos("reliable", "volatile", 100)
 TF_STATIC_QOS = make_qos("reliable", "transient_local", 1)
 
 
+def _yaml_dump(data) -> str:
+    """YAML text with libyaml when there is one (the recorder's hot path: pure-Python YAML
+    cost it most of its CPU — bench/bench_bag_compression.py, docs/benchmarks.md)."""
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+    return yaml.dump(data, Dumper=dumper, sort_keys=False, default_flow_style=False)
+
+
 class BagRecorder:
-    """Write CDR messages into a segmented rosbag2 bag at ``path`` (must not exist)."""
+    """Write CDR messages into a segmented rosbag2 bag at ``path`` (must not exist).
+
+    Each segment is one MCAP file written with the ``mcap`` library as rosbag2's MCAP storage
+    writes it (profile ``ros2``, ``ros2msg`` schemas, ``cdr`` channels whose metadata holds
+    ``offered_qos_profiles``), first as ``.<name>_<k>.mcap.part`` and renamed when complete;
+    ``metadata.yaml`` lists the complete ones."""
 
     def __init__(self, path, segment_s: float = 1.0, clock=time.monotonic,
                  compression: str = "zstd"):  # fmt: skip
@@ -87,12 +99,14 @@ class BagRecorder:
         self._clock = clock
         self._topics: dict[str, str] = {}
         self._qos: dict[str, list[Qos]] = {}
-        self._writer: Writer | None = None
-        self._conns: dict[str, object] = {}
+        self._qos_text: dict[str, str] = {}  # the channel metadata's YAML, per topic
+        self._hash: dict[str, str] = {}  # RIHS01 type hash, per topic
+        self._msgdef: dict[str, str] = {}  # ros2msg definition, per type
+        self._seg: _Segment | None = None
         self._seg_index = 0
         self._seg_started = 0.0
-        self._seg_count = 0
-        self._closed_segments: list[dict] = []
+        self._files: list[dict] = []  # the metadata's "files" entries of the closed segments
+        self._counts: dict[str, int] = {}  # messages per topic in closed segments
         self.closed = False
 
     @property
@@ -109,15 +123,17 @@ class BagRecorder:
             raise ValueError(f"qos: expected a rosbags Qos (make_qos), got {type(qos).__name__}")
         if topic in self._topics and self._topics[topic] != msgtype:
             raise ValueError(f"topic {topic}: already declared as {self._topics[topic]}")
-        if topic not in self._topics:
-            self._topics[topic] = msgtype
-            self._qos[topic] = [qos] if qos is not None else []
-            if self._writer is not None:
-                self._conns[topic] = self._add_connection(self._writer, topic)
-
-    def _add_connection(self, writer: Writer, topic: str):
-        return writer.add_connection(topic, self._topics[topic], typestore=TYPESTORE,
-                                     offered_qos_profiles=self._qos[topic])  # fmt: skip
+        if topic in self._topics:
+            return
+        self._topics[topic] = msgtype
+        self._qos[topic] = [qos] if qos is not None else []
+        self._qos_text[topic] = _yaml_dump(dump_qos_v9(self._qos[topic])).strip()
+        self._hash[topic] = TYPESTORE.hash_rihs01(msgtype)
+        if msgtype not in self._msgdef:
+            self._msgdef[msgtype] = TYPESTORE.generate_msgdef(msgtype, ros_version=2)[0]
+        self._counts[topic] = 0
+        if self._seg is not None:
+            self._seg.add_channel(topic, self)
 
     def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
         """Append one serialised message; rolls the segment when it is ``segment_s`` old."""
@@ -125,12 +141,12 @@ class BagRecorder:
             raise RuntimeError("bag is closed")
         if topic not in self._topics:
             raise ValueError(f"topic {topic}: not declared with add_topic()")
-        if self._writer is not None and self._clock() - self._seg_started >= self.segment_s:
+        if self._seg is not None and self._clock() - self._seg_started >= self.segment_s:
             self._close_segment()
-        if self._writer is None:
-            self._open_segment()
-        self._writer.write(self._conns[topic], int(timestamp_ns), bytes(data))
-        self._seg_count += 1
+        if self._seg is None:
+            self._seg = _Segment(self._part_path(self._seg_index), self)
+            self._seg_started = self._clock()
+        self._seg.write(topic, int(timestamp_ns), bytes(data))
 
     def write_message(self, topic: str, timestamp_ns: int, msg) -> None:
         """Serialise a rosbags message object (e.g. tf2_msgs/msg/TFMessage) and write it."""
@@ -138,7 +154,7 @@ class BagRecorder:
 
     def flush(self) -> None:
         """Close the open segment now (everything written so far becomes durable)."""
-        if self._writer is not None:
+        if self._seg is not None:
             self._close_segment()
 
     def close(self) -> None:
@@ -156,76 +172,101 @@ class BagRecorder:
 
     # ------------------------------------------------------------------ segments
 
-    def _seg_dir(self, k: int) -> Path:
-        return self.path / f".segment_{k}"
-
-    def _open_segment(self) -> None:
-        self._writer = _writer(self._seg_dir(self._seg_index), self.compression)
-        self._writer.open()
-        self._conns = {t: self._add_connection(self._writer, t) for t in self._topics}
-        self._seg_started = self._clock()
-        self._seg_count = 0
+    def _part_path(self, k: int) -> Path:
+        return self.path / f".{self.name}_{k}.mcap.part"
 
     def _close_segment(self) -> None:
-        writer, self._writer = self._writer, None
-        writer.close()
-        seg = self._seg_dir(self._seg_index)
-        meta = yaml.safe_load((seg / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        src = seg / meta["relative_file_paths"][0]
+        seg, self._seg = self._seg, None
+        seg.finish()
         dst_name = f"{self.name}_{self._seg_index}.mcap"
-        os.replace(src, self.path / dst_name)
-        shutil.rmtree(seg)
-        meta["relative_file_paths"] = [dst_name]
-        meta["files"][0]["path"] = dst_name
-        self._closed_segments.append(meta)
+        os.replace(seg.path, self.path / dst_name)
+        self._files.append({
+            "path": dst_name,
+            "starting_time": {"nanoseconds_since_epoch": seg.start_ns},
+            "duration": {"nanoseconds": seg.end_ns - seg.start_ns},
+            "message_count": seg.count,
+        })  # fmt: skip
+        for topic, n in seg.counts.items():
+            self._counts[topic] += n
         self._seg_index += 1
         self._write_metadata()
 
     def _write_metadata(self) -> None:
-        segs = [s for s in self._closed_segments if s["message_count"] > 0]
-        topics: dict[str, dict] = {}
-        for s in self._closed_segments:
-            for t in s["topics_with_message_count"]:
-                name = t["topic_metadata"]["name"]
-                if name not in topics:
-                    topics[name] = {"topic_metadata": t["topic_metadata"], "message_count": 0}
-                topics[name]["message_count"] += t["message_count"]
-        for name, msgtype in self._topics.items():  # declared topics without messages yet
-            topics.setdefault(name, {
-                "topic_metadata": {"name": name, "type": msgtype, "serialization_format": "cdr",
-                                   "offered_qos_profiles": dump_qos_v9(self._qos[name]),
-                                   "type_description_hash": ""},
-                "message_count": 0,
-            })  # fmt: skip
-        start = min((s["starting_time"]["nanoseconds_since_epoch"] for s in segs), default=0)
-        end = max(
-            (s["starting_time"]["nanoseconds_since_epoch"] + s["duration"]["nanoseconds"]
-             for s in segs), default=0,
-        )  # fmt: skip
+        start = min((f["starting_time"]["nanoseconds_since_epoch"] for f in self._files),
+                    default=0)  # fmt: skip
+        end = max((f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"]
+                   for f in self._files), default=0)  # fmt: skip
+        topics = [
+            {"topic_metadata": {"name": t, "type": m, "serialization_format": "cdr",
+                                "offered_qos_profiles": dump_qos_v9(self._qos[t]),
+                                "type_description_hash": self._hash[t]},
+             "message_count": self._counts[t]}
+            for t, m in self._topics.items()
+        ]  # fmt: skip
         info = {
             "version": 9,
             "storage_identifier": "mcap",
             "duration": {"nanoseconds": end - start},
             "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": sum(s["message_count"] for s in segs),
-            "topics_with_message_count": list(topics.values()),
+            "message_count": sum(f["message_count"] for f in self._files),
+            "topics_with_message_count": topics,
             "compression_format": "",
             "compression_mode": "",
-            "relative_file_paths": [s["relative_file_paths"][0] for s in segs],
-            "files": [s["files"][0] for s in segs],
-            "custom_data": {
-                "recorder": "scanbot_bringup.core.bag",
-                "mcap_chunk_compression": self.compression,
-            },
+            "relative_file_paths": [f["path"] for f in self._files],
+            "files": self._files,
+            "custom_data": {"recorder": "scanbot_bringup.core.bag",
+                            "mcap_chunk_compression": self.compression},
             "ros_distro": "jazzy",
-        }
+        }  # fmt: skip
         tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
+        tmp.write_text(_yaml_dump({"rosbag2_bagfile_information": info}))
         os.replace(tmp, self.path / "metadata.yaml")
-        # empty segments leave no file: remove them so relative_file_paths lists every mcap
-        for s in self._closed_segments:
-            if s["message_count"] == 0:
-                (self.path / s["relative_file_paths"][0]).unlink(missing_ok=True)
+
+
+class _Segment:
+    """One MCAP file of a bag being recorded (see :class:`BagRecorder`)."""
+
+    def __init__(self, path: Path, bag: BagRecorder):
+        from mcap.writer import CompressionType
+        from mcap.writer import Writer as McapWriter
+
+        self.path = path
+        self._fh = open(path, "wb")  # noqa: SIM115 - closed in finish()
+        comp = CompressionType.ZSTD if bag.compression == "zstd" else CompressionType.NONE
+        self._w = McapWriter(self._fh, compression=comp)
+        self._w.start(profile="ros2", library="scanbot_bringup.core.bag")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        for topic in bag._topics:
+            self.add_channel(topic, bag)
+        self.count = 0
+        self.counts: dict[str, int] = {}
+        self.start_ns = 2**63 - 1
+        self.end_ns = 0
+
+    def add_channel(self, topic: str, bag: BagRecorder) -> None:
+        msgtype = bag._topics[topic]
+        if msgtype not in self._schemas:
+            self._schemas[msgtype] = self._w.register_schema(
+                name=msgtype, encoding="ros2msg", data=bag._msgdef[msgtype].encode())
+        self._channels[topic] = self._w.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
+            metadata={"offered_qos_profiles": bag._qos_text[topic]})  # fmt: skip
+        self._seq[topic] = 0
+
+    def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        self._w.add_message(self._channels[topic], log_time=timestamp_ns, data=data,
+                            publish_time=timestamp_ns, sequence=self._seq[topic])  # fmt: skip
+        self._seq[topic] += 1
+        self.count += 1
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        self.start_ns = min(self.start_ns, timestamp_ns)
+        self.end_ns = max(self.end_ns, timestamp_ns)
+
+    def finish(self) -> None:
+        self._w.finish()
+        self._fh.close()
 
 
 def _writer(path: Path, compression: str) -> Writer:
