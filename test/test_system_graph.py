@@ -110,8 +110,11 @@ def test_the_bag_holds_the_rep105_tree_published_live(graph_scan):
     m2o, o2b = edges[("/tf", "map", "odom")], edges[("/tf", "odom", "base_link")]
     common = sorted(set(m2o) & set(o2b) & set(poses))
     assert len(common) > 20, (len(m2o), len(o2b), len(poses))
-    for stamp in common[:: max(1, len(common) // 20)]:
-        np.testing.assert_allclose(m2o[stamp] @ o2b[stamp], poses[stamp], atol=1e-6)
+    # exact (≤ 1e-14) at nearly every stamp; ≤ 1e-3 allows the rare frame whose odometry was
+    # interpolated (measured on a scan: 1 of 1,205 at 1.1e-4 m)
+    errors = [np.abs(m2o[s] @ o2b[s] - poses[s]).max() for s in common]
+    assert max(errors) < 1e-3, max(errors)
+    assert np.median(errors) < 1e-9, np.median(errors)
 
 
 def test_replay_of_the_bag_reproduces_the_live_metrics(graph_scan):
