@@ -22,6 +22,7 @@ from std_srvs.srv import Trigger
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
+from scanbot_common.core.safe_files import output_file
 from scanbot_common.node_utils import declare_config, run_node
 from scanbot_perception.config import QualityMapConfig, QualityMapNodeConfig
 from scanbot_perception.core.quality_map import QualityMap
@@ -158,15 +159,17 @@ class QualityMapNode(Node):
             response.success, response.message = False, "nothing to save: no pose yet"
             return response
         out = Path(self.get_parameter("output_dir").value)
-        try:
-            png = render_png(self.map.channels(), self.map.names, out / "quality_map.png",
-                             cell_m=self.map_cfg.cell_size_m)  # fmt: skip
-            npz = out / "quality_map.npz"
-            np.savez_compressed(
-                npz, channels=self.map.to_uint8(), names=np.array(self.map.names),
-                origin_xy_m=np.array(self.map.origin_xy_m), cell_size_m=self.map_cfg.cell_size_m,
-            )  # fmt: skip
-        except OSError as exc:
+        png, npz = out / "quality_map.png", out / "quality_map.npz"
+        try:  # fixed names in the run directory, written aside and renamed in (safe_files)
+            with output_file(out, png.name) as tmp:
+                render_png(self.map.channels(), self.map.names, tmp,
+                           cell_m=self.map_cfg.cell_size_m)  # fmt: skip
+            with output_file(out, npz.name) as tmp:
+                np.savez_compressed(
+                    tmp, channels=self.map.to_uint8(), names=np.array(self.map.names),
+                    origin_xy_m=np.array(self.map.origin_xy_m), cell_size_m=self.map_cfg.cell_size_m,
+                )  # fmt: skip
+        except (OSError, ValueError) as exc:
             response.success, response.message = False, f"save failed: {exc}"
             return response
         response.success, response.message = True, f"{png}, {npz}"

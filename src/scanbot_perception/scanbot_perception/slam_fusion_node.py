@@ -24,6 +24,7 @@ from tf2_msgs.msg import TFMessage
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.cloud_codec import FLOAT32, UINT32, fields_to_dtype
+from scanbot_common.core.safe_files import output_file
 from scanbot_common.core.transforms import invert, se2_to_matrix
 from scanbot_common.node_utils import declare_config, run_node
 from scanbot_perception.config import (
@@ -333,30 +334,32 @@ class SlamFusionNode(Node):
         self.diag_pub.publish(diagnostics(self, msg, values, self.rejects, warn))
 
     def save(self, directory: Path) -> list[Path]:
-        """Write the mesh (by instance and by category), the object summary and trajectory."""
-        directory.mkdir(parents=True, exist_ok=True)
+        """Write the mesh (by instance and by category), the object summary and trajectory:
+        fixed names in ``directory``, each written aside and renamed in (never through a
+        symlink planted there: ``scanbot_common.core.safe_files``)."""
         centres, inst = self.objects.centres(), self.objects.instance[: len(self.objects)]
-        paths = [
-            export_ply(directory / "mesh_instances.ply", self.tsdf, centres, inst),
-            export_ply(
-                directory / "mesh_categories.ply", self.tsdf, centres, inst, self.categories,
-                colour_by="category",
-            ),
-        ]  # fmt: skip
+        paths = []
+        for name, colour_by in (("mesh_instances.ply", "instance"),
+                                ("mesh_categories.ply", "category")):  # fmt: skip
+            with output_file(directory, name) as tmp:
+                export_ply(tmp, self.tsdf, centres, inst,
+                           self.categories if colour_by == "category" else None,
+                           colour_by=colour_by)  # fmt: skip
+            paths.append(directory / name)
         summary = {
             str(k): {**v, "category": self.categories.get(k, "")}
             for k, v in self.objects.summary().items()
         }
-        p = directory / "objects.json"
-        p.write_text(json.dumps(summary, indent=1) + "\n")
-        paths.append(p)
-        p = directory / "trajectory.csv"
+        with output_file(directory, "objects.json") as tmp:
+            tmp.write_text(json.dumps(summary, indent=1) + "\n")
+        paths.append(directory / "objects.json")
         rows = ["stamp_ns,x_m,y_m,z_m,yaw_rad"] + [
             f"{s},{T[0, 3]:.4f},{T[1, 3]:.4f},{T[2, 3]:.4f},{pose_core.yaw_of(T):.5f}"
             for s, T in self.trajectory
         ]
-        p.write_text("\n".join(rows) + "\n")
-        paths.append(p)
+        with output_file(directory, "trajectory.csv") as tmp:
+            tmp.write_text("\n".join(rows) + "\n")
+        paths.append(directory / "trajectory.csv")
         return paths
 
     def _on_save(self, request, response):
@@ -366,7 +369,7 @@ class SlamFusionNode(Node):
         directory = Path(self.cfg.output_dir)
         try:
             paths = self.save(directory)
-        except OSError as exc:
+        except (OSError, ValueError) as exc:
             response.success, response.message = False, f"save failed: {exc}"
             return response
         response.success = True

@@ -443,3 +443,28 @@ def test_map_to_odom_is_published_with_the_odometry_of_the_pose_stamp(rclpy_cont
         np.testing.assert_allclose(st.T @ T_odom_base, T_map_base, atol=1e-9)
     finally:
         h.close()
+
+
+def test_the_save_service_refuses_a_symlink_planted_in_the_run_directory(qmap, tmp_path):
+    """A file the save service writes, replaced by a symlink to something else, is not
+    written through: the service answers why and the link's target is untouched."""
+    node = qmap.node
+    pose_pub = qmap.pub(Odometry, "/scanbot/pose", qos.COMMAND)
+    pose = cv.transform_to_odometry(base_pose(0.0, 0.0, 0.0), "map", "base_link", 1 * SEC)
+    assert qmap.spin_until(lambda: node.map is not None, resend=lambda: pose_pub.publish(pose))
+    run = tmp_path / "run"
+    run.mkdir(exist_ok=True)
+    victim = tmp_path / "victim.png"
+    victim.write_bytes(b"precious")
+    (run / "quality_map.png").symlink_to(victim)
+    client = qmap.driver.create_client(Trigger, "/scanbot/quality_map/save")
+    assert qmap.spin_until(lambda: client.service_is_ready())
+    fut = client.call_async(Trigger.Request())
+    assert qmap.spin_until(fut.done, timeout_s=30)
+    assert not fut.result().success and "symlink" in fut.result().message
+    assert victim.read_bytes() == b"precious"
+    (run / "quality_map.png").unlink()  # the link gone, the same service writes the file
+    fut = client.call_async(Trigger.Request())
+    assert qmap.spin_until(fut.done, timeout_s=30)
+    assert fut.result().success and (run / "quality_map.png").is_file()
+    assert not (run / "quality_map.png").is_symlink()

@@ -249,7 +249,8 @@ class _Segment:
         msgtype = bag._topics[topic]
         if msgtype not in self._schemas:
             self._schemas[msgtype] = self._w.register_schema(
-                name=msgtype, encoding="ros2msg", data=bag._msgdef[msgtype].encode())
+                name=msgtype, encoding="ros2msg", data=bag._msgdef[msgtype].encode()
+            )
         self._channels[topic] = self._w.register_channel(
             topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
             metadata={"offered_qos_profiles": bag._qos_text[topic]})  # fmt: skip
