@@ -10,6 +10,8 @@ A graph file is a valid ``ros2 launch`` YAML file, so on a full ROS install
         exec: slam_fusion
         name: slam_fusion
         on_exit: shutdown            # optional: the graph ends when this node exits
+        respawn: true                # optional: restarted when it dies (bounded, back-off)
+        respawn_delay: 1.0           # optional: seconds before the first restart (doubling)
         param:
         - {from: "$(find-pkg-share scanbot_perception)/config/slam_fusion.yaml"}
         - {name: use_sim_time, value: true}
@@ -44,6 +46,10 @@ class NodeSpec:
     remaps: tuple[tuple[str, str], ...] = ()
     args: tuple[str, ...] = ()
     on_exit_shutdown: bool = False
+    #: restarted by the launcher when it dies (ROS 2 launch's ``respawn``), after
+    #: ``respawn_delay`` seconds, doubling with each restart, at most the launcher's limit
+    respawn: bool = False
+    respawn_delay: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -147,7 +153,7 @@ def _parse_node(body: dict, variables: dict[str, str], where: str) -> NodeSpec:
         if not isinstance(body.get(key), str) or not body[key]:
             raise ValueError(f"{where}: '{key}' is required")
     unknown = set(body) - {"pkg", "exec", "name", "param", "remap", "args", "on_exit",
-                           "namespace", "output"}  # fmt: skip
+                           "namespace", "output", "respawn", "respawn_delay"}  # fmt: skip
     if unknown:
         raise ValueError(f"{where}: unsupported keys {sorted(unknown)}")
     files, params = [], []
@@ -166,6 +172,22 @@ def _parse_node(body: dict, variables: dict[str, str], where: str) -> NodeSpec:
     on_exit = body.get("on_exit")
     if on_exit not in (None, "shutdown"):
         raise ValueError(f"{where}.on_exit: only 'shutdown' is supported, got {on_exit!r}")
+    respawn = sub(body.get("respawn", False))
+    if isinstance(respawn, str):
+        if respawn.lower() not in ("true", "false"):
+            raise ValueError(f"{where}.respawn: true or false, got {respawn!r}")
+        respawn = respawn.lower() == "true"
+    if not isinstance(respawn, bool):
+        raise ValueError(f"{where}.respawn: true or false, got {respawn!r}")
+    if respawn and on_exit == "shutdown":
+        raise ValueError(f"{where}: a node whose exit ends the graph cannot respawn")
+    try:
+        delay = float(sub(body.get("respawn_delay", 1.0)))
+    except (TypeError, ValueError):
+        delay = float("nan")
+    if not (0.0 <= delay <= 600.0):
+        raise ValueError(f"{where}.respawn_delay: seconds in [0, 600], got "
+                         f"{body.get('respawn_delay')!r}")  # fmt: skip
     return NodeSpec(
         pkg=sub(body["pkg"]),
         exec=sub(body["exec"]),
@@ -175,6 +197,8 @@ def _parse_node(body: dict, variables: dict[str, str], where: str) -> NodeSpec:
         remaps=tuple(remaps),
         args=tuple(shlex.split(sub(body.get("args", "")))),
         on_exit_shutdown=on_exit == "shutdown",
+        respawn=respawn,
+        respawn_delay=delay,
     )
 
 

@@ -7,7 +7,9 @@ name, and supervises:
 - a node marked ``on_exit: shutdown`` exiting (normally: the mission ended) shuts the graph down
   cleanly and the run succeeds if it exited 0;
 - any other node exiting is a failure: the launcher reports its name, exit code and last log
-  lines, then shuts everything down;
+  lines, then shuts everything down — unless the node is marked ``respawn``: then it is
+  started again after ``respawn_delay`` s (doubling with each restart, at most 60 s), at most
+  ``max_respawns`` times, each restart reported; beyond that it is a failure as above;
 - Ctrl-C (SIGINT) or SIGTERM shuts everything down: SIGINT to each node, SIGTERM after
   ``grace_s``, SIGKILL after twice that.
 
@@ -82,6 +84,7 @@ class Launcher:
         extra_env: dict[str, str] | None = None,
         log_dir=None,
         console=None,
+        max_respawns: int = 3,
     ):
         self.graph = graph
         self.env = dds.node_environment(domain_id=domain_id, discovery_range=discovery_range)
@@ -94,6 +97,12 @@ class Launcher:
         self._launcher_log = None
         self._lock = threading.Lock()
         self.procs: list[_Proc] = []
+        if not (isinstance(max_respawns, int) and max_respawns >= 0):
+            raise ValueError(f"max_respawns: an int ≥ 0, got {max_respawns!r}")
+        self.max_respawns = max_respawns
+        self.respawns: dict[str, int] = {}  # restarts so far, per node
+        self._commands: dict[str, list[str]] = {}
+        self._restart_at: dict[str, float] = {}  # node → monotonic time of its pending restart
         self._stop = threading.Event()
         self._stop_reason = ""
 
@@ -113,19 +122,34 @@ class Launcher:
             extra = {"use_sim_time": True} if self.use_sim_time else {}
             commands.append((spec, node_command(spec, exe, extra)))
         for spec, cmd in commands:
-            popen = subprocess.Popen(
-                cmd,
-                env=self.env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL,
-                text=True,
-                bufsize=1,
-                start_new_session=True,  # our Ctrl-C must not hit them before we decide
-            )
-            log = self.log_dir / f"{spec.name}.log" if self.log_dir is not None else None
-            self.procs.append(_Proc(spec, popen, self.tail_lines, self.console, log))
-            self._print(f"[launcher] started {spec.name} (pid {popen.pid})")
+            self._commands[spec.name] = cmd
+            self.procs.append(self._spawn(spec))
+            self._print(f"[launcher] started {spec.name} (pid {self.procs[-1].popen.pid})")
+
+    def _spawn(self, spec) -> _Proc:
+        popen = subprocess.Popen(
+            self._commands[spec.name],
+            env=self.env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            text=True,
+            bufsize=1,
+            start_new_session=True,  # our Ctrl-C must not hit them before we decide
+        )
+        log = self.log_dir / f"{spec.name}.log" if self.log_dir is not None else None
+        return _Proc(spec, popen, self.tail_lines, self.console, log)
+
+    def _respawn_due(self) -> None:
+        """Start the nodes whose restart time has come."""
+        now = time.monotonic()
+        for i, p in enumerate(self.procs):
+            at = self._restart_at.get(p.spec.name)
+            if at is not None and now >= at:
+                del self._restart_at[p.spec.name]
+                self.procs[i] = self._spawn(p.spec)
+                self._print(f"[launcher] respawned {p.spec.name} (pid {self.procs[i].popen.pid}, "
+                            f"restart {self.respawns[p.spec.name]}/{self.max_respawns})")  # fmt: skip
 
     def request_stop(self, reason: str) -> None:
         self._stop_reason = reason
@@ -138,19 +162,32 @@ class Launcher:
             if self._stop.is_set():
                 result = LaunchResult(False, f"stopped: {self._stop_reason}")
                 break
+            self._respawn_due()
             for p in self.procs:
+                if p.spec.name in self._restart_at:
+                    continue  # dead, restart pending
                 code = p.popen.poll()
                 if code is None:
                     continue
                 p.thread.join(timeout=1.0)
+                n = self.respawns.get(p.spec.name, 0)
+                if p.spec.respawn and not p.spec.on_exit_shutdown and n < self.max_respawns:
+                    self.respawns[p.spec.name] = n + 1
+                    delay = min(p.spec.respawn_delay * 2**n, 60.0)
+                    self._restart_at[p.spec.name] = time.monotonic() + delay
+                    self._print(f"[launcher] {p.spec.name} died with exit code {code}; "
+                                f"restarting it in {delay:.1f} s ({n + 1}/{self.max_respawns}); "
+                                f"its last line: {p.lines[-1] if p.lines else '(none)'}")  # fmt: skip
+                    continue
                 if p.spec.on_exit_shutdown:
                     result = LaunchResult(code == 0, f"{p.spec.name} exited with code {code}")
                     if code != 0:
                         result.failed_node, result.last_lines = p.spec.name, list(p.lines)
                 else:
+                    again = f" after {n} restarts" if p.spec.respawn else ""
                     result = LaunchResult(
                         False,
-                        f"node {p.spec.name} died with exit code {code}",
+                        f"node {p.spec.name} died with exit code {code}{again}",
                         failed_node=p.spec.name,
                         last_lines=list(p.lines),
                     )

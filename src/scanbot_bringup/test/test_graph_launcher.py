@@ -4,6 +4,7 @@ import io
 import stat
 import sys
 import textwrap
+import time
 
 import pytest
 
@@ -198,3 +199,63 @@ def test_every_node_log_is_kept_in_the_log_dir_and_named_on_failure(prefix, tmp_
     shown = out.getvalue()
     assert "line one" not in shown.split("last log lines")[0], "info lines stay in the log files"
     assert "about to fail" in shown and str(logs / "crasher.log") in shown
+
+
+FLAKY = """
+import pathlib, sys, time
+counter = pathlib.Path(sys.argv[1])  # the node's own argument, before --ros-args
+n = int(counter.read_text()) if counter.exists() else 0
+counter.write_text(str(n + 1))
+print(f"flaky start {n}", flush=True)
+if n < 2:
+    time.sleep(0.2)
+    sys.exit(9)  # the first two runs die
+while True:
+    time.sleep(0.05)
+"""
+
+
+def test_a_respawn_node_is_restarted_with_back_off_and_the_run_goes_on(prefix, tmp_path):
+    _, add = prefix
+    add("flaky", FLAKY)
+    add("mission", 'import time\ntime.sleep(4.0)\nprint("done", flush=True)\n')
+    counter = tmp_path / "count"
+    out = io.StringIO()
+    g = _graph(
+        f'{{pkg: fakepkg, exec: flaky, respawn: true, respawn_delay: 0.3, args: "{counter}"}}',
+        "{pkg: fakepkg, exec: mission, on_exit: shutdown}",
+    )
+    t0 = time.monotonic()
+    res = Launcher(g, domain_id=3, out=out).run(timeout_s=60)
+    log = out.getvalue()
+    assert res.ok, log
+    assert counter.read_text() == "3", "died twice, the third run stayed up"
+    assert "restarting it in 0.3 s (1/3)" in log and "restarting it in 0.6 s (2/3)" in log
+    assert "respawned flaky" in log and "[flaky] flaky start 2" in log
+    assert time.monotonic() - t0 >= 0.9  # the back-off was waited: 0.2 + 0.3 + 0.2 + 0.6
+
+
+def test_a_respawn_node_that_keeps_dying_ends_the_run_after_its_limit(prefix, tmp_path):
+    _, add = prefix
+    add("worker", WORKER)
+    add("crasher", 'import sys\nprint("bad config", flush=True)\nsys.exit(4)\n')
+    out = io.StringIO()
+    g = _graph("{pkg: fakepkg, exec: worker, on_exit: shutdown}",
+               "{pkg: fakepkg, exec: crasher, respawn: true, respawn_delay: 0.05}")  # fmt: skip
+    res = Launcher(g, domain_id=3, out=out, max_respawns=2).run(timeout_s=60)
+    assert not res.ok and res.failed_node == "crasher"
+    assert res.reason == "node crasher died with exit code 4 after 2 restarts", res.reason
+    assert "bad config" in res.last_lines
+
+
+@pytest.mark.parametrize(
+    "node, match",
+    [
+        ("{pkg: fakepkg, exec: w, respawn: maybe}", "respawn"),
+        ("{pkg: fakepkg, exec: w, respawn: true, respawn_delay: -1}", "respawn_delay"),
+        ("{pkg: fakepkg, exec: w, respawn: true, on_exit: shutdown}", "cannot respawn"),
+    ],
+)
+def test_bad_respawn_settings_are_refused(node, match):
+    with pytest.raises(ValueError, match=match):
+        _graph(node)
