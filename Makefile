@@ -9,7 +9,7 @@ PYTEST_ARGS ?=
 
 SCAN_ARGS ?=
 
-.PHONY: setup build lint test scan bench clean
+.PHONY: setup build lint test scan bench fuzz clean
 
 setup:
 	@scripts/setup.sh
@@ -29,6 +29,11 @@ test: build lint
 
 scan: build
 	@source install/setup.bash && python -m scanbot_bringup.cli scan $(SCAN_ARGS)
+
+# the node fuzzers at full strength (make test runs them with 40 examples per topic)
+fuzz: build
+	@source install/setup.bash && SCANBOT_FUZZ_EXAMPLES=1000 python -m pytest -q -s \
+	  -p no:cacheprovider src/*/test/test_fuzz_*.py
 
 bench: build
 	@source install/setup.bash && python bench/run_all.py

@@ -66,6 +66,19 @@ def test_tsdf_ignores_invalid_and_far_depth_and_rejects_inf():
         fusion.integrate(np.ones((10, 10), np.float32), INTR, T)
 
 
+def test_a_frame_with_every_return_at_or_beyond_max_depth_integrates_nothing():
+    """A far open space (every pixel ≥ max_depth_m) made Open3D raise "No block is touched"
+    and killed slam_fusion; found by the node fuzzer (test_fuzz_nodes.py)."""
+    fusion = TSDFFusion(SMALL_TSDF)
+    T = base_pose(0, 0, 0) @ MOUNT
+    for d in (SMALL_TSDF.max_depth_m, SMALL_TSDF.max_depth_m + 0.5, 60.0):
+        assert fusion.integrate(np.full((60, 80), d, np.float32), INTR, T) == 0
+    assert fusion.frames == 0 and fusion.surface_points().shape == (0, 3)
+    near = np.full((60, 80), SMALL_TSDF.max_depth_m, np.float32)
+    near[20:40, 30:50] = 1.5  # one patch in range: integrated as before
+    assert fusion.integrate(near, INTR, T) > 0 and fusion.frames == 1
+
+
 def _observe(om, x):
     T = base_pose(x, 0.0, 0.0) @ MOUNT
     depth, ids = render(INTR, T, ROOM, [BOX])

@@ -74,17 +74,25 @@ class TSDFFusion:
         (camera optical frame → map). Returns the number of blocks touched."""
         depth = check_depth(depth_m, intr)
         T_map_camera = transforms.check_transform(T_map_camera, "T_map_camera")
-        depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+        cfg = self.cfg
+        # only returns Open3D will integrate: a frame with none (a far open space, every pixel
+        # at or beyond max_depth_m) made Open3D raise "No block is touched" — found by fuzzing
+        inside = np.isfinite(depth) & (depth > 0) & (depth < cfg.max_depth_m)
+        depth = np.where(inside, depth, 0.0).astype(np.float32)
         if not depth.any():
             return 0
         img = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(depth)))
         K = self._intrinsic(intr)
         # Open3D wants the extrinsic world→camera: T_camera_map = inverse of the camera pose.
         extrinsic = o3c.Tensor(transforms.invert(T_map_camera), o3c.float64)
-        cfg = self.cfg
-        blocks = self.vbg.compute_unique_block_coordinates(
-            img, K, extrinsic, 1.0, cfg.max_depth_m, cfg.trunc_voxel_multiplier
-        )
+        try:
+            blocks = self.vbg.compute_unique_block_coordinates(
+                img, K, extrinsic, 1.0, cfg.max_depth_m, cfg.trunc_voxel_multiplier
+            )
+        except RuntimeError as exc:
+            if "No block is touched" in str(exc):
+                return 0
+            raise
         if blocks.shape[0] == 0:
             return 0
         self.vbg.integrate(
