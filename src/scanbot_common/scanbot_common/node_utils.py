@@ -9,10 +9,12 @@ executable (ros2/demos style: spin, exit quietly on Ctrl-C or external shutdown,
 from __future__ import annotations
 
 import dataclasses
+from collections import Counter
 from collections.abc import Callable
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -86,3 +88,29 @@ def run_node(factory: Callable[[], Node], args=None) -> None:
                 close()
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+class RejectCounter:
+    """Counts skipped inputs by reason and logs each, at most once per ``throttle_s`` per
+    reason (a steady clock: log throttling must not stall with a paused /clock)."""
+
+    def __init__(self, node: Node, throttle_s: float = 2.0):
+        self.node = node
+        self.counts: Counter[str] = Counter()
+        self.throttle_ns = int(throttle_s * 1e9)
+        self.last_reason = ""
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._logged: dict[str, int] = {}
+
+    def __call__(self, reason: str, detail: str) -> None:
+        self.counts[reason] += 1
+        self.last_reason = f"{reason}: {detail}"
+        now = self._steady.now().nanoseconds
+        if now - self._logged.get(reason, -self.throttle_ns) >= self.throttle_ns:
+            self._logged[reason] = now
+            n = self.counts[reason]
+            self.node.get_logger().warning(f"skipped input ({reason}, {n} so far): {detail}")
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())

@@ -33,7 +33,7 @@ from scanbot_common.conversions import (
     transform_to_pose_stamped,
 )
 from scanbot_common.core.transforms import check_finite, matrix_to_se2, se2_to_matrix
-from scanbot_common.node_utils import run_node
+from scanbot_common.node_utils import RejectCounter, run_node
 from scanbot_common.qos import TF, qos_from_name
 from scanbot_navigation.config import NavigatorConfig
 from scanbot_navigation.core.navigator import Navigator, NavResult
@@ -93,6 +93,7 @@ class NavigatorNode(Node):
         self._T_map_odom = None  # latest map→odom (pose_source odometry_tf) and when it came
         self._map_odom_time_s = -math.inf
         self.pose_updates = 0  # poses the control loop has been given
+        self.rejects = RejectCounter(self)  # skipped inputs by reason, in /diagnostics
         self._stopped = True
         self._last_level = DiagnosticStatus.OK
         self._pending: _PendingGoal | None = None
@@ -127,7 +128,7 @@ class NavigatorNode(Node):
             grid = occupancy_to_grid(msg)
             self.nav.set_map(grid)
         except ValueError as e:
-            self.get_logger().warning(f"occupancy grid ignored: {e}", throttle_duration_sec=5.0)
+            self.rejects("bad_occupancy", str(e))
             return
         if self._pending is not None:
             p, self._pending = self._pending, None
@@ -137,13 +138,11 @@ class NavigatorNode(Node):
         try:
             st = odometry_to_transform(msg)
         except ValueError as e:
-            self.get_logger().warning(f"pose ignored: {e}", throttle_duration_sec=5.0)
+            self.rejects("bad_pose", str(e))
             return
         if st.frame_id != self.cfg.node.map_frame:
-            self.get_logger().warning(
-                f"pose ignored: frame {st.frame_id!r} is not {self.cfg.node.map_frame!r}",
-                throttle_duration_sec=5.0,
-            )
+            self.rejects("wrong_pose_frame",
+                         f"frame {st.frame_id!r} is not {self.cfg.node.map_frame!r}")  # fmt: skip
             return
         self._set_pose(st.T)
 
@@ -166,7 +165,7 @@ class NavigatorNode(Node):
             try:
                 self._T_map_odom = tf_to_transform(edge).T
             except ValueError as e:
-                self.get_logger().warning(f"map→odom ignored: {e}", throttle_duration_sec=5.0)
+                self.rejects("bad_map_odom", str(e))
                 continue
             self._map_odom_time_s = self._now_s()
 
@@ -176,13 +175,10 @@ class NavigatorNode(Node):
         try:
             st = odometry_to_transform(msg)
         except ValueError as e:
-            self.get_logger().warning(f"odometry ignored: {e}", throttle_duration_sec=5.0)
+            self.rejects("bad_odometry", str(e))
             return
         if st.frame_id != nc.odom_frame:
-            self.get_logger().warning(
-                f"odometry ignored: frame {st.frame_id!r} is not {nc.odom_frame!r}",
-                throttle_duration_sec=5.0,
-            )
+            self.rejects("wrong_odometry_frame", f"frame {st.frame_id!r} is not {nc.odom_frame!r}")
             return
         if self._T_map_odom is None:
             return  # not localised yet
@@ -231,6 +227,7 @@ class NavigatorNode(Node):
 
     def _reject(self, source, reason, goal_id=None, xy=None) -> None:
         self.get_logger().warning(f"goal from {source} rejected: {reason}")
+        self.rejects.counts[f"goal_{source}"] += 1  # the result message says why
         out = {"goal_id": goal_id, "source": source, "status": "rejected", "reason": reason,
                "goal_xy": None if xy is None else [float(v) for v in xy]}  # fmt: skip
         self._last_level = DiagnosticStatus.WARN
@@ -300,6 +297,9 @@ class NavigatorNode(Node):
     def _publish_diagnostics(self) -> None:
         st = dict(self.nav.status())
         st["pose_source"] = self._pose_input()
+        st["rejected_total"] = self.rejects.total
+        st["last_rejection"] = self.rejects.last_reason
+        st.update({f"rejected.{k}": v for k, v in sorted(self.rejects.counts.items())})
         st["pose_updates"] = self.pose_updates
         if self.cfg.node.pose_source == "odometry_tf":
             age = self._now_s() - self._map_odom_time_s

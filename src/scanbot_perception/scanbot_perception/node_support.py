@@ -4,14 +4,14 @@ stamped pose buffers and the category table. Parameters: :mod:`scanbot_common.no
 from __future__ import annotations
 
 import json
-from collections import Counter, deque
+from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from scanbot_common.node_utils import RejectCounter  # noqa: F401 - re-exported for the nodes
 from scanbot_perception.core.se3 import blend
 
 
@@ -26,32 +26,6 @@ def reject_runtime_changes(node: Node) -> None:
         )
 
     node.add_on_set_parameters_callback(_check)
-
-
-class RejectCounter:
-    """Counts skipped inputs by reason and logs each, at most once per ``throttle_s`` per
-    reason (a steady clock: log throttling must not stall with a paused /clock)."""
-
-    def __init__(self, node: Node, throttle_s: float = 2.0):
-        self.node = node
-        self.counts: Counter[str] = Counter()
-        self.throttle_ns = int(throttle_s * 1e9)
-        self.last_reason = ""
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._logged: dict[str, int] = {}
-
-    def __call__(self, reason: str, detail: str) -> None:
-        self.counts[reason] += 1
-        self.last_reason = f"{reason}: {detail}"
-        now = self._steady.now().nanoseconds
-        if now - self._logged.get(reason, -self.throttle_ns) >= self.throttle_ns:
-            self._logged[reason] = now
-            n = self.counts[reason]
-            self.node.get_logger().warning(f"skipped input ({reason}, {n} so far): {detail}")
-
-    @property
-    def total(self) -> int:
-        return sum(self.counts.values())
 
 
 def diagnostics(
