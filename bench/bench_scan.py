@@ -1,0 +1,107 @@
+"""Wall time of `scan` (the real multi-process graph) and what each node costs.
+
+Runs ``python -m scanbot_bringup.cli scan`` (the default small house, as `make scan`) and
+samples every node process's CPU time (``/proc/<pid>/stat``) while it runs. Reports the wall
+time of the whole command and of the mission, the simulated time, the real-time factor, and
+per node its CPU seconds and share of the mission's wall time — which node the lockstep chain
+(sim → slam_fusion → quality_map → sim) waits on. The machine's load average at the start is
+recorded: figures taken while other jobs run are not the machine's best.
+
+Run: ``source install/setup.bash && python bench/bench_scan.py [--seed 100000]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from _report import write  # noqa: E402
+
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _node_cpu() -> dict[str, float]:
+    """CPU seconds (user + system) of every running ScanBot node process, by node name."""
+    out = {}
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            stat = Path(f"/proc/{pid}/stat").read_text()
+        except OSError:
+            continue
+        exe = cmd[0].decode(errors="replace") if cmd else ""
+        if "/lib/scanbot_" not in exe:
+            continue
+        name = next((c.decode().split(":=", 1)[1] for c in cmd if c.startswith(b"__node:=")),
+                    Path(exe).name)  # fmt: skip
+        fields = stat.rsplit(")", 1)[1].split()
+        out[name] = (int(fields[11]) + int(fields[12])) / TICK
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seed", type=int, default=100000)
+    args = ap.parse_args()
+    load = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        run = Path(tmp) / "run"
+        cmd = [sys.executable, "-m", "scanbot_bringup.cli", "scan", "--out", str(run),
+               "--seed", str(args.seed), "--console", "plain"]  # fmt: skip
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        cpu: dict[str, float] = {}
+        first_node = mission_end = None
+        for line in proc.stdout:
+            now = time.perf_counter()
+            sample = _node_cpu()
+            if sample and first_node is None:
+                first_node = now
+            for k, v in sample.items():
+                cpu[k] = max(cpu.get(k, 0.0), v)
+            if "[launcher] finished" in line or "[launcher] FAILED" in line:
+                mission_end = now
+        proc.wait()
+        total = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise SystemExit(f"scan failed (exit {proc.returncode})")
+        m = json.loads((run / "metrics.json").read_text())
+    sim_s = float(m["mission"]["time_s"])
+    mission_wall = (mission_end or time.perf_counter()) - (first_node or t0)
+    rows = "\n".join(f"| `{k}` | {v:.0f} s | {100 * v / mission_wall:.0f} % |"
+                     for k, v in sorted(cpu.items(), key=lambda kv: -kv[1]))  # fmt: skip
+    md = f"""## `scan` wall time and cost per node (`bench/bench_scan.py`)
+
+The default small house (seed {args.seed}), the real multi-process graph in lockstep, GT poses,
+realistic sensor. Load average at the start: {load:.1f} (on {os.cpu_count()} cores: other jobs
+were running when this is above ~0.5).
+
+| | |
+|---|---|
+| whole `scan` command (start-up, mission, bag merge, metrics) | {total:.0f} s |
+| mission (first node up → mission ends) | {mission_wall:.0f} s |
+| simulated time | {sim_s:.0f} s (real-time factor {sim_s / mission_wall:.2f}) |
+| result | MC {m["mc"]:.3f}, SC@5 cm {m["sc"]["0.05"]:.3f}, {m["distance_m"]:.1f} m |
+
+| node | CPU | of the mission's wall time |
+|---|---|---|
+{rows}"""
+    data = {"total_s": total, "mission_wall_s": mission_wall, "sim_s": sim_s, "load": load,
+            "node_cpu_s": cpu, "mc": m["mc"], "sc": m["sc"], "distance_m": m["distance_m"]}  # fmt: skip
+    write("scan", data, md, f"python bench/bench_scan.py --seed {args.seed}")
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
