@@ -9,7 +9,9 @@ name, and supervises:
 - any other node exiting is a failure: the launcher reports its name, exit code and last log
   lines, then shuts everything down — unless the node is marked ``respawn``: then it is
   started again after ``respawn_delay`` s (doubling with each restart, at most 60 s), at most
-  ``max_respawns`` times, each restart reported; beyond that it is a failure as above;
+  ``max_respawns`` times, each restart reported, with the ROS parameter
+  ``restore_checkpoint:=true`` added (a node that checkpoints its state resumes from it);
+  beyond that it is a failure as above;
 - Ctrl-C (SIGINT) or SIGTERM shuts everything down: SIGINT to each node, SIGTERM after
   ``grace_s``, SIGKILL after twice that.
 
@@ -126,9 +128,12 @@ class Launcher:
             self.procs.append(self._spawn(spec))
             self._print(f"[launcher] started {spec.name} (pid {self.procs[-1].popen.pid})")
 
-    def _spawn(self, spec) -> _Proc:
+    def _spawn(self, spec, restart: bool = False) -> _Proc:
+        cmd = self._commands[spec.name]
+        if restart:  # a node that checkpoints its state resumes from it (others ignore it)
+            cmd = [*cmd, "-p", "restore_checkpoint:=true"]
         popen = subprocess.Popen(
-            self._commands[spec.name],
+            cmd,
             env=self.env,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
@@ -147,7 +152,7 @@ class Launcher:
             at = self._restart_at.get(p.spec.name)
             if at is not None and now >= at:
                 del self._restart_at[p.spec.name]
-                self.procs[i] = self._spawn(p.spec)
+                self.procs[i] = self._spawn(p.spec, restart=True)
                 self._print(f"[launcher] respawned {p.spec.name} (pid {self.procs[i].popen.pid}, "
                             f"restart {self.respawns[p.spec.name]}/{self.max_respawns})")  # fmt: skip
 

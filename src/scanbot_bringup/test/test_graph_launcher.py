@@ -206,7 +206,7 @@ import pathlib, sys, time
 counter = pathlib.Path(sys.argv[1])  # the node's own argument, before --ros-args
 n = int(counter.read_text()) if counter.exists() else 0
 counter.write_text(str(n + 1))
-print(f"flaky start {n}", flush=True)
+print(f"flaky start {n} restore={'restore_checkpoint:=true' in sys.argv}", flush=True)
 if n < 2:
     time.sleep(0.2)
     sys.exit(9)  # the first two runs die
@@ -232,6 +232,8 @@ def test_a_respawn_node_is_restarted_with_back_off_and_the_run_goes_on(prefix, t
     assert counter.read_text() == "3", "died twice, the third run stayed up"
     assert "restarting it in 0.3 s (1/3)" in log and "restarting it in 0.6 s (2/3)" in log
     assert "respawned flaky" in log and "[flaky] flaky start 2" in log
+    # the first start is plain; each restart asks the node to resume from its checkpoint
+    assert "flaky start 0 restore=False" in log and "flaky start 2 restore=True" in log
     assert time.monotonic() - t0 >= 0.9  # the back-off was waited: 0.2 + 0.3 + 0.2 + 0.6
 
 

@@ -10,6 +10,8 @@ quality_map:
     occupancy_period_s: 0.0
     diagnostics_period_s: 1.0
     max_pose_age_s: 0.2
+    checkpoint_period_s: 10.0   # map to <output_dir>/checkpoint/ (atomic)
+    restore_checkpoint: false   # the launcher sets it true when it respawns the node
     output_dir: "runs/perception"
     map:
       map_size_m: 36.0

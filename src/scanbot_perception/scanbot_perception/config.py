@@ -369,10 +369,16 @@ class QualityMapNodeConfig:
     diagnostics_period_s: float = 1.0
     #: A frame cloud is placed with the latest pose no older than this (seconds).
     max_pose_age_s: float = 0.2
+    #: Write the map to ``<output_dir>/checkpoint/quality_map.npz`` this often (wall seconds,
+    #: atomically, only when it changed; 0 = never).
+    checkpoint_period_s: float = 10.0
+    #: Start from that checkpoint (the launcher sets it when it respawns the node, so a
+    #: restarted node keeps its map; a fresh start never picks up an old run's map).
+    restore_checkpoint: bool = False
 
     def __post_init__(self):
         _positive(self, "diagnostics_period_s", "max_pose_age_s")
-        for name in ("publish_period_s", "occupancy_period_s"):
+        for name in ("publish_period_s", "occupancy_period_s", "checkpoint_period_s"):
             p = getattr(self, name)
             if not (isinstance(p, int | float) and math.isfinite(p) and p >= 0):
                 raise ValueError(f"{name}: must be finite and ≥ 0, got {p}")

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String, UInt8MultiArray
@@ -60,6 +61,47 @@ class QualityMapNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
         self.create_service(Trigger, cfg.quality_map_topic + "/save", self._on_save)
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
+        self.checkpoint_path = Path(self.get_parameter("output_dir").value) / "checkpoint" / (
+            "quality_map.npz")  # fmt: skip
+        self._checkpointed_updates = -1
+        if cfg.restore_checkpoint:
+            self._restore()
+        if cfg.checkpoint_period_s > 0:  # wall time: a paused /clock must not stop it
+            self.create_timer(cfg.checkpoint_period_s, self.checkpoint,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))  # fmt: skip
+
+    # ------------------------------------------------------------------ checkpoint
+
+    def checkpoint(self) -> bool:
+        """Write the map (and the frame count) if it changed since the last checkpoint."""
+        if self.map is None or self.map.updates == self._checkpointed_updates:
+            return False
+        try:
+            with output_file(self.checkpoint_path.parent, self.checkpoint_path.name) as tmp:
+                np.savez(tmp, frames=np.int64(self.frames), **self.map.state())
+        except (OSError, ValueError) as exc:
+            self.get_logger().error(f"checkpoint failed: {exc}", throttle_duration_sec=30.0)
+            return False
+        self._checkpointed_updates = self.map.updates
+        return True
+
+    def _restore(self) -> None:
+        """Resume from the run directory's checkpoint, if there is a usable one."""
+        if not self.checkpoint_path.is_file():
+            return
+        try:
+            with np.load(self.checkpoint_path, allow_pickle=False) as z:
+                self.map = QualityMap.from_state(self.map_cfg, z)
+                self.frames = int(z["frames"])
+        except (OSError, ValueError, KeyError) as exc:
+            self.get_logger().warning(f"checkpoint {self.checkpoint_path} not restored: {exc}; "
+                                      "starting with an empty map")  # fmt: skip
+            self.map, self.frames = None, 0
+            return
+        self.map.set_categories(self.categories)
+        self._checkpointed_updates = self.map.updates
+        self.get_logger().info(f"restored the quality map from {self.checkpoint_path} "
+                               f"({self.frames} frames)")  # fmt: skip
 
     # ------------------------------------------------------------------ inputs
 

@@ -468,3 +468,41 @@ def test_the_save_service_refuses_a_symlink_planted_in_the_run_directory(qmap, t
     assert qmap.spin_until(fut.done, timeout_s=30)
     assert fut.result().success and (run / "quality_map.png").is_file()
     assert not (run / "quality_map.png").is_symlink()
+
+
+def test_quality_map_checkpoints_and_a_restarted_node_resumes_its_map(rclpy_context, tmp_path):
+    """The map goes to <output_dir>/checkpoint/ atomically; a node started with
+    restore_checkpoint (as the launcher respawns it) has the same map and frame count; a
+    fresh start does not pick it up; a corrupt checkpoint is refused with a warning."""
+    run = tmp_path / "run"
+    params = [Parameter("map.map_size_m", value=9.0), Parameter("output_dir", value=str(run)),
+              Parameter("checkpoint_period_s", value=0.0)]  # fmt: skip
+    h = Harness(rclpy_context, QualityMapNode(context=rclpy_context, parameter_overrides=params))
+    node = h.node
+    pose_pub = h.pub(Odometry, "/scanbot/pose", qos.COMMAND)
+    cloud_pub = h.pub(PointCloud2, "/scanbot/frame_cloud", qos.SENSOR)
+    for k in range(1, 4):
+        pose = cv.transform_to_odometry(base_pose(0.2 * k, 0.0, 0.0), "map", "base_link", k * SEC)
+        cloud = _cloud(k * SEC, [[1.5, 0.1 * k, 0.5], [1.0, -0.5, 0.0]], np.array([3, 0]))
+        assert h.spin_until(lambda k=k: node.frames == k,
+                            resend=lambda p=pose, c=cloud: (pose_pub.publish(p),
+                                                            cloud_pub.publish(c)))  # fmt: skip
+    assert node.checkpoint() and not node.checkpoint(), "written once, then nothing changed"
+    ckpt = run / "checkpoint" / "quality_map.npz"
+    assert ckpt.is_file() and [p.name for p in ckpt.parent.iterdir()] == ["quality_map.npz"]
+    raw, frames = node.map.raw().copy(), node.frames
+    h.close()
+
+    fresh = QualityMapNode(context=rclpy_context, parameter_overrides=params)
+    assert fresh.map is None and fresh.frames == 0, "a fresh start ignores the old run"
+    fresh.destroy_node()
+    again = QualityMapNode(context=rclpy_context, parameter_overrides=[
+        *params, Parameter("restore_checkpoint", value=True)])  # fmt: skip
+    assert again.frames == frames
+    np.testing.assert_array_equal(again.map.raw(), raw)
+    again.destroy_node()
+    ckpt.write_bytes(b"not a checkpoint")
+    broken = QualityMapNode(context=rclpy_context, parameter_overrides=[
+        *params, Parameter("restore_checkpoint", value=True)])  # fmt: skip
+    assert broken.map is None and broken.frames == 0, "starts empty, says why"
+    broken.destroy_node()

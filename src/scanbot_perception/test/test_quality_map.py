@@ -354,3 +354,27 @@ def test_observation_rebuilt_from_the_published_map_equals_the_maps_own():
         np.testing.assert_allclose(exact, own, atol=1e-6)
     with pytest.raises(ValueError, match="do not fit"):
         observation_from_channels(m.to_uint8(), (0, 0), 3, 9, 21)
+
+
+def test_state_round_trip_gives_the_same_map_and_observations():
+    """A checkpoint's arrays rebuild the map exactly, pooled maps and trajectory clock too."""
+    cfg = QualityMapConfig(map_size_m=9.0, crop_pool=3, global_pool=9)
+    m = QualityMap(cfg, (0.3, -0.2))
+    m.set_categories({1: "chair", 2: "table"})
+    for pts, inst, agent in _random_frames(cfg, 12, seed=5):
+        m.update(pts, inst, agent, float(agent[0]))
+    back = QualityMap.from_state(cfg, {k: np.array(v) for k, v in m.state().items()})
+    back.set_categories({1: "chair", 2: "table"})
+    np.testing.assert_array_equal(back.raw(), m.raw())
+    for k in m.pools:
+        np.testing.assert_array_equal(back.pooled(k), m.pooled(k))
+    assert (back.updates, back.clock, back.origin_xy_m) == (m.updates, m.clock, m.origin_xy_m)
+    np.testing.assert_array_equal(back.observation(), m.observation())
+    # the next frame lands the same on both
+    pts, inst, agent = _random_frames(cfg, 1, seed=9)[0]
+    m.update(pts, inst, agent, 0.1)
+    back.update(pts, inst, agent, 0.1)
+    np.testing.assert_array_equal(back.raw(), m.raw())
+    other = QualityMapConfig(map_size_m=9.0, crop_pool=3, global_pool=9, max_height_m=1.4)
+    with pytest.raises(ValueError, match="another QualityMapConfig"):
+        QualityMap.from_state(other, m.state())

@@ -19,8 +19,9 @@ maintained incrementally (max commutes with max-pooling).
 
 from __future__ import annotations
 
+import json
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numba as nb
 import numpy as np
@@ -324,6 +325,56 @@ class QualityMap:
         return self.apply(
             self.contributions(points_map, instance, agent_xy_m, agent_yaw_rad=agent_yaw_rad)
         )
+
+    # ------------------------------------------------------------------ checkpoint
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Everything the map knows, as arrays (``from_state`` rebuilds it; the pooled maps and
+        the category lookup are derived and not stored)."""
+        lp = self._last_pose
+        return {
+            "layers": self.layers,
+            "last_visit": self.last_visit,
+            "origin_xy_m": np.asarray(self.origin_xy_m, np.float64),
+            "updates": np.int64(self.updates),
+            "clock": np.float64(self.clock),
+            "last_pose": np.array(
+                [np.nan] * 3 if lp is None else [lp[0], lp[1], np.nan if lp[2] is None else lp[2]]
+            ),  # fmt: skip
+            "agent_cell": np.array([-1, -1] if self.agent_cell is None else self.agent_cell),
+            "config": np.array(json.dumps(asdict(self.cfg), sort_keys=True)),
+        }
+
+    @classmethod
+    def from_state(cls, cfg: QualityMapConfig, state) -> QualityMap:
+        """The map of a :meth:`state` (e.g. a checkpoint's arrays); ValueError if it was made
+        with another configuration or its arrays do not fit it."""
+        if str(state["config"]) != json.dumps(asdict(cfg), sort_keys=True):
+            raise ValueError("quality map state: made with another QualityMapConfig")
+        origin = np.asarray(state["origin_xy_m"], np.float64)
+        half = cfg.map_size_m / 2.0
+        m = cls(cfg, (float(origin[0]) + half, float(origin[1]) + half))
+        layers = np.asarray(state["layers"], np.float32)
+        last_visit = np.asarray(state["last_visit"], np.float64)
+        if layers.shape != m.layers.shape or last_visit.shape != m.last_visit.shape:
+            raise ValueError(f"quality map state: layers {layers.shape} / last visits "
+                             f"{last_visit.shape} do not fit the map {m.layers.shape}")  # fmt: skip
+        m.origin_xy_m = (float(origin[0]), float(origin[1]))
+        m.layers[:] = layers
+        m.last_visit[:] = last_visit
+        n, c = m.n, m.layers.shape[0]
+        for k, (pool, lv) in m.pools.items():
+            q = n // k
+            pool[:] = layers[:, : q * k, : q * k].reshape(c, q, k, q, k).max(axis=(2, 4))
+            lv[:] = last_visit[: q * k, : q * k].reshape(q, k, q, k).max(axis=(1, 3))
+        m.updates = int(state["updates"])
+        m.clock = float(state["clock"])
+        lp = np.asarray(state["last_pose"], np.float64)
+        m._last_pose = None if np.isnan(lp[0]) else (
+            float(lp[0]), float(lp[1]), None if np.isnan(lp[2]) else float(lp[2]))  # fmt: skip
+        ac = np.asarray(state["agent_cell"]).astype(int)
+        m.agent_cell = None if ac[0] < 0 else (int(ac[0]), int(ac[1]))
+        return m
 
     # ------------------------------------------------------------------ read-out
 
