@@ -40,8 +40,9 @@ def _node_cpu() -> dict[str, float]:
             stat = Path(f"/proc/{pid}/stat").read_text()
         except OSError:
             continue
-        exe = cmd[0].decode(errors="replace") if cmd else ""
-        if "/lib/scanbot_" not in exe:
+        # a node is `python <prefix>/lib/<pkg>/<exe> --ros-args ...` (a script with a shebang)
+        exe = next((c.decode(errors="replace") for c in cmd[:2] if b"/lib/scanbot_" in c), "")
+        if not exe:
             continue
         name = next((c.decode().split(":=", 1)[1] for c in cmd if c.startswith(b"__node:=")),
                     Path(exe).name)  # fmt: skip
