@@ -36,6 +36,7 @@ launch:
     name: navigator
     param:
     - {from: "$(find-pkg-share scanbot_navigation)/config/navigator.yaml"}
+    - {name: node.pose_source, value: odometry_tf}   # control at the odometry rate (Nav2-style)
     - {name: node.odom_topic, value: $(var odom_topic)}
     remap:
     - {from: /cmd_vel, to: $(var cmd_vel_topic)}

@@ -47,7 +47,7 @@ navigator:
       control_rate_hz: 10.0
       diagnostics_rate_hz: 1.0
       occupancy_topic: "/scanbot/occupancy"
-      pose_source: "odometry_tf"   # odometry ∘ map→odom from /tf (Nav2-style) | pose_topic
+      pose_source: "pose_topic"   # | odometry_tf: odometry ∘ map→odom from /tf (Nav2-style)
       odom_topic: "/odom"
       odom_frame: "odom"
       map_odom_timeout_s: 2.0

@@ -205,11 +205,12 @@ class NodeConfig:
     control_rate_hz: float = 10.0
     diagnostics_rate_hz: float = 1.0
     occupancy_topic: str = "/scanbot/occupancy"
-    #: where the control loop's pose comes from: "odometry_tf" (as Nav2: every odometry
-    #: message on odom_topic composed with the latest map→odom from /tf, so the pose is fresh
-    #: at the odometry rate between SLAM updates) or "pose_topic" (the SLAM pose on pose_topic
-    #: alone, at its own rate)
-    pose_source: str = "odometry_tf"
+    #: where the control loop's pose comes from: "pose_topic" (the SLAM pose on pose_topic, at
+    #: its own rate) or "odometry_tf" (as Nav2: every odometry message on odom_topic composed
+    #: with the latest map→odom from /tf, fresh at the odometry rate between SLAM updates).
+    #: pose_topic is the default because it scanned better in the simulator (docs/navigation.md,
+    #: "Pose source"); the robot graph uses odometry_tf.
+    pose_source: str = "pose_topic"
     odom_topic: str = "/odom"
     odom_frame: str = "odom"
     #: with odometry_tf: a map→odom older than this (node clock) no longer places the robot

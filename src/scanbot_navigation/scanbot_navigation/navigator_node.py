@@ -1,8 +1,8 @@
 """The navigator node: occupancy + pose + goals in; /cmd_vel, path, per-goal results out.
 
-The control loop's pose (``node.pose_source``): by default every odometry message composed
-with the latest map→odom on /tf (REP-105, as Nav2 controls), so between two SLAM updates the
-robot is still placed at the odometry rate; or the SLAM pose topic alone.
+The control loop's pose (``node.pose_source``): the SLAM pose topic (the default), or every
+odometry message composed with the latest map→odom on /tf (REP-105, as Nav2 controls), so
+between two SLAM updates the robot is still placed at the odometry rate (the robot graph's).
 
 Thin wrapper of :class:`scanbot_navigation.core.navigator.Navigator`. Results are
 ``std_msgs/String`` JSON (one object per goal: goal_id, source, status, reason, distance_m,

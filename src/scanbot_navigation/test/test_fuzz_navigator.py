@@ -28,8 +28,10 @@ from scanbot_navigation.navigator_node import NavigatorNode
 
 @pytest.fixture
 def nav(rclpy_context):
-    node = NavigatorNode(context=rclpy_context,
-                         parameter_overrides=[Parameter("recovery.map_wait_s", value=0.0)])  # fmt: skip
+    node = NavigatorNode(context=rclpy_context, parameter_overrides=[
+        Parameter("recovery.map_wait_s", value=0.0),
+        Parameter("node.pose_source", value="odometry_tf"),  # /odom and /tf: the most inputs
+    ])  # fmt: skip
     h = Harness(rclpy_context, node)
     yield h
     h.close()

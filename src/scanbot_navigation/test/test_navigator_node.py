@@ -165,13 +165,13 @@ def test_a_goal_that_overtakes_the_first_grid_is_started_when_the_grid_arrives(r
 def test_the_control_loop_gets_a_fresh_pose_every_step_from_odometry_and_map_to_odom(
     rclpy_context,
 ):
-    """pose_source odometry_tf (the default): the SLAM pose comes once (map→odom), odometry
+    """pose_source odometry_tf (the robot graph's): the SLAM pose comes once (map→odom), odometry
     keeps coming at 50 Hz, and every 10 Hz control step drives on a pose younger than one
     odometry period; the pose is map→odom ∘ odom→base_link, and a map→odom older than its
     timeout places the robot no more."""
     from scanbot_navigation.config import NodeConfig
 
-    assert NodeConfig().pose_source == "odometry_tf"
+    assert NodeConfig().pose_source == "pose_topic", "the default: it scanned better in sim"
     ages, poses = [], []
 
     class Watched(NavigatorNode):
