@@ -326,6 +326,11 @@ def train(cfg: TrainConfig, progress=print) -> Path:
         rng = np.random.default_rng([cfg.seed, start_it])
         progress(f"resuming after iteration {start_it - 1}")
     episodes = load_data(out / "data.npz")
+    if start_it > 0 and not episodes:
+        # DAgger aggregates every iteration's states: without them the next iterations train
+        # on their own states only (data.npz is large and not committed with the checkpoint)
+        progress(f"WARNING: {out / 'data.npz'} is missing: the states of iterations "
+                 f"0–{start_it - 1} are lost; training goes on with new states only")  # fmt: skip
     envs: dict[tuple[str, int], FastDecisionEnv] = {}
 
     def env_of(split, seed, max_decisions):
