@@ -26,7 +26,7 @@ def check_finite(values, field: str) -> np.ndarray:
 def quat_to_matrix(q, field: str = "orientation") -> np.ndarray:
     """Unit quaternion (x, y, z, w) → (3, 3) rotation matrix. Rejects NaN and non-unit input."""
     x, y, z, w = check_finite(q, field)
-    n = math.sqrt(x * x + y * y + z * z + w * w)
+    n = math.hypot(x, y, z, w)  # no overflow for huge components (found by the fuzzer)
     if abs(n - 1.0) > QUAT_NORM_TOL:
         raise ValueError(f"{field}: quaternion norm {n:.6f} is not 1 (tolerance {QUAT_NORM_TOL})")
     x, y, z, w = x / n, y / n, z / n, w / n
