@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
+from std_msgs.msg import MultiArrayDimension, UInt8MultiArray
 from std_srvs.srv import Trigger
 
 EXAMPLES = int(os.environ.get("SCANBOT_FUZZ_EXAMPLES", "40"))
@@ -147,6 +148,50 @@ def bad_goals(draw):
         if norm == 0.0 or abs(norm - 1.0) < 1e-3:
             p.x = float("nan")  # by chance valid (or the "any heading" zero quaternion)
     return m
+
+
+@st.composite
+def bad_multiarrays(draw):
+    """UInt8MultiArray maps (C × H × W, channel names in the first label) whose layout and data
+    disagree: wrong dimension count, sizes, strides or labels, or short / long data."""
+    m = UInt8MultiArray()
+    dims = draw(st.lists(st.tuples(st.sampled_from(["", "channels", "obstacle,exploration",
+                                                     "height", "width", "x" * 100]),
+                                   st.integers(0, 30), st.integers(0, 5000)),
+                         max_size=4))  # fmt: skip
+    m.layout.dim = [MultiArrayDimension(label=lbl, size=n, stride=k) for lbl, n, k in dims]
+    m.layout.data_offset = draw(st.integers(0, 10))
+    m.data = draw(st.binary(max_size=3000))
+    if len(dims) == 3:
+        c, h, w = (d[1] for d in dims)
+        if c * h * w == len(m.data) and m.layout.data_offset == 0:
+            m.data = bytes(m.data) + b"\x00"  # by chance consistent: break it
+    return m
+
+
+#: JSON texts that are no navigation result the planners can use: not JSON, not an object,
+#: or a failed ROI whose goal is not two finite numbers.
+BAD_RESULTS = st.one_of(
+    st.text(max_size=100).filter(lambda t: not t.strip().startswith(("{", "[", '"'))),
+    st.sampled_from(["null", "[]", "[1, 2]", "3", '"roi"', "true", "{", "{}x"]),
+    st.sampled_from(
+        [
+            None,
+            [],
+            [1.0],
+            [1.0, 2.0, 3.0],
+            ["a", "b"],
+            [float("nan"), 0.0],
+            [1e999, 0.0],
+            "12",
+            {"x": 1},
+        ]
+    ).map(
+        lambda g: __import__("json").dumps(
+            {"source": "roi", "status": "unreachable", **({} if g is None else {"goal_xy": g})}
+        )
+    ),
+)
 
 
 # ---------------------------------------------------------------- harness

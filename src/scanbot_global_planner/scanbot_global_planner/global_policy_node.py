@@ -11,6 +11,7 @@ no goal left). Failed ROI goals (from ``/scanbot/navigation_result``) are blackl
 from __future__ import annotations
 
 import json
+import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
@@ -33,6 +34,26 @@ from scanbot_global_planner.config import GlobalPolicyNodeConfig
 from scanbot_global_planner.core.frontier import FrontierConfig, FrontierPolicy
 from scanbot_global_planner.core.interface import GlobalObservation
 from scanbot_global_planner.core.random_roi import RandomRoiConfig, RandomRoiPolicy
+
+
+def parse_failed_roi(text: str) -> tuple[float, float] | None:
+    """A navigator result (JSON object) → the goal of a failed ROI, None for any other result;
+    ValueError when it is not a result object, or a failed ROI's ``goal_xy`` is not two finite
+    numbers. (A ``null`` here once crashed the node: found by fuzzing.)"""
+    try:
+        res = json.loads(text)
+    except ValueError as exc:
+        raise ValueError(f"not JSON: {exc}") from None
+    if not isinstance(res, dict):
+        raise ValueError(f"not a JSON object: {type(res).__name__}")
+    if res.get("source") != "roi" or res.get("status") == "succeeded":
+        return None
+    g = res.get("goal_xy")
+    if not (isinstance(g, list) and len(g) == 2 and all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            for v in g)):  # fmt: skip
+        raise ValueError(f"failed ROI without a goal_xy of two finite numbers: {g!r}")
+    return float(g[0]), float(g[1])
 
 
 class GlobalPolicyNode(Node):
@@ -98,12 +119,14 @@ class GlobalPolicyNode(Node):
 
     def _on_result(self, msg: String) -> None:
         try:
-            res = json.loads(msg.data)
-            if res.get("source") == "roi" and res.get("status") != "succeeded":
-                self.failed.append(tuple(float(v) for v in res["goal_xy"]))
-        except (ValueError, KeyError, TypeError) as exc:
+            failed = parse_failed_roi(msg.data)
+        except ValueError as exc:
             self.rejected += 1
-            self.get_logger().warning(f"navigation result rejected: {exc}")
+            self.get_logger().warning(f"navigation result rejected: {exc}",
+                                      throttle_duration_sec=5.0)  # fmt: skip
+            return
+        if failed is not None:
+            self.failed.append(failed)
 
     def _on_select(self, request, response):
         del request

@@ -100,12 +100,18 @@ class LocalPolicyNode(Node):
             self._reject("pose", exc)
 
     def _on_roi(self, msg) -> None:
-        p = msg.pose.position
+        p, q = msg.pose.position, msg.pose.orientation
         if msg.header.frame_id != self.cfg.map_frame or not (
             math.isfinite(p.x) and math.isfinite(p.y)
         ):
             self._reject("ROI", ValueError(f"frame {msg.header.frame_id!r} or NaN position"))
             return
+        if (q.x, q.y, q.z, q.w) != (0.0, 0.0, 0.0, 0.0):  # zero: "any heading", as the navigator
+            try:
+                cv.pose_to_matrix(msg.pose, "PoseStamped.pose")  # the same check as the navigator
+            except ValueError as exc:
+                self._reject("ROI", exc)
+                return
         self.roi = (p.x, p.y)
 
     def _on_select(self, request, response):
