@@ -25,6 +25,8 @@ slam_fusion:
     diagnostics_period_s: 1.0
     frame_cloud_voxel_m: 0.0
     output_dir: "runs/perception"
+    checkpoint_period_s: 10.0   # TSDF, object map, pose to <output_dir>/checkpoint/
+    restore_checkpoint: false   # the launcher sets it true when it respawns the node
     pose:
       mode: "odometry_icp"
       voxel_size_m: 0.08

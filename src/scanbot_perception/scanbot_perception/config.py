@@ -342,9 +342,18 @@ class SlamFusionConfig:
     #: Voxel size for the published frame cloud (metres; 0 = no down-sampling).
     frame_cloud_voxel_m: float = 0.0
     output_dir: str = "runs/perception"
+    #: Write the TSDF, object map, pose and trajectory to ``<output_dir>/checkpoint/`` this
+    #: often (wall seconds, only when a frame was fused since; 0 = never).
+    checkpoint_period_s: float = 10.0
+    #: Start from that checkpoint (the launcher sets it when it respawns the node; a fresh
+    #: start never picks up an old run's map).
+    restore_checkpoint: bool = False
 
     def __post_init__(self):
         _positive(self, "max_odom_age_s", "map_cloud_period_s", "diagnostics_period_s")
+        if not (math.isfinite(self.checkpoint_period_s) and self.checkpoint_period_s >= 0):
+            raise ValueError(f"checkpoint_period_s: must be finite and ≥ 0, got "
+                             f"{self.checkpoint_period_s}")  # fmt: skip
         _non_negative(self, "instance_sync_tol_s", "frame_cloud_voxel_m")
         if len(self.camera_xyz_m) != 3 or len(self.camera_rpy_rad) != 3:
             raise ValueError("SlamFusionConfig.camera_xyz_m/camera_rpy_rad: 3 numbers each")

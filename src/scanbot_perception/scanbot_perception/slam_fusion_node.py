@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from collections import deque
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -39,8 +40,9 @@ from scanbot_perception.core.cloud import (
     mount_transform,
     voxel_downsample,
 )
+from scanbot_perception.core.object_map import ObjectMap
 from scanbot_perception.core.pipeline import PerceptionPipeline
-from scanbot_perception.core.tsdf import export_ply
+from scanbot_perception.core.tsdf import TSDFFusion, export_ply
 from scanbot_perception.node_support import (
     RejectCounter,
     StampedBuffer,
@@ -130,10 +132,95 @@ class SlamFusionNode(Node):
         self.create_service(Trigger, cfg.save_service, self._on_save)
         self.create_timer(cfg.map_cloud_period_s, self._publish_map_cloud)
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
+        self.checkpoint_dir = Path(cfg.output_dir) / "checkpoint"
+        self._checkpointed_frames = -1
+        if cfg.restore_checkpoint:
+            self._restore()
+        if cfg.checkpoint_period_s > 0:  # wall time: a paused /clock must not stop it
+            self.create_timer(cfg.checkpoint_period_s, self.checkpoint,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))  # fmt: skip
         self.get_logger().info(
             f"pose mode {self.pose_cfg.mode}, TSDF voxel {self.tsdf_cfg.voxel_size_m} m, "
             f"{self.tsdf_cfg.block_count} blocks preallocated; odometry from {odom_topic}"
         )
+
+    # ------------------------------------------------------------------ checkpoint
+
+    def _config_fingerprint(self) -> str:
+        return json.dumps({"tsdf": asdict(self.tsdf_cfg), "objects": asdict(self.object_cfg),
+                           "pose_mode": self.pose_cfg.mode}, sort_keys=True)  # fmt: skip
+
+    def checkpoint(self) -> bool:
+        """Write the TSDF (``tsdf_<frames>.npz``) and then the rest (``slam_fusion.npz``, which
+        names its TSDF file) if a frame was fused since the last one; older TSDF files go.
+        Each file is written aside and renamed in, so a crash leaves the previous checkpoint."""
+        if self.frames == 0 or self.frames == self._checkpointed_frames:
+            return False
+        est = self.estimator
+        stamps = np.array([s for s, _ in self.trajectory], np.int64)
+        poses = np.array([T for _, T in self.trajectory]).reshape(-1, 4, 4)
+        tsdf_name = f"tsdf_{self.frames}.npz"
+        try:
+            with output_file(self.checkpoint_dir, tsdf_name) as tmp:
+                self.tsdf.save(tmp)
+            with output_file(self.checkpoint_dir, "slam_fusion.npz") as tmp:
+                np.savez(
+                    tmp, tsdf_file=np.array(tsdf_name), tsdf_frames=np.int64(self.tsdf.frames),
+                    config=np.array(self._config_fingerprint()), frames=np.int64(self.frames),
+                    degraded=np.int64(self.degraded), last_depth_ns=np.int64(
+                        -1 if self.last_depth_ns is None else self.last_depth_ns),
+                    traj_stamps=stamps, traj_poses=poses,
+                    T_map_base=np.eye(4) if est.T_map_base is None else est.T_map_base,
+                    has_pose=np.bool_(est.T_map_base is not None),
+                    T_odom_prev=(np.eye(4) if est._T_odom_base_prev is None
+                                 else est._T_odom_base_prev),
+                    has_odom_prev=np.bool_(est._T_odom_base_prev is not None),
+                    categories=np.array(json.dumps({str(k): v for k, v in self.categories.items()})),
+                    **self.objects.state(),
+                )  # fmt: skip
+        except (OSError, ValueError, RuntimeError) as exc:
+            self.get_logger().error(f"checkpoint failed: {exc}", throttle_duration_sec=30.0)
+            return False
+        for old in self.checkpoint_dir.glob("tsdf_*.npz"):
+            if old.name != tsdf_name:
+                old.unlink(missing_ok=True)
+        self._checkpointed_frames = self.frames
+        return True
+
+    def _restore(self) -> None:
+        """Resume from the run directory's checkpoint, if there is a usable one: the TSDF,
+        object map, pose and trajectory. KISS-ICP's local map starts empty from the restored
+        pose (it is rebuilt from the next frames)."""
+        state_path = self.checkpoint_dir / "slam_fusion.npz"
+        if not state_path.is_file():
+            return
+        try:
+            with np.load(state_path, allow_pickle=False) as z:
+                if str(z["config"]) != self._config_fingerprint():
+                    raise ValueError("made with another TSDF / object map / pose configuration")
+                tsdf = TSDFFusion.load(self.tsdf_cfg, self.checkpoint_dir / str(z["tsdf_file"]),
+                                       int(z["tsdf_frames"]))  # fmt: skip
+                objects = ObjectMap.from_state(self.object_cfg, z)
+                frames, degraded = int(z["frames"]), int(z["degraded"])
+                last = int(z["last_depth_ns"])
+                traj = list(zip(z["traj_stamps"].tolist(), list(z["traj_poses"]), strict=True))
+                T_map_base = np.array(z["T_map_base"]) if bool(z["has_pose"]) else None
+                T_odom_prev = np.array(z["T_odom_prev"]) if bool(z["has_odom_prev"]) else None
+                categories = parse_categories(str(z["categories"]))
+        except (OSError, ValueError, KeyError) as exc:
+            self.get_logger().warning(f"checkpoint {state_path} not restored: {exc}; starting "
+                                      "with an empty map")  # fmt: skip
+            return
+        self.pipeline.tsdf = self.tsdf = tsdf
+        self.pipeline.objects = self.objects = objects
+        self.frames, self.degraded, self.trajectory = frames, degraded, traj
+        self.last_depth_ns = None if last < 0 else last
+        self.categories = categories
+        est = self.estimator
+        est.T_map_base, est._T_odom_base_prev = T_map_base, T_odom_prev
+        self._checkpointed_frames = frames
+        self.get_logger().info(f"restored the TSDF, object map and pose from {state_path} "
+                               f"({frames} frames)")  # fmt: skip
 
     # ------------------------------------------------------------------ inputs
 

@@ -506,3 +506,55 @@ def test_quality_map_checkpoints_and_a_restarted_node_resumes_its_map(rclpy_cont
         *params, Parameter("restore_checkpoint", value=True)])  # fmt: skip
     assert broken.map is None and broken.frames == 0, "starts empty, says why"
     broken.destroy_node()
+
+
+def test_slam_fusion_checkpoints_and_a_restarted_node_resumes_its_map(rclpy_context, tmp_path):
+    """TSDF, object map, pose and trajectory go to <output_dir>/checkpoint/; a node started
+    with restore_checkpoint has the same surface, objects and pose, and fuses the next frame
+    on top; a fresh start ignores it."""
+    run = tmp_path / "run"
+    params = [Parameter("tsdf.block_count", value=2000),
+              Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
+              Parameter("output_dir", value=str(run)),
+              Parameter("checkpoint_period_s", value=0.0)]  # fmt: skip
+    h = Harness(rclpy_context, SlamFusionNode(context=rclpy_context, parameter_overrides=params))
+    node = h.node
+    depth_pub, odom_pub = _camera_up(h)
+    for k in range(1, 4):
+        T = base_pose(-1.0 + 0.2 * k, -1.0, 0.4)
+        odom_pub.publish(_odom(k * SEC, T))
+        depth, _ = _depth_msg(k * SEC, T)
+        assert h.spin_until(
+            lambda k=k: node.frames == k, resend=lambda d=depth: depth_pub.publish(d)
+        )
+    assert node.checkpoint() and not node.checkpoint(), "written once, then nothing new"
+    names = sorted(p.name for p in (run / "checkpoint").iterdir())
+    assert names == ["slam_fusion.npz", "tsdf_3.npz"], names
+    surface, objects = node.tsdf.surface_points(), len(node.objects)
+    pose, traj = node.estimator.T_map_base.copy(), list(node.trajectory)
+    h.close()
+
+    fresh = SlamFusionNode(context=rclpy_context, parameter_overrides=params)
+    assert fresh.frames == 0 and fresh.tsdf.blocks_used == 0, "a fresh start ignores it"
+    fresh.destroy_node()
+    h2 = Harness(rclpy_context, SlamFusionNode(context=rclpy_context, parameter_overrides=[
+        *params, Parameter("restore_checkpoint", value=True)]))  # fmt: skip
+    again = h2.node
+    try:
+        assert again.frames == 3 and len(again.objects) == objects
+
+        def rows(a):  # the block hash map's order is not kept: compare the point sets
+            return a[np.lexsort(a.T[::-1])]
+
+        np.testing.assert_array_equal(rows(again.tsdf.surface_points()), rows(surface))
+        np.testing.assert_allclose(again.estimator.T_map_base, pose)
+        assert [s for s, _ in again.trajectory] == [s for s, _ in traj]
+        # it goes on fusing on top of the restored map
+        depth_pub, odom_pub = _camera_up(h2)
+        T = base_pose(-0.2, -1.0, 0.4)
+        odom_pub.publish(_odom(4 * SEC, T))
+        depth, _ = _depth_msg(4 * SEC, T)
+        assert h2.spin_until(lambda: again.frames == 4, resend=lambda: depth_pub.publish(depth))
+        assert again.tsdf.blocks_used >= 1 and again.tsdf.frames == 4
+    finally:
+        h2.close()

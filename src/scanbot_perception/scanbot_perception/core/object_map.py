@@ -160,6 +160,27 @@ class ObjectMap:
         """Sorted ids of the instances with at least one voxel."""
         return np.unique(self.instance[: self.size])
 
+    _FIELDS = ("keys", "instance", "distance_m", "angle_rad", "quality", "hits")
+
+    def state(self) -> dict[str, np.ndarray]:
+        """The map's arrays (its voxels only), for a checkpoint; ``from_state`` rebuilds it."""
+        return {f"object_{n}": getattr(self, n)[: self.size].copy() for n in self._FIELDS}
+
+    @classmethod
+    def from_state(cls, cfg: ObjectMapConfig, state) -> ObjectMap:
+        arrays = {n: np.asarray(state[f"object_{n}"]) for n in cls._FIELDS}
+        size = len(arrays["keys"])
+        if any(len(a) != size for a in arrays.values()):
+            raise ValueError("object map state: arrays of different lengths")
+        m = cls(cfg, initial_capacity=max(size, 1 << 14))
+        for n, a in arrays.items():
+            getattr(m, n)[:size] = a
+        m.size = size
+        m._index = {int(k): i for i, k in enumerate(arrays["keys"].tolist())}
+        if len(m._index) != size:
+            raise ValueError("object map state: repeated voxel keys")
+        return m
+
     def centres(self) -> np.ndarray:
         """(M, 3) float64 voxel centres of every voxel (map frame, metres)."""
         return (unpack_keys(self.keys[: self.size]) + 0.5) * self.cfg.voxel_size_m

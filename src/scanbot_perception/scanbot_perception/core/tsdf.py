@@ -101,6 +101,22 @@ class TSDFFusion:
         self.frames += 1
         return int(blocks.shape[0])
 
+    def save(self, path) -> None:
+        """The voxel block grid as Open3D's ``.npz`` (``load`` restores it)."""
+        self.vbg.save(str(path))
+
+    @classmethod
+    def load(cls, cfg: TSDFConfig, path, frames: int) -> TSDFFusion:
+        """A fusion restored from ``save`` (made with ``cfg``: the caller checks that; Open3D's
+        file does not say its voxel size); ValueError when the file does not load."""
+        f = cls(cfg)
+        try:
+            f.vbg = o3d.t.geometry.VoxelBlockGrid.load(str(path))
+        except RuntimeError as exc:
+            raise ValueError(f"TSDF checkpoint {path}: {exc}") from None
+        f.frames = int(frames)
+        return f
+
     def surface_points(self) -> np.ndarray:
         """(N, 3) float32 zero-crossing points of the TSDF (map frame, metres)."""
         if self.frames == 0:
