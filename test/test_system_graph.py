@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -146,10 +147,13 @@ def test_in_process_and_graph_runs_of_one_scene_agree(graph_scan):
 
 
 def test_a_dead_node_is_reported_and_the_graph_shuts_down(ros_domain, tmp_path):
+    """A node that is not marked respawn (the recorder) dies: the launcher names it and shuts
+    the whole graph down."""
     graph = load_graph(
         find_pkg_share("scanbot_bringup") / "launch" / "sim.launch.yaml",
         {"run_dir": str(tmp_path / "run"), "max_distance_m": "100"},
     )
+    assert not next(n for n in graph.nodes if n.name == "recorder").respawn
     out = io.StringIO()
     launcher = Launcher(graph, ros_domain, use_sim_time=True, grace_s=5.0, out=out)
     launcher.start()
@@ -158,7 +162,7 @@ def test_a_dead_node_is_reported_and_the_graph_shuts_down(ros_domain, tmp_path):
         end = time.monotonic() + 120
         while time.monotonic() < end and "travel_to_roi" not in out.getvalue():
             time.sleep(0.2)
-        victim = next(p for p in launcher.procs if p.spec.name == "slam_fusion")
+        victim = next(p for p in launcher.procs if p.spec.name == "recorder")
         os.killpg(victim.popen.pid, signal.SIGKILL)
 
     t = threading.Thread(target=kill_when_moving, daemon=True)
@@ -166,12 +170,57 @@ def test_a_dead_node_is_reported_and_the_graph_shuts_down(ros_domain, tmp_path):
     res = launcher.wait(timeout_s=300)
     t.join(5)
     log = out.getvalue()
-    assert not res.ok and res.failed_node == "slam_fusion", res.reason
+    assert not res.ok and res.failed_node == "recorder", res.reason
     assert "died with exit code -9" in res.reason
-    assert "[launcher] ERROR: node slam_fusion died" in log
+    assert "[launcher] ERROR: node recorder died" in log
     assert all(code is not None for code in res.exit_codes.values()), res.exit_codes
     for p in launcher.procs:
         assert p.popen.poll() is not None, f"{p.spec.name} still running"
+
+
+def _pid_of(node: str, run_dir: Path) -> int | None:
+    """The pid of ``node`` of the graph writing into ``run_dir`` (its command line names both)."""
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        if f"__node:={node}" in cmd and str(run_dir) in cmd:
+            return int(pid)
+    return None
+
+
+def test_slam_fusion_killed_mid_scan_is_respawned_and_the_scan_completes(graph_scan, tmp_path):
+    """kill -9 of slam_fusion while the robot drives: the launcher restarts it, it resumes its
+    checkpointed TSDF, object map and pose, and the scan ends normally within 5 % of the
+    undisturbed run's SC (issue #17's kill -9 table, its first row)."""
+    _, undisturbed, *_ = graph_scan
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "scanbot_bringup.cli", "scan", "--out", str(run),
+           "--split", SPLIT, "--seed", str(SEED), "--max-distance-m", str(BUDGET_M),
+           "--timeout-s", "1500", "--console", "plain"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines, killed = [], []
+    for line in proc.stdout:
+        lines.append(line)
+        # well into the scan (a checkpoint every 10 s of wall time has been written by then)
+        if not killed and "distance 15." in line and "[progress]" in line:
+            pid = _pid_of("slam_fusion", run)
+            assert pid is not None, "slam_fusion not found"
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+    proc.wait(timeout=60)
+    log = "".join(lines)
+    assert killed, "the scan never reached 15 m"
+    assert proc.returncode == 0, log[-4000:]
+    assert "slam_fusion died with exit code -9; restarting it" in log
+    assert "restored the TSDF, object map and pose" in log
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["mission"]["state"] == "finished", m
+    sc, sc0 = m["sc"]["0.05"], undisturbed["sc"]["0.05"]
+    assert sc >= 0.95 * sc0, (sc, sc0)
 
 
 if __name__ == "__main__":

@@ -71,6 +71,7 @@ launch:
     pkg: scanbot_perception
     exec: slam_fusion
     name: slam_fusion
+    respawn: true        # restarted when it dies (perception resumes its checkpoint)
     param:
     - {from: "$(find-pkg-share scanbot_perception)/config/slam_fusion.yaml"}
     - {name: pose.mode, value: $(var pose_mode)}
@@ -82,6 +83,7 @@ launch:
     pkg: scanbot_perception
     exec: quality_map
     name: quality_map
+    respawn: true        # restarted when it dies (perception resumes its checkpoint)
     param:
     - {from: "$(find-pkg-share scanbot_perception)/config/quality_map.yaml"}
     - {name: output_dir, value: $(var run_dir)}
@@ -91,12 +93,14 @@ launch:
     pkg: scanbot_navigation
     exec: navigator
     name: navigator
+    respawn: true        # restarted when it dies (perception resumes its checkpoint)
     param:
     - {from: "$(find-pkg-share scanbot_navigation)/config/navigator.yaml"}
 - node:
     pkg: scanbot_global_planner
     exec: global_policy
     name: global_policy
+    respawn: true        # restarted when it dies (perception resumes its checkpoint)
     param:
     - {from: "$(find-pkg-share scanbot_global_planner)/config/global_policy.yaml"}
     - {name: policy, value: $(var global_policy)}
@@ -105,6 +109,7 @@ launch:
     pkg: scanbot_local_planner
     exec: local_policy
     name: local_policy
+    respawn: true        # restarted when it dies (perception resumes its checkpoint)
     param:
     - {from: "$(find-pkg-share scanbot_local_planner)/config/local_policy.yaml"}
 - node:
