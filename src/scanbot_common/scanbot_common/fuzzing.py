@@ -11,6 +11,7 @@ import math
 import os
 import time
 
+import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from hypothesis import HealthCheck, given, settings
@@ -281,3 +282,17 @@ def fuzz_topic(h, pub, topic, strategy, state, rejects):
     assert len(delivered) >= min(EXAMPLES, 25), (topic, len(delivered))
     print(f"fuzz {topic}: {len(delivered)} malformed messages, all refused and counted")
     assert state() == before, f"{topic}: malformed input changed the map"
+
+
+def attributes_state(node, *names):
+    """A comparable snapshot of a node's input attributes (grids by their cells, arrays by
+    their bytes, anything else by its repr)."""
+    out = []
+    for n in names:
+        v = getattr(node, n)
+        if hasattr(v, "data") and hasattr(v.data, "tobytes"):  # a GridMap
+            v = v.data.tobytes()
+        elif isinstance(v, np.ndarray):
+            v = v.tobytes()
+        out.append(repr(v))
+    return tuple(out)

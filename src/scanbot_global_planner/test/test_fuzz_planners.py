@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 from nav_msgs.msg import OccupancyGrid, Odometry
 from std_msgs.msg import String, UInt8MultiArray
@@ -15,24 +14,13 @@ from scanbot_common import qos
 from scanbot_common.fuzzing import (
     BAD_RESULTS,
     Harness,
+    attributes_state,
     bad_grids,
     bad_multiarrays,
     bad_odometry,
     fuzz_topic,
 )
 from scanbot_global_planner.global_policy_node import GlobalPolicyNode
-
-
-def _planner_state(node, *names):
-    out = []
-    for n in names:
-        v = getattr(node, n)
-        if hasattr(v, "data") and hasattr(v.data, "tobytes"):  # a GridMap
-            v = v.data.tobytes()
-        elif isinstance(v, np.ndarray):
-            v = v.tobytes()
-        out.append(repr(v))
-    return tuple(out)
 
 
 @pytest.fixture
@@ -49,7 +37,7 @@ def test_global_policy_survives_malformed_input_on_every_topic(glob):
         return {"rejected": node.rejected}
 
     def state():
-        return _planner_state(node, "grid", "quality", "channel_names", "pose", "failed")
+        return attributes_state(node, "grid", "quality", "channel_names", "pose", "failed")
 
     topics = {
         "/scanbot/occupancy": (OccupancyGrid, qos.LATCHED, bad_grids()),

@@ -12,6 +12,7 @@ from sensor_msgs.msg import PointCloud2
 from scanbot_common import qos
 from scanbot_common.fuzzing import (
     Harness,
+    attributes_state,
     bad_clouds,
     bad_goals,
     bad_grids,
@@ -19,18 +20,6 @@ from scanbot_common.fuzzing import (
     fuzz_topic,
 )
 from scanbot_local_planner.local_policy_node import LocalPolicyNode
-
-
-def _planner_state(node, *names):
-    out = []
-    for n in names:
-        v = getattr(node, n)
-        if hasattr(v, "data") and hasattr(v.data, "tobytes"):  # a GridMap
-            v = v.data.tobytes()
-        elif isinstance(v, np.ndarray):
-            v = v.tobytes()
-        out.append(repr(v))
-    return tuple(out)
 
 
 def test_local_policy_survives_malformed_input_on_every_topic(rclpy_context):
@@ -43,7 +32,7 @@ def test_local_policy_survives_malformed_input_on_every_topic(rclpy_context):
 
         def state():
             o = node.objects
-            return _planner_state(node, "grid", "pose", "roi") + (
+            return attributes_state(node, "grid", "pose", "roi") + (
                 np.asarray(o.centres_m).tobytes(), np.asarray(o.instance).tobytes())  # fmt: skip
 
         topics = {
