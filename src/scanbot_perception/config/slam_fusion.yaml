@@ -25,7 +25,7 @@ slam_fusion:
     diagnostics_period_s: 1.0
     frame_cloud_voxel_m: 0.0
     output_dir: "runs/perception"
-    checkpoint_period_s: 10.0   # TSDF, object map, pose to <output_dir>/checkpoint/
+    checkpoint_period_s: 5.0   # TSDF, object map, pose to <output_dir>/checkpoint/
     restore_checkpoint: false   # the launcher sets it true when it respawns the node
     pose:
       mode: "odometry_icp"
