@@ -9,7 +9,7 @@ PYTEST_ARGS ?=
 
 SCAN_ARGS ?=
 
-.PHONY: setup build lint test scan bench fuzz clean
+.PHONY: setup build lint test scan bench fuzz reliability clean
 
 setup:
 	@scripts/setup.sh
@@ -34,6 +34,11 @@ scan: build
 fuzz: build
 	@source install/setup.bash && SCANBOT_FUZZ_EXAMPLES=1000 python -m pytest -q -s \
 	  -p no:cacheprovider src/*/test/test_fuzz_*.py
+
+# kill -9 of a node mid-scan and the scan still completing (a second full scan: not in make test)
+reliability: build
+	@source install/setup.bash && SCANBOT_RELIABILITY=1 python -m pytest -q -p no:cacheprovider \
+	  test/test_system_graph.py -k "respawned or dead_node"
 
 bench: build
 	@source install/setup.bash && python bench/run_all.py

@@ -192,6 +192,10 @@ def _pid_of(node: str, run_dir: Path) -> int | None:
     return None
 
 
+@pytest.mark.skipif(
+    os.environ.get("SCANBOT_RELIABILITY") != "1",
+    reason="a second full graph scan (~6 min): `make reliability` runs it",
+)
 def test_slam_fusion_killed_mid_scan_is_respawned_and_the_scan_completes(graph_scan, tmp_path):
     """kill -9 of slam_fusion while the robot drives: the launcher restarts it, it resumes its
     checkpointed TSDF, object map and pose, and the scan ends normally within 5 % of the
