@@ -238,12 +238,13 @@ def test_compression_shrinks_a_depth_like_payload(tmp_path):
 def test_offered_qos_is_written_in_rosbag2_form_and_kept_by_consolidation(tmp_path):
     from rosbags.interfaces import QosDurability, QosReliability
 
-    from scanbot_bringup.core.bag import TF_STATIC_QOS, make_qos
+    from scanbot_bringup.core.bag import make_qos
 
     bag = tmp_path / "q"
     clock = FakeClock()
     with BagRecorder(bag, segment_s=1.0, clock=clock) as rec:
-        rec.add_topic("/tf_static", "tf2_msgs/msg/TFMessage", TF_STATIC_QOS)
+        rec.add_topic("/tf_static", "tf2_msgs/msg/TFMessage",
+                      make_qos("reliable", "transient_local", 1))  # fmt: skip
         rec.add_topic("/odom", "nav_msgs/msg/Odometry", make_qos("best_effort", "volatile", 5))
         rec.add_topic("/silent", "std_msgs/msg/String", make_qos("reliable", "transient_local", 1))
         TF = TYPESTORE.types["tf2_msgs/msg/TFMessage"]  # noqa: N806 - a message class

@@ -27,7 +27,6 @@ FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])  # fmt: skip
 SEC = 1_000_000_000
 
-FRAMES = st.sampled_from(["map", "odom", "base_link", "camera_depth_optical_frame", "", "x" * 300])
 FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=64)
 NANOSEC_BAD = st.integers(1_000_000_000, 2**32 - 1)
 

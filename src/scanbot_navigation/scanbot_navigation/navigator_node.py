@@ -226,8 +226,7 @@ class NavigatorNode(Node):
         self.get_logger().info(f"goal {decision.goal_id} from {source}: ({x:.2f}, {y:.2f})")
 
     def _reject(self, source, reason, goal_id=None, xy=None) -> None:
-        self.get_logger().warning(f"goal from {source} rejected: {reason}")
-        self.rejects.counts[f"goal_{source}"] += 1  # the result message says why
+        self.rejects(f"goal_{source}", reason)  # counted, logged; the result says why too
         out = {"goal_id": goal_id, "source": source, "status": "rejected", "reason": reason,
                "goal_xy": None if xy is None else [float(v) for v in xy]}  # fmt: skip
         self._last_level = DiagnosticStatus.WARN

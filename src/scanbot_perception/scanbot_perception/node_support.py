@@ -11,7 +11,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from scanbot_common.node_utils import RejectCounter  # noqa: F401 - re-exported for the nodes
+from scanbot_common.node_utils import RejectCounter
 from scanbot_perception.core.se3 import blend
 
 

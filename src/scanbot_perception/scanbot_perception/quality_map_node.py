@@ -24,12 +24,11 @@ from std_srvs.srv import Trigger
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.safe_files import output_file
-from scanbot_common.node_utils import declare_config, run_node
+from scanbot_common.node_utils import RejectCounter, declare_config, run_node
 from scanbot_perception.config import QualityMapConfig, QualityMapNodeConfig
 from scanbot_perception.core.quality_map import QualityMap
 from scanbot_perception.core.render import render_png
 from scanbot_perception.node_support import (
-    RejectCounter,
     StampedBuffer,
     diagnostics,
     parse_categories,

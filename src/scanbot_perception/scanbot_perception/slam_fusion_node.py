@@ -27,7 +27,7 @@ from scanbot_common import qos
 from scanbot_common.core.cloud_codec import FLOAT32, UINT32, fields_to_dtype
 from scanbot_common.core.safe_files import output_file
 from scanbot_common.core.transforms import invert, se2_to_matrix
-from scanbot_common.node_utils import declare_config, run_node
+from scanbot_common.node_utils import RejectCounter, declare_config, run_node
 from scanbot_perception.config import (
     CloudConfig,
     ObjectMapConfig,
@@ -44,7 +44,6 @@ from scanbot_perception.core.object_map import ObjectMap
 from scanbot_perception.core.pipeline import PerceptionPipeline
 from scanbot_perception.core.tsdf import TSDFFusion, export_ply
 from scanbot_perception.node_support import (
-    RejectCounter,
     StampedBuffer,
     diagnostics,
     parse_categories,

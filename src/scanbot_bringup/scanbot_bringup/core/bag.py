@@ -1,8 +1,8 @@
-"""Crash-safe rosbag2 recording (metadata.yaml + MCAP files) with ``rosbags``.
+"""Crash-safe rosbag2 recording (metadata.yaml + MCAP files) with ``mcap`` and ``rosbags``.
 
 A recorder killed with SIGKILL must leave a bag that opens and holds every message written
-before the last second. rosbags writes an MCAP file's summary and the bag's ``metadata.yaml``
-only on close, so the bag is written in *segments*: every ``segment_s`` seconds the current
+before the last second. An MCAP file's summary and the bag's ``metadata.yaml`` are complete
+only once written at the end, so the bag is written in *segments*: every ``segment_s`` seconds the current
 segment is closed (its MCAP file is complete), moved into the bag directory, and the bag's
 ``metadata.yaml`` is rewritten (atomically) to list all closed segments. A kill loses at most
 the open segment. The result is an ordinary multi-file rosbag2 bag (version 9, storage
@@ -62,11 +62,6 @@ def make_qos(reliability: str, durability: str, depth: int, history: str = "keep
                deadline=QOS_INFINITE, lifespan=QOS_INFINITE,
                liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=QOS_INFINITE,
                avoid_ros_namespace_conventions=False)  # fmt: skip
-
-
-#: What tf2's broadcasters offer: /tf reliable volatile depth 100, /tf_static latched depth 1.
-TF_QOS = make_qos("reliable", "volatile", 100)
-TF_STATIC_QOS = make_qos("reliable", "transient_local", 1)
 
 
 def _yaml_dump(data) -> str:
