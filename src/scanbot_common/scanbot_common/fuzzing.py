@@ -7,6 +7,7 @@ Used by the packages' ``test_fuzz_*.py``; ``SCANBOT_FUZZ_EXAMPLES`` sets the exa
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -187,7 +188,7 @@ BAD_RESULTS = st.one_of(
             {"x": 1},
         ]
     ).map(
-        lambda g: __import__("json").dumps(
+        lambda g: json.dumps(
             {"source": "roi", "status": "unreachable", **({} if g is None else {"goal_xy": g})}
         )
     ),
