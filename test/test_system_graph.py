@@ -36,14 +36,37 @@ def graph_scan(tmp_path_factory):
     return run, json.loads((run / "metrics.json").read_text()), proc.stdout, log
 
 
+def _why(run: Path) -> str:
+    """What to read when a scan falls short: the mission's and global policy's last log lines
+    and the frontier search replayed on the last recorded decisions."""
+    from scanbot_global_planner.core.decision_record import explain
+
+    out = io.StringIO()
+    for name in ("mission.log", "global_policy.log"):
+        f = run / "logs" / name
+        if f.is_file():
+            lines = [ln for ln in f.read_text().splitlines() if "[progress]" not in ln]
+            out.write(f"--- {name}\n" + "\n".join(lines[-15:]) + "\n")
+    for rec in sorted((run / "decisions").glob("*.npz"))[-3:]:
+        out.write(f"--- {rec.name}\n")
+        try:
+            explain(rec, out=out)
+        except (OSError, ValueError) as exc:
+            out.write(f"{exc}\n")
+    return out.getvalue()[-6000:]
+
+
 def test_the_graph_scans_a_small_house_to_sc_0_8_and_leaves_every_output(graph_scan):
     run, m, stdout, log = graph_scan
+    why = "" if m["sc"]["0.05"] >= 0.8 and m["mc"] >= 0.9 else _why(run)
     for name in ("mesh_instances.ply", "mesh_categories.ply", "quality_map.png", "trajectory.png",
                  "metrics.json", "bag/metadata.yaml"):  # fmt: skip
         assert (run / name).is_file() and (run / name).stat().st_size > 0, f"missing {name}\n{log}"
     assert m["mission"]["state"] == "finished", m
-    assert m["sc"]["0.05"] >= 0.8, m
-    assert m["mc"] >= 0.9 and m["distance_m"] > 5.0, m
+    assert m["sc"]["0.05"] >= 0.8, (m, why)
+    assert m["mc"] >= 0.9 and m["distance_m"] > 5.0, (m, why)
+    # every decision of the global policy is recorded with the observation it was made on
+    assert len(list((run / "decisions").glob("*.npz"))) >= max(1, m["mission"]["rois"]), m["mission"]
     assert "[progress]" in stdout  # not a terminal: plain lines
     logs = run / "logs"
     assert {"launcher.log", "mission.log", "slam_fusion.log", "navigator.log",

@@ -105,6 +105,7 @@ launch:
     - {from: "$(find-pkg-share scanbot_global_planner)/config/global_policy.yaml"}
     - {name: policy, value: $(var global_policy)}
     - {name: model_path, value: $(var model_path)}
+    - {name: decisions_dir, value: $(var run_dir)/decisions}
 - node:
     pkg: scanbot_local_planner
     exec: local_policy

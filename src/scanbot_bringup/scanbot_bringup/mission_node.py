@@ -250,6 +250,9 @@ class MissionRunner:
                 ok, reason, goal_xy = self.wait_result(cmd.goal_kind, mark)
                 if n.mission.finished:
                     break
+                gx, gy = (goal_xy or cmd.goal[:2])[:2]
+                n.get_logger().info(f"{cmd.goal_kind} goal ({gx:.2f}, {gy:.2f}): "
+                                    f"{'reached' if ok else 'failed: ' + reason}")  # fmt: skip
                 cmd = n.mission.on_navigation_result(ok, goal_xy or cmd.goal[:2], reason)
         n.publish_state()
         st = n.state()

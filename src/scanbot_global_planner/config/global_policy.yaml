@@ -11,6 +11,7 @@ global_policy:
     roi_goal_topic: /scanbot/roi_goal
     markers_topic: /scanbot/markers
     pose_timeout_s: 2.0
+    decisions_dir: ""        # record every decision (observation + answer) here; "" = off
     frontier.potential_scale: 12.0   # tuned on validation seeds (docs/results/frontier_tuning.md)
     frontier.gain_scale: 1.0
     frontier.min_frontier_size_m: 0.5

@@ -25,6 +25,10 @@ class GlobalPolicyNodeConfig:
     markers_topic: str = "/scanbot/markers"
     pose_timeout_s: float = 2.0
     """A pose older than this (node clock) is stale: selection is refused."""
+    decisions_dir: str = ""
+    """When set, every ``~/select`` answer is recorded there with the observation it was made
+    on (``NNNN.npz``, :mod:`scanbot_global_planner.core.decision_record`; the sim launch sets
+    ``<run_dir>/decisions``); "" = nothing written."""
 
     def __post_init__(self):
         if self.policy not in POLICIES:

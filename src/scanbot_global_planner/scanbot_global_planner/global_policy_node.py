@@ -31,6 +31,7 @@ from scanbot_common.core.select_protocol import (
 from scanbot_common.core.transforms import matrix_to_se2
 from scanbot_common.node_utils import declare_config, run_node
 from scanbot_global_planner.config import GlobalPolicyNodeConfig
+from scanbot_global_planner.core.decision_record import save_decision
 from scanbot_global_planner.core.frontier import FrontierConfig, FrontierPolicy
 from scanbot_global_planner.core.interface import GlobalObservation
 from scanbot_global_planner.core.random_roi import RandomRoiConfig, RandomRoiPolicy
@@ -77,6 +78,7 @@ class GlobalPolicyNode(Node):
         self.pose_time_s = None
         self.failed: list[tuple[float, float]] = []
         self.selected = 0
+        self.decisions = 0
         self.rejected = 0
         self.last = "idle"
         self.create_subscription(OccupancyGrid, c.occupancy_topic, self._on_occupancy, qos.LATCHED)
@@ -141,9 +143,13 @@ class GlobalPolicyNode(Node):
                 response.success, response.message = False, GLOBAL_NO_QUALITY_MAP
                 self.last = response.message
                 return response
+            visited = tuple(getattr(self.policy, "visited", ()))  # before this decision
             goal = self.policy.select(obs)
+            x, y, _ = self.pose
             if goal is None:
                 response.success, response.message = False, "no goal left"
+                self.get_logger().info(f"decision {self.decisions}: no goal left at "
+                                       f"({x:.2f}, {y:.2f}), {len(self.failed)} failed goals")  # fmt: skip
             else:
                 self._publish_goal(goal.xy_m)
                 self.selected += 1
@@ -151,8 +157,25 @@ class GlobalPolicyNode(Node):
                 response.message = json.dumps(
                     {"x": goal.xy_m[0], "y": goal.xy_m[1], "source": goal.source, **goal.info}
                 )
+                self.get_logger().info(f"decision {self.decisions}: goal ({goal.xy_m[0]:.2f}, "
+                                       f"{goal.xy_m[1]:.2f}) from ({x:.2f}, {y:.2f}): "
+                                       f"{response.message}")  # fmt: skip
+            self._record(obs, response, visited)
         self.last = response.message
         return response
+
+    def _record(self, obs: GlobalObservation, response, visited) -> None:
+        """Write the decision (observation and answer) when ``decisions_dir`` is set."""
+        index = self.decisions
+        self.decisions += 1
+        if not self.cfg.decisions_dir:
+            return
+        answer = {"success": bool(response.success), "message": response.message}
+        try:
+            save_decision(self.cfg.decisions_dir, index, obs, answer, visited)
+        except (OSError, ValueError) as exc:
+            self.get_logger().error(f"decision record not written: {exc}",
+                                    throttle_duration_sec=30.0)  # fmt: skip
 
     def _publish_goal(self, xy) -> None:
         stamp = self.get_clock().now().nanoseconds

@@ -1,6 +1,7 @@
 """global_policy node with real rclpy, in-process: select → ROI goal published."""
 
 import json
+import os
 import time
 
 import numpy as np
@@ -8,6 +9,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from std_msgs.msg import String, UInt8MultiArray
 from std_srvs.srv import Trigger
 
@@ -15,6 +17,7 @@ from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.grid import GridMap
 from scanbot_common.core.transforms import se2_to_matrix
+from scanbot_global_planner.core.decision_record import explain, load_decision
 from scanbot_global_planner.global_policy_node import GlobalPolicyNode
 
 
@@ -27,8 +30,10 @@ def _call(ex, client, timeout=10.0):
     return fut.result()
 
 
-def test_select_publishes_a_frontier_goal_and_blacklists_failures(rclpy_context):
-    node = GlobalPolicyNode(context=rclpy_context)
+def test_select_publishes_a_frontier_goal_and_blacklists_failures(rclpy_context, tmp_path):
+    records = tmp_path / "decisions"
+    node = GlobalPolicyNode(context=rclpy_context, parameter_overrides=[
+        Parameter("decisions_dir", Parameter.Type.STRING, str(records))])  # fmt: skip
     peer = rclpy.create_node("peer", context=rclpy_context)
     goals = []
     peer.create_subscription(PoseStamped, "/scanbot/roi_goal", goals.append, qos.COMMAND)
@@ -74,6 +79,20 @@ def test_select_publishes_a_frontier_goal_and_blacklists_failures(rclpy_context)
     ex.spin_once(timeout_sec=0.1)
     again = _call(ex, client)
     assert not again.success and again.message == "no goal left"
+
+    # both answered decisions are on disk with what they were made on (the "not ready" one,
+    # made on nothing, is not); replaying the last explains it: the only frontier is blacklisted
+    assert sorted(p.name for p in records.iterdir()) == ["0000.npz", "0001.npz"]
+    obs0, answer0, visited0 = load_decision(records / "0000.npz")
+    assert answer0["success"] and json.loads(answer0["message"])["x"] == goal["x"]
+    np.testing.assert_array_equal(obs0.occupancy.data, occ)
+    assert obs0.pose_xy_yaw == (2.0, 2.0, 0.0) and visited0 == ()
+    obs1, answer1, visited1 = load_decision(records / "0001.npz")
+    assert answer1 == {"success": False, "message": "no goal left"}
+    assert obs1.failed_goals_xy == ((goal["x"], goal["y"]),) and len(visited1) == 1
+    report = explain(records / "0001.npz", out=open(os.devnull, "w"))
+    assert report["frontiers_connected"] == 0 and report["frontiers_unconnected"] == 0
+    assert report["frontiers_without_memory_or_blacklist"] == 1
     ex.shutdown()
     node.destroy_node()
     peer.destroy_node()
