@@ -92,8 +92,11 @@ def _path(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> li
     return out[::-1]
 
 
-def drive(split: str, seed: int, length_m: float, max_frames: int | None = None):
-    """Drive between random reachable goals until ``length_m`` (GT) is travelled.
+def drive(split: str, seed: int, length_m: float, max_frames: int | None = None,
+          spin_every_m: float | None = None):
+    """Drive between random reachable goals until ``length_m`` (GT) is travelled; with
+    ``spin_every_m``, turn a full circle in place (0.75 rad/s, the missions' look-around) after
+    every that many metres — the wheels' turning drift is what missions accumulate most.
 
     Returns (scene, world, frames). The world has the camera and noise of
     ``sensor_preset(SENSOR, seed)`` (the evaluation's realistic sensor). The driver steers on
@@ -112,7 +115,7 @@ def drive(split: str, seed: int, length_m: float, max_frames: int | None = None)
     rng = np.random.default_rng(seed)
     frames: list[Recorded] = []
     steps_per_frame = max(1, round(rc.sim_rate_hz / CAMERA_RATE_HZ))
-    travelled, step = 0.0, 0
+    travelled, step, since_spin = 0.0, 0, 0.0
     frames.append(_record(world))
     cells = np.argwhere(safe)
     while travelled < length_m and (max_frames is None or len(frames) < max_frames):
@@ -137,10 +140,19 @@ def drive(split: str, seed: int, length_m: float, max_frames: int | None = None)
             w = float(np.clip(2.0 * err, -0.5, 0.5))
             before = world.T_map_base[:2, 3].copy()
             world.step(v, w)
-            travelled += float(np.linalg.norm(world.T_map_base[:2, 3] - before))
+            moved = float(np.linalg.norm(world.T_map_base[:2, 3] - before))
+            travelled += moved
+            since_spin += moved
             step += 1
             if step % steps_per_frame == 0:
                 frames.append(_record(world))
+            if spin_every_m is not None and since_spin >= spin_every_m:
+                since_spin = 0.0
+                for _ in range(int(round(2 * math.pi / 0.75 * rc.sim_rate_hz))):
+                    world.step(0.0, 0.75)
+                    step += 1
+                    if step % steps_per_frame == 0:
+                        frames.append(_record(world))
             if (k == len(pts) - 1 and math.dist(pts[k], (x, y)) < 0.15) or travelled >= length_m:
                 break
             if max_frames is not None and len(frames) >= max_frames:

@@ -24,6 +24,9 @@ def _non_negative(obj, *names: str) -> None:
             raise ValueError(f"{type(obj).__name__}.{n}: must be ≥ 0, got {v!r}")
 
 
+POSE_MODES = ("odometry_icp", "odometry_model", "odometry", "external")
+
+
 @dataclass(frozen=True)
 class CloudConfig:
     """Depth image → the published frame cloud (the quality map's and local planner's input).
@@ -48,7 +51,8 @@ class CloudConfig:
 class PoseConfig:
     """Pose estimation: KISS-ICP refining wheel odometry, or an external pose."""
 
-    #: "odometry_icp" (KISS-ICP with the odometry increment as prior), "odometry" (dead
+    #: "odometry_icp" (KISS-ICP with the odometry increment as prior), "odometry_model"
+    #: (frame-to-model tracking against the TSDF, Kalman-fused with odometry), "odometry" (dead
     #: reckoning only), or "external" (trust the given pose: ground truth or robot localisation).
     mode: str = "odometry_icp"
     #: KISS-ICP map voxel (metres); its source cloud uses 1.5× this, its map 0.5×.
@@ -83,11 +87,57 @@ class PoseConfig:
     planar: bool = True
     #: Threads for KISS-ICP (0 = all cores).
     max_num_threads: int = 1
+    # ---- "odometry_model": frame-to-model tracking against the TSDF, fused with odometry by a
+    # planar (x, y, yaw) Kalman filter (core/model_tracking.py; docs/perception.md). Defaults
+    # chosen on training-seed drives (bench/bench_slam_tracking.py).
+    #: Frame depth is used, and the model kept, up to this range (metres).
+    model_depth_max_m: float = 4.0
+    #: Gauss-Newton iterations of the point-to-plane alignment (x, y, yaw).
+    model_iterations: int = 10
+    #: Frame points are thinned to one per voxel of this edge before the alignment (metres).
+    model_point_spacing_m: float = 0.05
+    #: Nearest model point searched this far from each frame point (metres).
+    model_correspondence_m: float = 0.15
+    #: The model (TSDF surface near the robot) is re-extracted after this many integrated
+    #: frames or this much travel (metres).
+    model_refresh_frames: int = 8
+    model_refresh_m: float = 1.0
+    #: A registration with fewer of its points this close to the model (its fitness) is not
+    #: used: odometry kept, frame flagged degraded.
+    model_min_fitness: float = 0.3
+    #: Fitness counts points within this of the model; the alignment's Huber delta (metres).
+    model_depth_outlier_m: float = 0.07
+    model_depth_huber_m: float = 0.02
+    #: A frame point and its model match must have normals at least this aligned (cosine).
+    model_normal_agreement: float = 0.8
+    #: Standard deviation of one registration in x, y (base frame, metres) and yaw (rad).
+    model_sigma_xy_m: float = 0.02
+    model_sigma_yaw_rad: float = 0.01
+    #: Wheel-odometry noise the filter assumes: translation σ per metre driven, yaw σ per
+    #: radian turned and per metre driven (the realistic sensor's 2 %/5 % random plus 1 %/2 %
+    #: systematic errors, rounded up).
+    odom_sigma_per_m: float = 0.03
+    odom_yaw_sigma_per_rad: float = 0.07
+    odom_yaw_sigma_per_m: float = 0.01
+    #: A registration whose Mahalanobis distance² from the prediction exceeds this is an
+    #: outlier (χ², 3 degrees of freedom: 11.34 = 99 %).
+    model_gate_chi2: float = 11.34
 
     def __post_init__(self):
-        if self.mode not in ("odometry_icp", "odometry", "external"):
+        if self.mode not in POSE_MODES:
+            raise ValueError(f"PoseConfig.mode: one of {POSE_MODES}, got {self.mode!r}")
+        _positive(self, "model_depth_max_m", "model_iterations", "model_depth_outlier_m")
+        _positive(self, "model_point_spacing_m", "model_correspondence_m", "model_refresh_frames")
+        _positive(self, "model_refresh_m")
+        _positive(self, "model_depth_huber_m", "model_sigma_xy_m", "model_sigma_yaw_rad")
+        _positive(self, "model_gate_chi2")
+        _non_negative(self, "odom_sigma_per_m", "odom_yaw_sigma_per_rad", "odom_yaw_sigma_per_m")
+        if not -1.0 <= self.model_normal_agreement <= 1.0:
+            raise ValueError("PoseConfig.model_normal_agreement: a cosine in [-1, 1], got "
+                             f"{self.model_normal_agreement}")
+        if not 0.0 <= self.model_min_fitness <= 1.0:
             raise ValueError(
-                f"PoseConfig.mode: one of 'odometry_icp', 'odometry', 'external', got {self.mode!r}"
+                f"PoseConfig.model_min_fitness: must be in [0, 1], got {self.model_min_fitness}"
             )
         _positive(self, "voxel_size_m", "max_range_m", "max_correction_m", "max_correction_rad")
         _positive(self, "max_points_per_voxel", "max_num_iterations", "min_points")

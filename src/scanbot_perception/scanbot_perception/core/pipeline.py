@@ -17,6 +17,7 @@ import numpy as np
 from scanbot_common.core.camera import CameraIntrinsics
 from scanbot_perception.config import CloudConfig, ObjectMapConfig, PoseConfig, TSDFConfig
 from scanbot_perception.core.cloud import depth_normals, depth_to_cloud, transform_points
+from scanbot_perception.core.model_tracking import FrameToModelTracker
 from scanbot_perception.core.object_map import ObjectMap
 from scanbot_perception.core.pose import PoseEstimate, PoseEstimator
 from scanbot_perception.core.tsdf import TSDFFusion
@@ -35,7 +36,8 @@ class FrameOutput:
 class PerceptionPipeline:
     """Fuses depth frames into the TSDF and the object map with the pose of
     ``pose_cfg.mode``: 'external' trusts the given map→base pose, 'odometry' the odometry,
-    'odometry_icp' refines the odometry with KISS-ICP."""
+    'odometry_icp' refines the odometry with KISS-ICP, 'odometry_model' tracks each frame
+    against the TSDF (Kalman-fused with the odometry)."""
 
     def __init__(
         self,
@@ -49,6 +51,7 @@ class PerceptionPipeline:
         self.pose_cfg = pose_cfg or PoseConfig()
         self.cloud_cfg = cloud_cfg or CloudConfig()
         self.estimator = PoseEstimator(self.pose_cfg, self.T_base_camera)
+        self.tracker = FrameToModelTracker(self.pose_cfg)
         self.tsdf = TSDFFusion(tsdf_cfg or TSDFConfig())
         self.objects = ObjectMap(object_cfg or ObjectMapConfig())
         self.frames = 0
@@ -68,6 +71,15 @@ class PerceptionPipeline:
         normal_img = depth_normals(depth_m, intr)
         if self.pose_cfg.mode == "external":
             est = self.estimator.update_external(T_pose)
+        elif self.pose_cfg.mode == "odometry_model":
+            pc = self.pose_cfg
+            icp = depth_to_cloud(depth_m, intr, pc.min_range_m, pc.max_range_m)
+            Tbc = self.T_base_camera
+            est = self.estimator.update_model(
+                T_pose,
+                lambda pred: self.tracker.register(self.tsdf, depth_m, intr, pred @ Tbc),
+                icp.points, normal_img[icp.pixels[:, 0], icp.pixels[:, 1]],
+            )  # fmt: skip
         else:
             pc = self.pose_cfg
             icp = depth_to_cloud(depth_m, intr, pc.min_range_m, pc.max_range_m)

@@ -27,6 +27,7 @@ from kiss_icp.kiss_icp import KissICP
 from scanbot_common.core import transforms
 from scanbot_perception.config import PoseConfig
 from scanbot_perception.core.cloud import transform_points
+from scanbot_perception.core.model_tracking import PlanarFilter
 from scanbot_perception.core.se3 import blend, planar_merge, yaw_of
 
 __all__ = ["PoseEstimate", "PoseEstimator", "blend", "planar_merge", "structure_check", "yaw_of"]
@@ -37,6 +38,8 @@ TOO_SMALL_EXTENT = "too_small_extent"
 DEGENERATE = "degenerate_structure"
 CORRECTION_TOO_LARGE = "correction_too_large"
 FIRST_FRAME = "first_frame"
+TRACKING_FAILED = "tracking_failed"
+LOW_FITNESS = "low_fitness"
 
 
 @dataclass(frozen=True)
@@ -104,6 +107,7 @@ class PoseEstimator:
         self._T_odom_base_prev: np.ndarray | None = None
         self.frames = 0
         self.degraded_frames = 0
+        self.filter = PlanarFilter(cfg)  # mode 'odometry_model': the pose's (x, y, yaw) covariance
 
     @property
     def initialised(self) -> bool:
@@ -139,6 +143,8 @@ class PoseEstimator:
     ) -> PoseEstimate:
         """One depth frame: odometry pose at its stamp, its (N, 3) camera-frame points and
         optionally their (N, 3) normals (for the degeneracy check)."""
+        if self.cfg.mode == "odometry_model":
+            raise ValueError("PoseEstimator.update: mode 'odometry_model' takes update_model()")
         T_odom_base = transforms.check_transform(T_odom_base, "T_odom_base")
         first = self._T_odom_base_prev is None
         if first:
@@ -210,3 +216,41 @@ class PoseEstimator:
         return self._accept(
             PoseEstimate(new_pose, weak is not None, reason, True, corr_m, corr_rad)
         )
+
+    def update_model(self, T_odom_base: np.ndarray, register, points_cam: np.ndarray | None = None,
+                     normals_cam: np.ndarray | None = None) -> PoseEstimate:  # fmt: skip
+        """One depth frame in mode 'odometry_model': the odometry predicts, ``register`` (the
+        predicted ``T_map_base`` → a :class:`~.model_tracking.Registration` of the frame
+        against the model, in the camera frame) measures, the planar filter fuses. The frame's
+        camera-frame points and normals give the degeneracy check (a single wall leaves the
+        registration free along it)."""
+        T_odom_base = transforms.check_transform(T_odom_base, "T_odom_base")
+        if self.cfg.mode != "odometry_model":
+            raise ValueError(f"PoseEstimator.update_model: mode is {self.cfg.mode!r}")
+        if self._T_odom_base_prev is None:
+            self._T_odom_base_prev = T_odom_base.copy()
+            self.filter = PlanarFilter(self.cfg)
+            return self._accept(PoseEstimate(T_odom_base.copy(), False, FIRST_FRAME, False))
+        inc = transforms.invert(self._T_odom_base_prev) @ T_odom_base
+        self._T_odom_base_prev = T_odom_base.copy()
+        pred = self.T_map_base @ inc
+        self.filter.predict(inc)
+        weak = None
+        if points_cam is not None:
+            pts, nrm = self._icp_cloud(points_cam, normals_cam)
+            reason, weak = structure_check(pts, nrm, self.cfg) if len(pts) else (TOO_FEW_POINTS, None)
+            if reason not in (OK, DEGENERATE):
+                return self._accept(PoseEstimate(pred, True, reason, False))
+        reg = register(pred)
+        if reg.T_map_camera is None:
+            return self._accept(PoseEstimate(pred, True, TRACKING_FAILED, False))
+        if reg.fitness < self.cfg.model_min_fitness:
+            return self._accept(PoseEstimate(pred, True, LOW_FITNESS, False))
+        meas = planar_merge(reg.T_map_camera @ transforms.invert(self.T_base_camera), pred)
+        new, _, accepted = self.filter.update(pred, meas, weak)
+        if not accepted:
+            return self._accept(PoseEstimate(pred, True, CORRECTION_TOO_LARGE, False))
+        corr = transforms.invert(pred) @ new
+        return self._accept(PoseEstimate(
+            new, weak is not None, DEGENERATE if weak is not None else OK, True,
+            float(np.linalg.norm(corr[:3, 3])), abs(yaw_of(corr))))  # fmt: skip

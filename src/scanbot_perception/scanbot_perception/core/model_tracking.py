@@ -1,0 +1,222 @@
+"""Frame-to-model tracking against the TSDF, fused with wheel odometry by a planar Kalman filter.
+
+KinectFusion-style: each depth frame is registered against the model being built, not against
+the previous frame — the TSDF is ray-cast from the predicted camera pose (Open3D's
+``VoxelBlockGrid.ray_cast`` on the blocks the frame's frustum touches) and the frame is aligned
+to that rendered depth by coarse-to-fine point-to-plane odometry (Open3D's
+``t.pipelines.odometry.rgbd_odometry_multi_scale``, depth only). The registration is
+*absolute* (map frame), so errors do not accumulate from frame to frame as an odometry does.
+
+A single registration at 128 × 128 with structured-light noise is less precise than one wheel
+odometry increment (measured on training drives: ~6 mm per frame against 0.2 mm), so it is not
+trusted outright: :class:`PlanarFilter` keeps the pose's (x, y, yaw) covariance, grows it by the
+odometry's noise as the robot moves and turns, and blends each registration in by its own
+covariance (inflated along the direction a single wall leaves unconstrained, from
+:func:`~scanbot_perception.core.pose.structure_check`), after a χ² gate rejects outliers. The
+turning drift of the wheels (5 % of every look-around) is what the model corrects.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from scanbot_common.core import transforms
+from scanbot_common.core.camera import CameraIntrinsics
+from scanbot_perception.config import PoseConfig
+from scanbot_perception.core.cloud import depth_normals, depth_to_cloud, transform_points
+from scanbot_perception.core.se3 import planar_merge, yaw_of
+
+
+@dataclass(frozen=True)
+class Registration:
+    """One frame registered against the model: the camera pose it found (None = failed), the
+    share of its (thinned) points within ``model_depth_outlier_m`` of the model after the
+    alignment (fitness), and the share with a correspondence at the last iteration."""
+
+    T_map_camera: np.ndarray | None
+    fitness: float
+    model_share: float
+    reason: str = ""
+
+
+class FrameToModelTracker:
+    """Registers depth frames against a :class:`~scanbot_perception.core.tsdf.TSDFFusion`.
+
+    The model is the TSDF's surface (points and normals from the zero crossings, Open3D's
+    ``extract_point_cloud``) within reach of the robot, re-extracted every
+    ``model_refresh_frames`` integrated frames or after ``model_refresh_m`` of travel, with a
+    KD-tree (SciPy) built once per refresh. Each frame's points (voxel-thinned) are aligned to
+    it by robust (Huber) point-to-plane Gauss-Newton in the robot's three planar degrees of
+    freedom (x, y, yaw): a wheeled base on a flat floor, as the filter. (Open3D's ``ray_cast``
+    of the volume, KinectFusion's renderer, was tried first: it renders only part of the image
+    when its buffer is short and can stall on the CPU — isl-org/Open3D#5344, #6821.)
+    """
+
+    def __init__(self, cfg: PoseConfig):
+        self.cfg = cfg
+        self._tree = None
+        self._model_pts = np.zeros((0, 3))
+        self._model_nrm = np.zeros((0, 3))
+        self._model_at = None  # (tsdf frames, x, y) of the last extraction
+
+    def _refresh(self, tsdf, center_xy) -> None:
+        c = self.cfg
+        if self._model_at is not None:
+            frames, x, y = self._model_at
+            if (tsdf.frames - frames < c.model_refresh_frames
+                    and math.hypot(center_xy[0] - x, center_xy[1] - y) < c.model_refresh_m):  # fmt: skip
+                return
+        self._model_at = (tsdf.frames, float(center_xy[0]), float(center_xy[1]))
+        self._tree = None
+        if tsdf.frames == 0:
+            return
+        try:
+            pcd = tsdf.vbg.extract_point_cloud(tsdf.cfg.weight_threshold)
+        except RuntimeError:  # no voxel above the weight threshold yet
+            return
+        if "positions" not in pcd.point or "normals" not in pcd.point:
+            return
+        pts = pcd.point.positions.numpy().astype(np.float64)
+        nrm = pcd.point.normals.numpy().astype(np.float64)
+        near = np.hypot(pts[:, 0] - center_xy[0], pts[:, 1] - center_xy[1]) < (
+            c.model_depth_max_m + c.model_refresh_m + 0.5)
+        keep = near & np.isfinite(nrm).all(axis=1) & (np.linalg.norm(nrm, axis=1) > 0.5)
+        if keep.sum() < 100:
+            return
+        self._model_pts, self._model_nrm = pts[keep], nrm[keep]
+        self._tree = cKDTree(self._model_pts)
+
+    def register(self, tsdf, depth_m: np.ndarray, intr: CameraIntrinsics,
+                 T_map_camera_pred: np.ndarray) -> Registration:  # fmt: skip
+        """Align ``depth_m`` (metres, NaN invalid) to the model near the predicted camera pose;
+        the camera pose found, or None with the reason."""
+        c = self.cfg
+        cloud = depth_to_cloud(depth_m, intr, 0.1, c.model_depth_max_m)
+        if len(cloud.points) < 50:
+            return Registration(None, 0.0, 0.0, "no_depth")
+        self._refresh(tsdf, T_map_camera_pred[:2, 3])
+        if self._tree is None:
+            return Registration(None, 0.0, 0.0, "no_model")
+        normals = depth_normals(depth_m, intr)[cloud.pixels[:, 0], cloud.pixels[:, 1]]
+        good = np.isfinite(normals).all(axis=1)
+        keep = voxel_thin_index(cloud.points[good].astype(np.float64), c.model_point_spacing_m)
+        src = transform_points(T_map_camera_pred, cloud.points[good][keep]).astype(np.float64)
+        src_n = normals[good][keep].astype(np.float64) @ T_map_camera_pred[:3, :3].T
+        if len(src) < 30:
+            return Registration(None, 0.0, 0.0, "no_depth")
+        T = np.eye(4)  # the correction, applied in the map frame about the camera's position
+        centre = T_map_camera_pred[:3, 3]
+        fit = 0.0
+        n_it = c.model_iterations
+        for k in range(n_it):
+            # the search radius shrinks from model_correspondence_m to model_depth_outlier_m:
+            # wide to pull in a poor prediction, narrow so points of surfaces the model has
+            # not seen yet are not matched to neighbouring ones (they bias the pose)
+            d_max = c.model_correspondence_m + (c.model_depth_outlier_m - c.model_correspondence_m) * min(1.0, k / max(1, n_it // 2))
+            p = src @ T[:3, :3].T + T[:3, 3]
+            dist, idx = self._tree.query(p, distance_upper_bound=d_max)
+            ok = np.isfinite(dist)
+            # a match must face the same way (a box's top edge is not its side)
+            ok[ok] &= np.einsum("ij,ij->i", self._model_nrm[idx[ok]],
+                                src_n[ok] @ T[:3, :3].T) > c.model_normal_agreement  # fmt: skip
+            fit = float(ok.mean())
+            if ok.sum() < 30:
+                return Registration(None, fit, fit, "no_correspondence")
+            q, n, pp = self._model_pts[idx[ok]], self._model_nrm[idx[ok]], p[ok]
+            r = np.einsum("ij,ij->i", n, pp - q)
+            lever = pp[:, :2] - centre[:2]
+            J = np.column_stack([n[:, 0], n[:, 1], n[:, 1] * lever[:, 0] - n[:, 0] * lever[:, 1]])
+            a = np.abs(r)
+            w = np.where(a <= c.model_depth_huber_m, 1.0, c.model_depth_huber_m / np.maximum(a, 1e-12))
+            H = J.T @ (J * w[:, None])
+            g = J.T @ (w * r)
+            if np.linalg.cond(H) > 1e8:
+                return Registration(None, fit, fit, "singular")
+            dx, dy, dth = -np.linalg.solve(H, g)
+            step = np.eye(4)
+            step[:3, :3] = transforms.se2_to_matrix(0.0, 0.0, dth)[:3, :3]
+            step[:3, 3] = centre - step[:3, :3] @ centre + np.array([dx, dy, 0.0])
+            T = step @ T
+            if math.hypot(dx, dy) < 1e-4 and abs(dth) < 1e-4 and d_max <= c.model_depth_outlier_m:
+                break
+        if not np.isfinite(T).all():
+            return Registration(None, 0.0, fit, "non_finite")
+        p = src @ T[:3, :3].T + T[:3, 3]
+        dist, _ = self._tree.query(p, distance_upper_bound=c.model_depth_outlier_m)
+        inliers = float(np.isfinite(dist).mean())
+        return Registration(T @ T_map_camera_pred, inliers, fit)
+
+
+def voxel_thin_index(points: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Indices of one point per ``spacing_m`` voxel (the first of each), in order."""
+    if len(points) == 0:
+        return np.zeros(0, np.int64)
+    keys = np.floor(points / spacing_m).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return np.sort(first)
+
+
+def se2_of(T: np.ndarray) -> np.ndarray:
+    return np.array([T[0, 3], T[1, 3], yaw_of(T)])
+
+
+def with_se2(T: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``T`` moved to (x, y, yaw) = ``x`` (z, roll and pitch kept)."""
+    target = np.eye(4)
+    target[:3, :3] = transforms.se2_to_matrix(0.0, 0.0, float(x[2]))[:3, :3]
+    target[:2, 3] = x[:2]
+    return planar_merge(target, T)
+
+
+class PlanarFilter:
+    """Kalman filter on the robot's (x, y, yaw) in the map frame: odometry predicts, model
+    registrations correct. ``P`` is the 3 × 3 covariance (m², m·rad, rad²)."""
+
+    def __init__(self, cfg: PoseConfig):
+        self.cfg = cfg
+        self.P = np.zeros((3, 3))
+
+    def predict(self, increment: np.ndarray) -> None:
+        """Grow the covariance by one odometry increment (odom→base motion, 4 × 4)."""
+        c = self.cfg
+        ds = float(np.linalg.norm(increment[:2, 3]))
+        dth = abs(yaw_of(increment))
+        q_t = c.odom_sigma_per_m * ds + 1e-4
+        q_r = c.odom_yaw_sigma_per_rad * dth + c.odom_yaw_sigma_per_m * ds + 1e-4
+        self.P = self.P + np.diag([q_t**2, q_t**2, q_r**2])
+
+    def measurement_covariance(self, yaw: float, weak_base: np.ndarray | None) -> np.ndarray:
+        """R in the map frame: the registration's σ, with a direction the structure leaves
+        unconstrained (base frame, unit) made uninformative."""
+        c = self.cfg
+        Rb = np.eye(2) * c.model_sigma_xy_m**2
+        if weak_base is not None:
+            w = np.asarray(weak_base[:2], float)
+            Rb = Rb + 100.0 * np.outer(w, w)
+        rot = transforms.se2_to_matrix(0.0, 0.0, yaw)[:2, :2]
+        R = np.zeros((3, 3))
+        R[:2, :2] = rot @ Rb @ rot.T
+        R[2, 2] = c.model_sigma_yaw_rad**2
+        return R
+
+    def update(self, T_pred: np.ndarray, T_meas: np.ndarray,
+               weak_base: np.ndarray | None = None) -> tuple[np.ndarray, float, bool]:  # fmt: skip
+        """(pose, Mahalanobis distance², accepted): ``T_pred`` corrected by the registration
+        ``T_meas``, or unchanged when the χ² gate rejects it."""
+        xp, xm = se2_of(T_pred), se2_of(T_meas)
+        nu = xm - xp
+        nu[2] = transforms.wrap_angle(nu[2])
+        S = self.P + self.measurement_covariance(xp[2], weak_base)
+        d2 = float(nu @ np.linalg.solve(S, nu))
+        if not math.isfinite(d2) or d2 > self.cfg.model_gate_chi2:
+            return T_pred, d2, False
+        K = self.P @ np.linalg.inv(S)
+        x = xp + K @ nu
+        x[2] = transforms.wrap_angle(x[2])
+        self.P = (np.eye(3) - K) @ self.P
+        self.P = 0.5 * (self.P + self.P.T)
+        return with_se2(T_pred, x), d2, True

@@ -1,0 +1,136 @@
+"""Frame-to-model tracking against the TSDF and the planar Kalman filter that fuses it with
+odometry (mode 'odometry_model')."""
+
+import math
+
+import numpy as np
+import pytest
+from synthetic import MOUNT, base_pose, render
+from test_pose import BOXES, INTR, ROOM, _loop_trajectory
+
+from scanbot_common.core import transforms
+from scanbot_perception.config import PoseConfig, TSDFConfig
+from scanbot_perception.core import metrics
+from scanbot_perception.core.model_tracking import FrameToModelTracker, PlanarFilter, se2_of
+from scanbot_perception.core.pipeline import PerceptionPipeline
+from scanbot_perception.core.pose import LOW_FITNESS, TRACKING_FAILED, PoseEstimator
+from scanbot_perception.core.tsdf import TSDFFusion
+
+
+def _depth(T_map_base):
+    return render(INTR, T_map_base @ MOUNT, ROOM, BOXES, 6.0)[0]
+
+
+def _model(poses):
+    tsdf = TSDFFusion(TSDFConfig(voxel_size_m=0.03, block_count=4000))
+    for T in poses:
+        tsdf.integrate(_depth(T), INTR, T @ MOUNT)
+    return tsdf
+
+
+def test_tracking_recovers_a_known_perturbation_of_a_rendered_frame():
+    views = [base_pose(-1.5, -1.0, a) for a in (0.0, 0.4, 0.8)]
+    tsdf = _model(views)
+    truth = base_pose(-1.4, -0.95, 0.5)
+    tracker = FrameToModelTracker(PoseConfig(mode="odometry_model"))
+    for dx, dy, dyaw in ((0.06, -0.04, 0.03), (-0.05, 0.05, -0.04)):
+        pred = truth @ transforms.se2_to_matrix(dx, dy, dyaw)
+        reg = tracker.register(tsdf, _depth(truth), INTR, pred @ MOUNT)
+        assert reg.T_map_camera is not None, reg.reason
+        assert reg.fitness > 0.5 and reg.model_share > 0.5
+        found = reg.T_map_camera @ transforms.invert(MOUNT)
+        err_before = np.linalg.norm(se2_of(pred)[:2] - se2_of(truth)[:2])
+        err_after = np.linalg.norm(se2_of(found)[:2] - se2_of(truth)[:2])
+        yaw_after = abs(transforms.wrap_angle(se2_of(found)[2] - se2_of(truth)[2]))
+        # back to within the model's own accuracy: the 3 cm TSDF's surfaces sit up to a voxel
+        # off the true ones (measured on this room: wall +1.0 cm, wall −2.4 cm, floor −3 cm)
+        assert err_before > 0.06 and err_after < 0.015, (err_before, err_after)
+        assert yaw_after < 0.012 < abs(dyaw), yaw_after
+
+
+def test_an_empty_model_or_an_empty_frame_fails_with_a_reason():
+    tracker = FrameToModelTracker(PoseConfig(mode="odometry_model"))
+    empty = TSDFFusion(TSDFConfig(voxel_size_m=0.03, block_count=100))
+    T = base_pose(0, 0, 0) @ MOUNT
+    reg = tracker.register(empty, _depth(base_pose(0, 0, 0)), INTR, T)
+    assert reg.T_map_camera is None and reg.reason == "no_model"
+    nothing = np.full((INTR.height, INTR.width), np.nan)
+    reg = tracker.register(_model([base_pose(0, 0, 0)]), nothing, INTR, T)
+    assert reg.T_map_camera is None and reg.reason == "no_depth"
+
+
+def test_the_filter_weighs_a_registration_by_the_pose_uncertainty():
+    cfg = PoseConfig(mode="odometry_model")
+    f = PlanarFilter(cfg)
+    pred = base_pose(1.0, 2.0, 0.3)
+    meas = base_pose(1.03, 2.0, 0.31)
+    # no uncertainty yet: the registration moves nothing
+    T, _, ok = f.update(pred, meas)
+    assert ok and np.allclose(se2_of(T), se2_of(pred), atol=1e-3)
+    # after 20 m and ten full turns of odometry the pose is uncertain: the registration wins
+    for _ in range(200):
+        f.predict(transforms.se2_to_matrix(0.1, 0.0, 2 * math.pi / 20))
+    T, _, ok = f.update(pred, meas)
+    assert ok and abs(T[0, 3] - 1.03) < 0.008 and abs(se2_of(T)[2] - 0.31) < 0.002
+    assert f.P[0, 0] < 0.03**2  # the covariance shrank
+    # a registration far outside the uncertainty is gated
+    T, d2, ok = f.update(pred, base_pose(2.0, 2.0, 0.3))
+    assert not ok and d2 > cfg.model_gate_chi2 and np.array_equal(T, pred)
+
+
+def test_a_direction_the_structure_leaves_free_is_not_corrected():
+    f = PlanarFilter(PoseConfig(mode="odometry_model"))
+    f.P = np.diag([0.1**2, 0.1**2, 0.05**2])
+    pred = base_pose(0.0, 0.0, 0.0)
+    # a wall along base x: the registration's x says nothing, its y does
+    T, _, ok = f.update(pred, base_pose(0.08, 0.08, 0.0), weak_base=np.array([1.0, 0.0, 0.0]))
+    assert ok and abs(T[0, 3]) < 0.005 and T[1, 3] > 0.07
+
+
+def test_update_model_flags_failures_and_keeps_odometry():
+    est = PoseEstimator(PoseConfig(mode="odometry_model"), MOUNT)
+    T0 = base_pose(0, 0, 0)
+    est.update_model(T0, lambda pred: pytest.fail("no registration on the first frame"))
+    T1 = base_pose(0.1, 0, 0)
+    from scanbot_perception.core.model_tracking import Registration
+
+    e = est.update_model(T1, lambda pred: Registration(None, 0.0, 0.0, "render: empty"))
+    assert e.degraded and e.reason == TRACKING_FAILED and np.allclose(e.T_map_base, T1)
+    e = est.update_model(base_pose(0.2, 0, 0),
+                         lambda pred: Registration(pred @ MOUNT, 0.1, 0.9))  # fmt: skip
+    assert e.degraded and e.reason == LOW_FITNESS
+    with pytest.raises(ValueError, match="update_model"):
+        est.update(T1)
+    with pytest.raises(ValueError, match="mode is 'odometry_icp'"):
+        PoseEstimator(PoseConfig(), MOUNT).update_model(T0, lambda p: None)
+
+
+def test_model_tracking_beats_noisy_odometry_on_a_loop():
+    gt = _loop_trajectory()
+    rng = np.random.default_rng(0)
+    odo = [gt[0]]
+    for a, b in zip(gt[:-1], gt[1:], strict=True):
+        d = np.linalg.inv(a) @ b
+        dx, dyaw = d[0, 3], math.atan2(d[1, 0], d[0, 0])
+        noisy = base_pose(dx * (1 + rng.normal(0, 0.05)), rng.normal(0, 0.01) * abs(dx),
+                          dyaw * 1.05 + rng.normal(0, 0.005) + 0.05 * abs(dx))  # fmt: skip
+        odo.append(odo[-1] @ noisy)
+    # the filter is told this odometry's noise (5 % of each turn, 0.05 rad per metre)
+    cfg = PoseConfig(mode="odometry_model", odom_yaw_sigma_per_rad=0.07, odom_yaw_sigma_per_m=0.05,
+                     odom_sigma_per_m=0.05)  # fmt: skip
+    pipe = PerceptionPipeline(MOUNT, cfg,
+                              TSDFConfig(voxel_size_m=0.03, block_count=4000))  # fmt: skip
+    out = np.array([pipe.process(_depth(g), INTR, o).estimate.T_map_base
+                    for g, o in zip(gt, odo, strict=True)])  # fmt: skip
+    ate_odo, ate = metrics.ate_rmse(np.array(odo), gt), metrics.ate_rmse(out, gt)
+    assert ate < 0.5 * ate_odo, f"ATE model {ate:.3f} m vs odometry {ate_odo:.3f} m"
+    assert ate < 0.01 * metrics.path_length(gt)
+
+
+def test_pose_config_checks_the_tracking_parameters():
+    with pytest.raises(ValueError, match="model_min_fitness"):
+        PoseConfig(model_min_fitness=1.5)
+    with pytest.raises(ValueError, match="model_sigma_xy_m"):
+        PoseConfig(model_sigma_xy_m=0.0)
+    with pytest.raises(ValueError, match="mode"):
+        PoseConfig(mode="icp")
