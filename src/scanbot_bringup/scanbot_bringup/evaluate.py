@@ -130,7 +130,8 @@ def main(argv=None) -> int:
         help="evaluate on scene files instead of generated houses: a directory of *.json or a "
         "glob; each file's split comes from its navigable area (--splits and --seeds ignored)",
     )
-    p.add_argument("--pose-modes", default="gt", help="comma-separated: gt,slam")
+    p.add_argument("--pose-modes", default="gt",
+                   help="comma-separated: gt, slam (KISS-ICP), slam_model (frame-to-model)")
     p.add_argument(
         "--sensors",
         default="realistic",
@@ -180,10 +181,12 @@ def main(argv=None) -> int:
     for s in splits:
         if s not in BUDGET_M:
             p.error(f"--splits: unknown split {s!r}")
+    from scanbot_bringup.core.episode import POSE_MODES
+
     poses = [s.strip() for s in args.pose_modes.split(",") if s.strip()]
     for s in poses:
-        if s not in ("gt", "slam"):
-            p.error(f"--pose-modes: unknown pose mode {s!r}")
+        if s not in POSE_MODES:
+            p.error(f"--pose-modes: unknown pose mode {s!r}; choose from {', '.join(POSE_MODES)}")
     sensors = [s.strip() for s in args.sensors.split(",") if s.strip()]
     for s in sensors:
         if s not in ("realistic", "ideal"):

@@ -41,6 +41,17 @@ def test_short_episodes_are_deterministic_for_their_seed():
     assert len(json_ready["trajectory_gt"]) == len(a.trajectory_gt)
 
 
+def test_a_short_frame_to_model_slam_episode_tracks_the_drive():
+    res = run_episode(EpisodeConfig(split="small", seed=SEED, pose_mode="slam_model",
+                                    max_distance_m=4.0))  # fmt: skip
+    assert res.config["pose_mode"] == "slam_model" and res.stats["frames"] > 20
+    gt, est = res.trajectory_gt, res.trajectory_est
+    assert len(gt) == len(est) and not np.array_equal(gt, est)  # estimated, not copied
+    err = np.hypot(*(np.asarray(gt)[:, :2] - np.asarray(est)[:, :2]).T)
+    assert err.max() < 0.3, err.max()  # 4 m of realistic odometry, tracked
+    assert res.final["mc"] > 0.0
+
+
 def test_config_rejects_unknown_methods():
     with pytest.raises(ValueError, match="global_policy"):
         EpisodeConfig(global_policy="magic")

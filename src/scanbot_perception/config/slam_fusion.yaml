@@ -28,7 +28,7 @@ slam_fusion:
     checkpoint_period_s: 5.0   # TSDF, object map, pose to <output_dir>/checkpoint/
     restore_checkpoint: false   # the launcher sets it true when it respawns the node
     pose:
-      mode: "odometry_icp"
+      mode: "odometry_icp"        # odometry_icp | odometry_model | odometry | external
       voxel_size_m: 0.08
       max_range_m: 6.0
       min_range_m: 0.2
@@ -44,6 +44,23 @@ slam_fusion:
       icp_weight: 1.0
       planar: true
       max_num_threads: 1
+      # odometry_model: frame-to-model tracking against the TSDF, Kalman-fused with odometry
+      model_depth_max_m: 4.0
+      model_iterations: 10
+      model_point_spacing_m: 0.05
+      model_correspondence_m: 0.15
+      model_refresh_frames: 8
+      model_refresh_m: 1.0
+      model_min_fitness: 0.3
+      model_depth_outlier_m: 0.07
+      model_depth_huber_m: 0.02
+      model_normal_agreement: 0.8
+      model_sigma_xy_m: 0.02
+      model_sigma_yaw_rad: 0.01
+      odom_sigma_per_m: 0.03
+      odom_yaw_sigma_per_rad: 0.07
+      odom_yaw_sigma_per_m: 0.01
+      model_gate_chi2: 11.34
     tsdf:
       voxel_size_m: 0.05
       block_resolution: 8

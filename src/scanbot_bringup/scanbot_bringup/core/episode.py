@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from scanbot_bringup.core import metrics
-from scanbot_bringup.core.fusion import Fusion, map_size_for_scene
+from scanbot_bringup.core.fusion import Fusion, is_slam, map_size_for_scene
 from scanbot_bringup.core.mission import CommandKind, Mission, MissionConfig
 from scanbot_bringup.core.sc_index import SurfaceCoverage
 from scanbot_common.core.transforms import matrix_to_se2, wrap_angle
@@ -45,7 +45,7 @@ from scanbot_sim_bridge.core.world import SimWorld
 
 GLOBAL_POLICIES = ("frontier", "random", "oracle", "learned")
 LOCAL_POLICIES = ("greedy", "none")
-POSE_MODES = ("gt", "slam")
+POSE_MODES = ("gt", "slam", "slam_model")
 #: Sensor models of an episode: the named presets of the simulator, or 'custom' (``world`` as
 #: given).
 SENSORS = (*SENSOR_NAMES, "custom")
@@ -63,7 +63,8 @@ class EpisodeConfig:
     scene_file: str = ""
     """Load this scene file instead of generating one."""
     pose_mode: str = "gt"
-    """'gt': perception trusts the ground-truth pose; 'slam': KISS-ICP on noisy odometry."""
+    """'gt': perception trusts the ground-truth pose; 'slam': KISS-ICP on noisy odometry;
+    'slam_model': frame-to-model tracking against the TSDF, Kalman-fused with the odometry."""
     sensor: str = "realistic"
     """'realistic' (structured-light depth noise, missing returns, 0.35–4 m, wheel-odometry
     drift: ``scanbot_sim_bridge.config.sensor_preset``), 'ideal' (exact depth; in 'slam' pose
@@ -148,11 +149,11 @@ def sensor_world(cfg: EpisodeConfig) -> WorldConfig:
     """The world of an episode with its sensor model applied (noise seeded by the scene seed)."""
     wcfg = cfg.world
     if cfg.sensor == "custom":
-        if cfg.pose_mode == "slam" and not wcfg.noise.enabled:
+        if is_slam(cfg.pose_mode) and not wcfg.noise.enabled:
             wcfg = replace(wcfg, noise=replace(SLAM_NOISE, seed=cfg.seed))
         return wcfg
     cam, noise = sensor_preset(cfg.sensor, seed=cfg.seed)
-    if cfg.sensor == "ideal" and cfg.pose_mode == "slam":
+    if cfg.sensor == "ideal" and is_slam(cfg.pose_mode):
         noise = replace(SLAM_NOISE, seed=cfg.seed)
     camera = replace(wcfg.camera, min_range_m=cam.min_range_m, max_range_m=cam.max_range_m)
     return replace(wcfg, camera=camera, noise=noise)

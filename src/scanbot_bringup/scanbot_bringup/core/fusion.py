@@ -31,11 +31,21 @@ def map_size_for_scene(scene, margin_m: float = 1.0) -> float:
     return map_size_for_extent(scene_extent_m(scene), margin_m)
 
 
-__all__ = ["Fusion", "map_size_for_scene", "scene_extent_m"]
+__all__ = ["PIPELINE_POSE_MODE", "Fusion", "is_slam", "map_size_for_scene", "scene_extent_m"]
+
+#: The evaluation's pose modes and the perception pipeline's: ground truth, KISS-ICP on
+#: odometry, frame-to-model tracking against the TSDF fused with odometry.
+PIPELINE_POSE_MODE = {"gt": "external", "slam": "odometry_icp", "slam_model": "odometry_model"}
+
+
+def is_slam(pose_mode: str) -> bool:
+    """True for the estimated-pose modes (noisy odometry, a tracker)."""
+    return pose_mode != "gt"
 
 
 class Fusion:
-    """``pose_mode``: 'gt' (trust the given T_map_base) or 'slam' (KISS-ICP on odometry).
+    """``pose_mode``: 'gt' (trust the given T_map_base), 'slam' (KISS-ICP on odometry) or
+    'slam_model' (frame-to-model tracking, Kalman-fused with odometry).
 
     ``map_size_m``: the quality map's side (a 12 m multiple, e.g. ``map_size_for_scene(scene)``);
     None = the default 36 m."""
@@ -50,12 +60,12 @@ class Fusion:
         tsdf_block_count: int = 30000,
         map_size_m: float | None = None,
     ):
-        if pose_mode not in ("gt", "slam"):
-            raise ValueError(f"pose_mode: 'gt' or 'slam', got {pose_mode!r}")
+        if pose_mode not in PIPELINE_POSE_MODE:
+            raise ValueError(f"pose_mode: one of {tuple(PIPELINE_POSE_MODE)}, got {pose_mode!r}")
         self.pose_mode = pose_mode
         self.pipeline = PerceptionPipeline(
             T_base_camera,
-            PoseConfig(mode="external" if pose_mode == "gt" else "odometry_icp"),
+            PoseConfig(mode=PIPELINE_POSE_MODE[pose_mode]),
             TSDFConfig(voxel_size_m=tsdf_voxel_m, block_count=tsdf_block_count),
         )
         self.tsdf, self.objects = self.pipeline.tsdf, self.pipeline.objects
@@ -87,7 +97,7 @@ class Fusion:
         """
         if self.pose_mode == "gt" and T_map_base is None:
             raise ValueError("T_map_base: required in 'gt' pose mode")
-        if self.pose_mode == "slam" and T_odom_base is None:
+        if is_slam(self.pose_mode) and T_odom_base is None:
             raise ValueError("T_odom_base: required in 'slam' pose mode")
         T = T_map_base if self.pose_mode == "gt" else T_odom_base
         out = self.pipeline.process(depth_m, intr, T, instance_ids)
