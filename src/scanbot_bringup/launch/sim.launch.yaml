@@ -5,7 +5,7 @@ launch:
 - arg: {name: split, default: small}
 - arg: {name: seed, default: "100000"}
 - arg: {name: run_dir, default: runs/latest}
-- arg: {name: pose_mode, default: external}   # external (ground truth) | odometry_icp (SLAM)
+- arg: {name: pose_mode, default: external}   # external (ground truth) | odometry_icp | odometry_model (SLAM)
 - arg: {name: real_time_factor, default: "1.0"}
 - arg: {name: max_distance_m, default: "60.0"}
 - arg: {name: use_local_policy, default: "true"}

@@ -50,7 +50,7 @@ def replay(bag: Path, pose_mode: str = "gt", tol_s: float = 0.05) -> dict:
 
     from scanbot_bringup.core import metrics
     from scanbot_bringup.core.bag import TYPESTORE, read_bag
-    from scanbot_bringup.core.fusion import Fusion, map_size_for_scene
+    from scanbot_bringup.core.fusion import Fusion, is_slam, map_size_for_scene
     from scanbot_common import conversions as cv
     from scanbot_common.core import transforms
 
@@ -100,7 +100,7 @@ def replay(bag: Path, pose_mode: str = "gt", tol_s: float = 0.05) -> dict:
     # with ground truth in the bag, SLAM runs in the GT map frame (odometry anchored at the
     # first GT pose) so its maps can be scored; without, the map frame is the odometry's
     T_map_odom = np.eye(4)
-    if pose_mode == "slam" and gt_track.stamps and odom.stamps:
+    if is_slam(pose_mode) and gt_track.stamps and odom.stamps:
         T_od0 = odom.at(gt_track.stamps[0], tol)
         if T_od0 is not None:
             T_map_odom = gt_track.poses[0] @ np.linalg.inv(T_od0)
@@ -109,7 +109,7 @@ def replay(bag: Path, pose_mode: str = "gt", tol_s: float = 0.05) -> dict:
     for img in sorted(depth_frames, key=lambda m: cv.time_to_ns(m.header.stamp)):
         stamp = cv.time_to_ns(img.header.stamp)
         T_gt, T_od = gt_track.at(stamp, tol), odom.at(stamp, tol)
-        if (pose_mode == "gt" and T_gt is None) or (pose_mode == "slam" and T_od is None):
+        if (pose_mode == "gt" and T_gt is None) or (is_slam(pose_mode) and T_od is None):
             skipped += 1
             continue
         inst = instance_frames.get(stamp)
@@ -143,8 +143,9 @@ def replay(bag: Path, pose_mode: str = "gt", tol_s: float = 0.05) -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="scanbot replay", description=__doc__.splitlines()[0])
     p.add_argument("bag", help="a rosbag2 directory recorded by ScanBot (or any with the topics)")
-    p.add_argument("--pose-mode", default="gt", choices=["gt", "slam"],
-                   help="gt: the bag's ground-truth pose; slam: KISS-ICP on its /odom")  # fmt: skip
+    p.add_argument("--pose-mode", default="gt", choices=["gt", "slam", "slam_model"],
+                   help="gt: the bag's ground-truth pose; slam: KISS-ICP on its /odom; "
+                        "slam_model: frame-to-model tracking on its /odom")  # fmt: skip
     p.add_argument("--out", default="", help="metrics file (default <bag>/../replay_metrics.json)")
     a = p.parse_args(argv)
     bag = Path(a.bag)

@@ -26,6 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+#: The graph's pose modes (slam_fusion ``pose.mode``) → the in-process evaluation's names.
+EVAL_POSE_MODE = {"external": "gt", "odometry_icp": "slam", "odometry_model": "slam_model"}
+
 
 def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
     """Metrics of a finished graph run from its bag and saved mesh, against the scene's GT."""
@@ -123,7 +126,7 @@ def _sensor_args(split: str, seed: int, sensor: str, pose_mode: str) -> dict[str
     from scanbot_bringup.core.episode import EpisodeConfig, sensor_world
 
     world = sensor_world(EpisodeConfig(split=split, seed=seed, sensor=sensor,
-                                       pose_mode="gt" if pose_mode == "external" else "slam"))  # fmt: skip
+                                       pose_mode=EVAL_POSE_MODE[pose_mode]))  # fmt: skip
     args = {k: str(v) for k, v in asdict(world.noise).items() if k != "seed"}
     args["camera_min_range_m"] = str(world.camera.min_range_m)
     args["camera_max_range_m"] = str(world.camera.max_range_m)
@@ -146,9 +149,11 @@ def main(argv=None) -> int:
     p.add_argument("--split", default="small")
     p.add_argument("--seed", type=int, default=100_000)
     p.add_argument("--out", default="", help="run directory (default runs/<time>)")
-    p.add_argument("--pose-mode", default="external", choices=["external", "odometry_icp"],
-                   help="external = ground-truth pose; odometry_icp = KISS-ICP on odometry "
-                        "(with the in-process SLAM mode's odometry noise)")  # fmt: skip
+    p.add_argument("--pose-mode", default="external",
+                   choices=["external", "odometry_icp", "odometry_model"],
+                   help="external = ground-truth pose; odometry_icp = KISS-ICP on odometry; "
+                        "odometry_model = frame-to-model tracking against the TSDF, fused with "
+                        "odometry (both with the in-process SLAM mode's odometry noise)")  # fmt: skip
     p.add_argument("--sensor", default="realistic", choices=["realistic", "ideal"],
                    help="depth and odometry noise model (scanbot_sim_bridge sensor_preset)")  # fmt: skip
     p.add_argument("--global-policy", default="frontier", choices=["frontier", "random", "learned"],
@@ -191,7 +196,7 @@ def main(argv=None) -> int:
         find_pkg_share("scanbot_bringup") / "launch" / "sim.launch.yaml",
         {"split": a.split, "seed": str(a.seed), "run_dir": str(run_dir),
          "pose_mode": a.pose_mode, "real_time_factor": str(a.real_time_factor),
-         **(_slam_args(a.split, a.seed) if a.pose_mode == "odometry_icp" else {}),
+         **(_slam_args(a.split, a.seed) if a.pose_mode != "external" else {}),
          **_sensor_args(a.split, a.seed, a.sensor, a.pose_mode),
          **_map_args(a.split, a.seed),
          "global_policy": a.global_policy, "model_path": model,
@@ -220,7 +225,7 @@ def main(argv=None) -> int:
     m = run_metrics(run_dir, a.split, a.seed)
     tg, te = m.pop("_trajectories")
     ep = {"episode": run_dir.name, "scene": {"split": a.split, "seed": a.seed},
-          "config": {"pose_mode": "gt" if a.pose_mode == "external" else "slam",
+          "config": {"pose_mode": EVAL_POSE_MODE[a.pose_mode],
                      "sensor": a.sensor},
           "trajectory_gt": tg.tolist(), "trajectory_est": te.tolist(),
           "final": {"sc": m.get("sc", {"0.05": float("nan")}), "mc": m.get("mc", float("nan")),
