@@ -46,10 +46,10 @@ slam_fusion:
       max_num_threads: 1
       # odometry_model: frame-to-model tracking against the TSDF, Kalman-fused with odometry
       model_depth_max_m: 4.0
-      model_iterations: 10
-      model_point_spacing_m: 0.05
+      model_iterations: 8
+      model_pixel_stride: 3
       model_correspondence_m: 0.15
-      model_refresh_frames: 8
+      model_refresh_frames: 12
       model_refresh_m: 1.0
       model_min_fitness: 0.3
       model_depth_outlier_m: 0.07

@@ -93,14 +93,14 @@ class PoseConfig:
     #: Frame depth is used, and the model kept, up to this range (metres).
     model_depth_max_m: float = 4.0
     #: Gauss-Newton iterations of the point-to-plane alignment (x, y, yaw).
-    model_iterations: int = 10
-    #: Frame points are thinned to one per voxel of this edge before the alignment (metres).
-    model_point_spacing_m: float = 0.05
+    model_iterations: int = 8
+    #: The alignment uses every this-th pixel in u and v (128 × 128 → ~1 800 points at 3).
+    model_pixel_stride: int = 3
     #: Nearest model point searched this far from each frame point (metres).
     model_correspondence_m: float = 0.15
     #: The model (TSDF surface near the robot) is re-extracted after this many integrated
     #: frames or this much travel (metres).
-    model_refresh_frames: int = 8
+    model_refresh_frames: int = 12
     model_refresh_m: float = 1.0
     #: A registration with fewer of its points this close to the model (its fitness) is not
     #: used: odometry kept, frame flagged degraded.
@@ -127,7 +127,7 @@ class PoseConfig:
         if self.mode not in POSE_MODES:
             raise ValueError(f"PoseConfig.mode: one of {POSE_MODES}, got {self.mode!r}")
         _positive(self, "model_depth_max_m", "model_iterations", "model_depth_outlier_m")
-        _positive(self, "model_point_spacing_m", "model_correspondence_m", "model_refresh_frames")
+        _positive(self, "model_pixel_stride", "model_correspondence_m", "model_refresh_frames")
         _positive(self, "model_refresh_m")
         _positive(self, "model_depth_huber_m", "model_sigma_xy_m", "model_sigma_yaw_rad")
         _positive(self, "model_gate_chi2")

@@ -34,7 +34,7 @@ from scanbot_perception.core.se3 import planar_merge, yaw_of
 @dataclass(frozen=True)
 class Registration:
     """One frame registered against the model: the camera pose it found (None = failed), the
-    share of its (thinned) points within ``model_depth_outlier_m`` of the model after the
+    share of its (strided) points within ``model_depth_outlier_m`` of the model after the
     alignment (fitness), and the share with a correspondence at the last iteration."""
 
     T_map_camera: np.ndarray | None
@@ -49,7 +49,7 @@ class FrameToModelTracker:
     The model is the TSDF's surface (points and normals from the zero crossings, Open3D's
     ``extract_point_cloud``) within reach of the robot, re-extracted every
     ``model_refresh_frames`` integrated frames or after ``model_refresh_m`` of travel, with a
-    KD-tree (SciPy) built once per refresh. Each frame's points (voxel-thinned) are aligned to
+    KD-tree (SciPy) built once per refresh. Each frame's points (every ``model_pixel_stride``-th pixel) are aligned to
     it by robust (Huber) point-to-plane Gauss-Newton in the robot's three planar degrees of
     freedom (x, y, yaw): a wheeled base on a flat floor, as the filter. (Open3D's ``ray_cast``
     of the volume, KinectFusion's renderer, was tried first: it renders only part of the image
@@ -91,21 +91,24 @@ class FrameToModelTracker:
         self._tree = cKDTree(self._model_pts)
 
     def register(self, tsdf, depth_m: np.ndarray, intr: CameraIntrinsics,
-                 T_map_camera_pred: np.ndarray) -> Registration:  # fmt: skip
+                 T_map_camera_pred: np.ndarray, normal_img: np.ndarray | None = None,
+                 ) -> Registration:  # fmt: skip
         """Align ``depth_m`` (metres, NaN invalid) to the model near the predicted camera pose;
-        the camera pose found, or None with the reason."""
+        the camera pose found, or None with the reason. ``normal_img``: the frame's
+        :func:`~scanbot_perception.core.cloud.depth_normals` when the caller has them."""
         c = self.cfg
-        cloud = depth_to_cloud(depth_m, intr, 0.1, c.model_depth_max_m)
-        if len(cloud.points) < 50:
+        cloud = depth_to_cloud(depth_m, intr, 0.1, c.model_depth_max_m, None, c.model_pixel_stride)
+        if len(cloud.points) < 30:
             return Registration(None, 0.0, 0.0, "no_depth")
         self._refresh(tsdf, T_map_camera_pred[:2, 3])
         if self._tree is None:
             return Registration(None, 0.0, 0.0, "no_model")
-        normals = depth_normals(depth_m, intr)[cloud.pixels[:, 0], cloud.pixels[:, 1]]
+        if normal_img is None:
+            normal_img = depth_normals(depth_m, intr)
+        normals = normal_img[cloud.pixels[:, 0], cloud.pixels[:, 1]]
         good = np.isfinite(normals).all(axis=1)
-        keep = voxel_thin_index(cloud.points[good].astype(np.float64), c.model_point_spacing_m)
-        src = transform_points(T_map_camera_pred, cloud.points[good][keep]).astype(np.float64)
-        src_n = normals[good][keep].astype(np.float64) @ T_map_camera_pred[:3, :3].T
+        src = transform_points(T_map_camera_pred, cloud.points[good]).astype(np.float64)
+        src_n = normals[good].astype(np.float64) @ T_map_camera_pred[:3, :3].T
         if len(src) < 30:
             return Registration(None, 0.0, 0.0, "no_depth")
         T = np.eye(4)  # the correction, applied in the map frame about the camera's position
@@ -149,15 +152,6 @@ class FrameToModelTracker:
         dist, _ = self._tree.query(p, distance_upper_bound=c.model_depth_outlier_m)
         inliers = float(np.isfinite(dist).mean())
         return Registration(T @ T_map_camera_pred, inliers, fit)
-
-
-def voxel_thin_index(points: np.ndarray, spacing_m: float) -> np.ndarray:
-    """Indices of one point per ``spacing_m`` voxel (the first of each), in order."""
-    if len(points) == 0:
-        return np.zeros(0, np.int64)
-    keys = np.floor(points / spacing_m).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
-    return np.sort(first)
 
 
 def se2_of(T: np.ndarray) -> np.ndarray:

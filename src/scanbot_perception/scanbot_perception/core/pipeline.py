@@ -77,7 +77,8 @@ class PerceptionPipeline:
             Tbc = self.T_base_camera
             est = self.estimator.update_model(
                 T_pose,
-                lambda pred: self.tracker.register(self.tsdf, depth_m, intr, pred @ Tbc),
+                lambda pred: self.tracker.register(self.tsdf, depth_m, intr, pred @ Tbc,
+                                                   normal_img),  # fmt: skip
                 icp.points, normal_img[icp.pixels[:, 0], icp.pixels[:, 1]],
             )  # fmt: skip
         else:
