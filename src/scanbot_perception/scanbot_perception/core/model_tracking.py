@@ -46,11 +46,14 @@ class Registration:
 class FrameToModelTracker:
     """Registers depth frames against a :class:`~scanbot_perception.core.tsdf.TSDFFusion`.
 
-    The model is the TSDF's surface (points and normals from the zero crossings, Open3D's
-    ``extract_point_cloud``) within reach of the robot, re-extracted every
-    ``model_refresh_frames`` integrated frames or after ``model_refresh_m`` of travel, with a
-    KD-tree (SciPy) built once per refresh. Each frame's points (every ``model_pixel_stride``-th pixel) are aligned to
-    it by robust (Huber) point-to-plane Gauss-Newton in the robot's three planar degrees of
+    The model is the TSDF's surface within reach of the robot (the zero-crossing points of
+    Open3D's ``extract_point_cloud`` with TSDF-gradient normals:
+    :meth:`~scanbot_perception.core.tsdf.TSDFFusion.surface_of_blocks` — Open3D's own normals
+    from that call point the wrong way on this build: a floor's came out horizontal), refreshed
+    every ``model_refresh_frames`` integrated frames or after ``model_refresh_m`` of travel —
+    incrementally: only the blocks integrated since the last refresh are re-read — with a
+    KD-tree (SciPy) of the part near the robot built once per refresh. Each frame's points
+    (every ``model_pixel_stride``-th pixel) are aligned to it by robust (Huber) point-to-plane Gauss-Newton in the robot's three planar degrees of
     freedom (x, y, yaw): a wheeled base on a flat floor, as the filter. (Open3D's ``ray_cast``
     of the volume, KinectFusion's renderer, was tried first: it renders only part of the image
     when its buffer is short and can stall on the CPU — isl-org/Open3D#5344, #6821.)
@@ -59,33 +62,44 @@ class FrameToModelTracker:
     def __init__(self, cfg: PoseConfig):
         self.cfg = cfg
         self._tree = None
-        self._model_pts = np.zeros((0, 3))
+        self._model_pts = np.zeros((0, 3))  # the KD-tree's points (near the robot)
         self._model_nrm = np.zeros((0, 3))
-        self._model_at = None  # (tsdf frames, x, y) of the last extraction
+        self._model_at = None  # (tsdf frames, x, y) of the last refresh
+        self._all = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64))  # whole surface
+        self._tsdf_id = None
 
     def _refresh(self, tsdf, center_xy) -> None:
+        """Bring the model up to date: re-read the surface of the blocks integrated since the
+        last refresh (and their neighbours, whose crossings and gradients they change), keep
+        the part near the robot, rebuild the KD-tree."""
         c = self.cfg
-        if self._model_at is not None:
+        if self._model_at is not None and self._tsdf_id == tsdf.uid:
             frames, x, y = self._model_at
             if (tsdf.frames - frames < c.model_refresh_frames
                     and math.hypot(center_xy[0] - x, center_xy[1] - y) < c.model_refresh_m):  # fmt: skip
                 return
         self._model_at = (tsdf.frames, float(center_xy[0]), float(center_xy[1]))
-        self._tree = None
-        if tsdf.frames == 0:
-            return
-        try:
-            pcd = tsdf.vbg.extract_point_cloud(tsdf.cfg.weight_threshold)
-        except RuntimeError:  # no voxel above the weight threshold yet
-            return
-        if "positions" not in pcd.point or "normals" not in pcd.point:
-            return
-        pts = pcd.point.positions.numpy().astype(np.float64)
-        nrm = pcd.point.normals.numpy().astype(np.float64)
-        near = np.hypot(pts[:, 0] - center_xy[0], pts[:, 1] - center_xy[1]) < (
-            c.model_depth_max_m + c.model_refresh_m + 0.5)
-        keep = near & np.isfinite(nrm).all(axis=1) & (np.linalg.norm(nrm, axis=1) > 0.5)
+        touched = tsdf.take_touched_blocks()  # (before a first read: nothing recorded yet)
+        if self._tsdf_id != tsdf.uid:  # a new (or restored) TSDF: read all of it
+            self._tsdf_id = tsdf.uid
+            tsdf.record_touched = True
+            pts, nrm, keys = tsdf.surface_of_blocks(None)
+            self._all = (pts, nrm, _encode(keys))
+        elif len(touched):
+            offsets = np.array([[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0],
+                                [0, 0, 1], [0, 0, -1]], np.int64)  # fmt: skip
+            dirty = np.unique((touched[:, None, :] + offsets[None]).reshape(-1, 3), axis=0)
+            pts, nrm, keys = tsdf.surface_of_blocks(dirty)
+            old_p, old_n, old_k = self._all
+            stay = ~np.isin(old_k, _encode(dirty))
+            self._all = (np.concatenate([old_p[stay], pts]), np.concatenate([old_n[stay], nrm]),
+                         np.concatenate([old_k[stay], _encode(keys)]))  # fmt: skip
+        pts, nrm, _ = self._all
+        radius = c.model_depth_max_m + c.model_refresh_m + 0.5
+        keep = (np.hypot(pts[:, 0] - center_xy[0], pts[:, 1] - center_xy[1]) < radius) & (
+            np.isfinite(nrm).all(axis=1))
         if keep.sum() < 100:
+            self._tree = None
             return
         self._model_pts, self._model_nrm = pts[keep], nrm[keep]
         self._tree = cKDTree(self._model_pts)
@@ -152,6 +166,12 @@ class FrameToModelTracker:
         dist, _ = self._tree.query(p, distance_upper_bound=c.model_depth_outlier_m)
         inliers = float(np.isfinite(dist).mean())
         return Registration(T @ T_map_camera_pred, inliers, fit)
+
+
+def _encode(keys: np.ndarray) -> np.ndarray:
+    """(K, 3) int block keys → (K,) int64, one number per block (|key| < 2²⁰)."""
+    k = np.asarray(keys, np.int64).reshape(-1, 3) + (1 << 20)
+    return (k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2]
 
 
 def se2_of(T: np.ndarray) -> np.ndarray:

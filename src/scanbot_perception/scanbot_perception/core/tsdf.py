@@ -7,9 +7,11 @@ pass. :meth:`TSDFFusion.integrate` does the inversion in one place.
 
 from __future__ import annotations
 
+import itertools
 import zlib
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 import open3d as o3d
 import open3d.core as o3c
@@ -21,6 +23,7 @@ from scanbot_perception.config import TSDFConfig
 from scanbot_perception.core.cloud import check_depth
 
 UNLABELLED_RGB = (0.6, 0.6, 0.6)
+_UIDS = itertools.count()
 
 
 def label_colour(label: int) -> tuple[float, float, float]:
@@ -30,6 +33,80 @@ def label_colour(label: int) -> tuple[float, float, float]:
     h = zlib.crc32(int(label).to_bytes(8, "little", signed=True))
     rgb = np.array([(h >> 16) & 255, (h >> 8) & 255, h & 255], dtype=np.float64) / 255.0
     return tuple(0.2 + 0.8 * rgb)
+
+
+@nb.njit(cache=True)
+def _voxel(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz, buf, x, y, z):
+    """(tsdf, weight) of voxel (x, y, z) of block (kx, ky, kz) (stored at ``buf``), the
+    coordinates allowed one step outside the block; weight −1 when that block is absent."""
+    if 0 <= x < res and 0 <= y < res and 0 <= z < res:
+        return tsdf[buf, z, y, x], weight[buf, z, y, x]
+    bx, by, bz = kx + (x // res) - lut_off[0], ky + (y // res) - lut_off[1], kz + (z // res) - lut_off[2]
+    if not (0 <= bx < lut_shape[0] and 0 <= by < lut_shape[1] and 0 <= bz < lut_shape[2]):
+        return 0.0, -1.0
+    nbuf = lut[bx, by, bz]
+    if nbuf < 0:
+        return 0.0, -1.0
+    x, y, z = x % res, y % res, z % res
+    return tsdf[nbuf, z, y, x], weight[nbuf, z, y, x]
+
+
+@nb.njit(cache=True)
+def _surface_of_blocks(tsdf, weight, keys, bufs, lut, lut_off, lut_shape, res, vs, thr,
+                       out_p, out_n, out_b):  # fmt: skip
+    """Open3D's ``extract_point_cloud`` points (see scanbot_bringup.core.sc_index) of the
+    blocks ``keys``/``bufs`` with TSDF-gradient normals at the crossing's voxel; the count."""
+    n = 0
+    cap = len(out_p)
+    for b in range(len(bufs)):
+        buf = bufs[b]
+        kx, ky, kz = keys[b, 0], keys[b, 1], keys[b, 2]
+        for zv in range(res):
+            for yv in range(res):
+                for xv in range(res):
+                    w_o = weight[buf, zv, yv, xv]
+                    if w_o <= thr:
+                        continue
+                    t_o = tsdf[buf, zv, yv, xv]
+                    for i in range(3):
+                        t_i, w_i = _voxel(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz,
+                                          buf, xv + (i == 0), yv + (i == 1), zv + (i == 2))  # fmt: skip
+                        if not (w_i > thr and t_i * t_o < 0):
+                            continue
+                        if n == cap:
+                            return n
+                        ratio = (0.0 - t_o) / (t_i - t_o)
+                        out_p[n, 0] = vs * (kx * res + xv + ratio * (i == 0))
+                        out_p[n, 1] = vs * (ky * res + yv + ratio * (i == 1))
+                        out_p[n, 2] = vs * (kz * res + zv + ratio * (i == 2))
+                        g0 = g1 = g2 = 0.0
+                        for a in range(3):
+                            tp, wp = _voxel(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz,
+                                            buf, xv + (a == 0), yv + (a == 1), zv + (a == 2))  # fmt: skip
+                            tm, wm = _voxel(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz,
+                                            buf, xv - (a == 0), yv - (a == 1), zv - (a == 2))  # fmt: skip
+                            if wp > 0 and wm > 0:
+                                d = 0.5 * (tp - tm)
+                            elif wp > 0:
+                                d = tp - t_o
+                            elif wm > 0:
+                                d = t_o - tm
+                            else:
+                                d = 0.0
+                            if a == 0:
+                                g0 = d
+                            elif a == 1:
+                                g1 = d
+                            else:
+                                g2 = d
+                        norm = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+                        if norm > 0:
+                            out_n[n, 0], out_n[n, 1], out_n[n, 2] = g0 / norm, g1 / norm, g2 / norm
+                        else:
+                            out_n[n, 0] = out_n[n, 1] = out_n[n, 2] = np.nan
+                        out_b[n] = b
+                        n += 1
+    return n
 
 
 class TSDFFusion:
@@ -48,6 +125,11 @@ class TSDFFusion:
             device=self.device,
         )
         self.frames = 0
+        self.uid = next(_UIDS)  # tells one grid from another (a restored one is new)
+        #: keep the keys of integrated blocks for take_touched_blocks (frame-to-model
+        #: tracking turns it on; off, nothing accumulates)
+        self.record_touched = False
+        self._touched: list[np.ndarray] = []
         self._intr_key = None
         self._intr_tensor = None
 
@@ -99,6 +181,8 @@ class TSDFFusion:
             blocks, img, K, extrinsic, 1.0, cfg.max_depth_m, cfg.trunc_voxel_multiplier
         )
         self.frames += 1
+        if self.record_touched:
+            self._touched.append(blocks.numpy().astype(np.int64))
         return int(blocks.shape[0])
 
     def save(self, path) -> None:
@@ -132,6 +216,57 @@ class TSDFFusion:
         if "positions" not in pcd.point:
             return np.zeros((0, 3), np.float32)
         return pcd.point.positions.numpy().astype(np.float32)
+
+    def take_touched_blocks(self) -> np.ndarray:
+        """(K, 3) int64 keys of the blocks integrated since the last call (each once) while
+        ``record_touched`` was on; clears the record. (Frame-to-model tracking re-reads only
+        these.)"""
+        if not self._touched:
+            return np.zeros((0, 3), np.int64)
+        keys = np.unique(np.concatenate(self._touched), axis=0)
+        self._touched = []
+        return keys
+
+    def surface_of_blocks(self, block_keys: np.ndarray | None = None
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """The TSDF surface of the given blocks (None = every allocated block): ((N, 3)
+        points, (N, 3) unit normals — NaN where undefined —, (N, 3) int64 key of the block
+        each point belongs to). The points are those :meth:`surface_points` extracts in these
+        blocks (Open3D's rule, see scanbot_bringup.core.sc_index: a crossing between a voxel
+        and its +x/+y/+z neighbour belongs to the voxel's block), the normals the TSDF's
+        central-difference gradient at the crossing's voxel (Open3D's own ``extract_point_cloud``
+        normals point the wrong way on this build: a floor's came out horizontal)."""
+        empty = np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+        if self.frames == 0:
+            return empty
+        tsdf, weight, keys, active = self.voxel_arrays()
+        if len(active) == 0:
+            return empty
+        lo = keys.min(0)
+        shape = keys.max(0) - lo + 1
+        lut = np.full(tuple(shape), -1, np.int64)
+        lut[tuple((keys - lo).T)] = active
+        if block_keys is None:
+            sel_keys, sel_bufs = keys, active
+        else:
+            k = np.asarray(block_keys, np.int64).reshape(-1, 3) - lo
+            inside = ((k >= 0) & (k < shape)).all(axis=1)
+            k = k[inside]
+            bufs = lut[tuple(k.T)]
+            ok = bufs >= 0
+            sel_keys, sel_bufs = k[ok] + lo, bufs[ok]
+        if len(sel_bufs) == 0:
+            return empty
+        sel_keys = np.ascontiguousarray(sel_keys, np.int64)
+        sel_bufs = np.ascontiguousarray(sel_bufs, np.int64)
+        r = int(self.cfg.block_resolution)
+        cap = len(sel_bufs) * r * r * 6
+        out_p, out_n = np.empty((cap, 3)), np.empty((cap, 3))
+        out_b = np.empty(cap, np.int64)
+        n = _surface_of_blocks(tsdf, weight, sel_keys, sel_bufs, lut, lo,
+                               np.asarray(shape, np.int64), r, float(self.cfg.voxel_size_m),
+                               float(self.cfg.weight_threshold), out_p, out_n, out_b)  # fmt: skip
+        return out_p[:n], out_n[:n], sel_keys[out_b[:n]]
 
     def voxel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The raw grid without copies: (tsdf (B, R, R, R) float32 indexed [block, z, y, x],
