@@ -134,3 +134,39 @@ def test_pose_config_checks_the_tracking_parameters():
         PoseConfig(model_sigma_xy_m=0.0)
     with pytest.raises(ValueError, match="mode"):
         PoseConfig(mode="icp")
+
+
+def test_surface_of_blocks_is_open3ds_surface_with_normals_that_face_the_camera():
+    tsdf = _model([base_pose(-1.5, -1.0, a) for a in (0.0, 0.8, 1.6)])
+    pts, nrm, keys = tsdf.surface_of_blocks()
+    ref = tsdf.surface_points().astype(np.float64)
+    assert len(pts) == len(ref) > 1000
+    from scipy.spatial import cKDTree
+
+    assert cKDTree(ref).query(pts)[0].max() < 1e-5  # the same points
+    # the floor's normals point up (free space above it), the wall y = 2.5 has y normals
+    floor = np.abs(pts[:, 2]) < 0.05
+    wall = np.abs(pts[:, 1] - 2.5) < 0.04
+    assert np.nanmedian(nrm[floor, 2]) > 0.9 and np.nanmedian(np.abs(nrm[wall, 1])) > 0.9
+    # each point's block contains it (a crossing toward +x/+y/+z may end one voxel outside)
+    block_m = tsdf.cfg.block_resolution * tsdf.cfg.voxel_size_m
+    rel = pts / block_m - keys
+    assert rel.min() >= -1e-9 and rel.max() <= 1.0 + 1.0 / tsdf.cfg.block_resolution + 1e-9
+    some = np.unique(keys, axis=0)[:5]
+    p5, _, k5 = tsdf.surface_of_blocks(some)
+    assert len(p5) == sum(int((keys == k).all(axis=1).sum()) for k in some)
+
+
+def test_the_incremental_model_equals_a_fresh_read():
+    views = [base_pose(-1.5, -1.0, a) for a in (0.0, 0.5, 1.0, 1.5, 2.0)]
+    tsdf = TSDFFusion(TSDFConfig(voxel_size_m=0.03, block_count=4000))
+    cfg = PoseConfig(mode="odometry_model", model_refresh_frames=1)
+    tracker = FrameToModelTracker(cfg)
+    for T in views:
+        tsdf.integrate(_depth(T), INTR, T @ MOUNT)
+        tracker._refresh(tsdf, (-1.5, -1.0))
+    fresh = FrameToModelTracker(cfg)
+    fresh._refresh(tsdf, (-1.5, -1.0))
+    a = tracker._model_pts[np.lexsort(tracker._model_pts.T)]
+    b = fresh._model_pts[np.lexsort(fresh._model_pts.T)]
+    np.testing.assert_allclose(a, b, atol=1e-9)
