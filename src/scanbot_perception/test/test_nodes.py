@@ -404,6 +404,31 @@ def test_odometry_origin_puts_the_estimate_in_the_map_frame(rclpy_context, tmp_p
             Parameter("odom_origin_xyyaw", value=[1.0, float("nan"), 0.0])])  # fmt: skip
 
 
+def test_slam_fusion_tracks_frames_against_its_model(rclpy_context, tmp_path):
+    """pose.mode odometry_model: the node fuses frames and publishes the tracked pose; with
+    exact odometry on a static room the tracker keeps it (within the TSDF's accuracy)."""
+    node = SlamFusionNode(context=rclpy_context, parameter_overrides=[
+        Parameter("tsdf.block_count", value=2000), Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
+        Parameter("pose.mode", value="odometry_model"), Parameter("output_dir", value=str(tmp_path)),
+        Parameter("tsdf.voxel_size_m", value=0.03),
+    ])  # fmt: skip
+    h = Harness(rclpy_context, node)
+    try:
+        depth_pub, odom_pub = _camera_up(h)
+        for k in range(1, 7):
+            T = base_pose(-1.0 + 0.1 * k, -1.0, 0.4 + 0.05 * k)
+            odom_pub.publish(_odom(k * SEC, T))
+            depth, _ = _depth_msg(k * SEC, T)
+            assert h.spin_until(lambda k=k: node.frames == k,
+                                resend=lambda d=depth: depth_pub.publish(d))  # fmt: skip
+        assert h.spin_until(lambda: len(h.got["/scanbot/pose"]) >= 6)
+        est = cv.odometry_to_transform(h.got["/scanbot/pose"][-1]).T
+        assert np.linalg.norm(est[:2, 3] - T[:2, 3]) < 0.03
+        assert node.pipeline.tracker._tree is not None, "the model was read"
+    finally:
+        h.close()
+
+
 def test_map_to_odom_is_published_with_the_odometry_of_the_pose_stamp(rclpy_context, tmp_path):
     """External poses (GT / a robot's localisation) arrive on their own topic, the odometry on
     /odom — here after the pose: the map→odom edge waits for the odometry of its stamp, so
