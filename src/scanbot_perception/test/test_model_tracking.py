@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 from synthetic import MOUNT, base_pose, render
-from test_pose import BOXES, INTR, ROOM, _loop_trajectory
+from test_pose import BOXES, INTR, ROOM, _loop_trajectory, noisy_odometry
 
 from scanbot_common.core import transforms
 from scanbot_perception.config import PoseConfig, TSDFConfig
@@ -107,14 +107,7 @@ def test_update_model_flags_failures_and_keeps_odometry():
 
 def test_model_tracking_beats_noisy_odometry_on_a_loop():
     gt = _loop_trajectory()
-    rng = np.random.default_rng(0)
-    odo = [gt[0]]
-    for a, b in zip(gt[:-1], gt[1:], strict=True):
-        d = np.linalg.inv(a) @ b
-        dx, dyaw = d[0, 3], math.atan2(d[1, 0], d[0, 0])
-        noisy = base_pose(dx * (1 + rng.normal(0, 0.05)), rng.normal(0, 0.01) * abs(dx),
-                          dyaw * 1.05 + rng.normal(0, 0.005) + 0.05 * abs(dx))  # fmt: skip
-        odo.append(odo[-1] @ noisy)
+    odo = noisy_odometry(gt, turn_scale_sigma=0.0)
     # the filter is told this odometry's noise (5 % of each turn, 0.05 rad per metre)
     cfg = PoseConfig(mode="odometry_model", odom_yaw_sigma_per_rad=0.07, odom_yaw_sigma_per_m=0.05,
                      odom_sigma_per_m=0.05)  # fmt: skip
@@ -122,7 +115,7 @@ def test_model_tracking_beats_noisy_odometry_on_a_loop():
                               TSDFConfig(voxel_size_m=0.03, block_count=4000))  # fmt: skip
     out = np.array([pipe.process(_depth(g), INTR, o).estimate.T_map_base
                     for g, o in zip(gt, odo, strict=True)])  # fmt: skip
-    ate_odo, ate = metrics.ate_rmse(np.array(odo), gt), metrics.ate_rmse(out, gt)
+    ate_odo, ate = metrics.ate_rmse(odo, gt), metrics.ate_rmse(out, gt)
     assert ate < 0.5 * ate_odo, f"ATE model {ate:.3f} m vs odometry {ate_odo:.3f} m"
     assert ate < 0.01 * metrics.path_length(gt)
 

@@ -147,20 +147,24 @@ def _loop_trajectory():
     return np.array(gt)
 
 
-def test_icp_beats_noisy_odometry_on_a_loop():
-    gt = _loop_trajectory()
-    rng = np.random.default_rng(0)
+def noisy_odometry(gt: np.ndarray, seed: int = 0, turn_scale_sigma: float = 0.05) -> np.ndarray:
+    """Wheel odometry along ``gt``: 5 % distance noise, lateral slip, a yaw error per turn
+    (random scale error of σ ``turn_scale_sigma``, or a fixed 5 % when 0) and 0.05 rad/m."""
+    rng = np.random.default_rng(seed)
     odo = [gt[0]]
     for a, b in zip(gt[:-1], gt[1:], strict=True):
         d = np.linalg.inv(a) @ b
         dx, dyaw = d[0, 3], math.atan2(d[1, 0], d[0, 0])
-        noisy = base_pose(
-            dx * (1 + rng.normal(0, 0.05)),
-            rng.normal(0, 0.01) * abs(dx),
-            dyaw * (1 + rng.normal(0, 0.05)) + rng.normal(0, 0.005) + 0.05 * abs(dx),
-        )
+        fwd, side = dx * (1 + rng.normal(0, 0.05)), rng.normal(0, 0.01) * abs(dx)
+        scale = 1 + (rng.normal(0, turn_scale_sigma) if turn_scale_sigma > 0 else 0.05)
+        noisy = base_pose(fwd, side, dyaw * scale + rng.normal(0, 0.005) + 0.05 * abs(dx))
         odo.append(odo[-1] @ noisy)
-    odo = np.array(odo)
+    return np.array(odo)
+
+
+def test_icp_beats_noisy_odometry_on_a_loop():
+    gt = _loop_trajectory()
+    odo = noisy_odometry(gt)
     est = pose.PoseEstimator(PoseConfig(), MOUNT)
     out = np.array([est.update(o, *_frame(g)).T_map_base for g, o in zip(gt, odo, strict=True)])
     ate_odo, ate_slam = metrics.ate_rmse(odo, gt), metrics.ate_rmse(out, gt)

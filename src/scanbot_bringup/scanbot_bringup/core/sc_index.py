@@ -17,6 +17,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from scanbot_perception.core.tsdf import voxel_at
+
 
 @nb.njit(cache=True)
 def _min_dist(tsdf, weight, keys, active, res, vs, thr, lut, lut_off, lut_shape,
@@ -33,21 +35,8 @@ def _min_dist(tsdf, weight, keys, active, res, vs, thr, lut, lut_off, lut_shape,
                         continue
                     t_o = tsdf[buf, zv, yv, xv]
                     for i in range(3):
-                        nx, ny, nz = xv + (i == 0), yv + (i == 1), zv + (i == 2)
-                        nbuf = buf
-                        if nx == res or ny == res or nz == res:
-                            bx = kx + (nx == res) - lut_off[0]
-                            by = ky + (ny == res) - lut_off[1]
-                            bz = kz + (nz == res) - lut_off[2]
-                            if not (0 <= bx < lut_shape[0] and 0 <= by < lut_shape[1]
-                                    and 0 <= bz < lut_shape[2]):  # fmt: skip
-                                continue
-                            nbuf = lut[bx, by, bz]
-                            if nbuf < 0:
-                                continue
-                            nx, ny, nz = nx % res, ny % res, nz % res
-                        w_i = weight[nbuf, nz, ny, nx]
-                        t_i = tsdf[nbuf, nz, ny, nx]
+                        t_i, w_i = voxel_at(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz,
+                                          buf, xv + (i == 0), yv + (i == 1), zv + (i == 2))  # fmt: skip
                         if not (w_i > thr and t_i * t_o < 0):
                             continue
                         ratio = (0.0 - t_o) / (t_i - t_o)

@@ -36,7 +36,7 @@ def label_colour(label: int) -> tuple[float, float, float]:
 
 
 @nb.njit(cache=True)
-def _voxel(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz, buf, x, y, z):
+def voxel_at(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz, buf, x, y, z):
     """(tsdf, weight) of voxel (x, y, z) of block (kx, ky, kz) (stored at ``buf``), the
     coordinates allowed one step outside the block; weight −1 when that block is absent."""
     if 0 <= x < res and 0 <= y < res and 0 <= z < res:
@@ -69,7 +69,7 @@ def _surface_of_blocks(tsdf, weight, keys, bufs, lut, lut_off, lut_shape, res, v
                         continue
                     t_o = tsdf[buf, zv, yv, xv]
                     for i in range(3):
-                        t_i, w_i = _voxel(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz,
+                        t_i, w_i = voxel_at(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz,
                                           buf, xv + (i == 0), yv + (i == 1), zv + (i == 2))  # fmt: skip
                         if not (w_i > thr and t_i * t_o < 0):
                             continue
@@ -81,9 +81,9 @@ def _surface_of_blocks(tsdf, weight, keys, bufs, lut, lut_off, lut_shape, res, v
                         out_p[n, 2] = vs * (kz * res + zv + ratio * (i == 2))
                         g0 = g1 = g2 = 0.0
                         for a in range(3):
-                            tp, wp = _voxel(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz,
+                            tp, wp = voxel_at(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz,
                                             buf, xv + (a == 0), yv + (a == 1), zv + (a == 2))  # fmt: skip
-                            tm, wm = _voxel(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz,
+                            tm, wm = voxel_at(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz,
                                             buf, xv - (a == 0), yv - (a == 1), zv - (a == 2))  # fmt: skip
                             if wp > 0 and wm > 0:
                                 d = 0.5 * (tp - tm)
