@@ -21,6 +21,7 @@ slam_fusion:
     odom_origin_xyyaw: [0.0, 0.0, 0.0]
     max_odom_age_s: 0.2
     instance_sync_tol_s: 0.02
+    depth_decimation: 1        # every n-th pixel (5: 640x480 -> 128x96)
     map_cloud_period_s: 5.0
     diagnostics_period_s: 1.0
     frame_cloud_voxel_m: 0.0

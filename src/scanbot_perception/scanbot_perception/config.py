@@ -387,6 +387,10 @@ class SlamFusionConfig:
     max_odom_age_s: float = 0.2
     #: An instance image is paired with the depth frame of the same stamp within this (seconds).
     instance_sync_tol_s: float = 0.02
+    #: Use every n-th pixel (rows and columns, from n // 2) of the depth and instance images,
+    #: the camera_info scaled to match: 1 = all; 5 turns the Fetch head camera's 640 × 480
+    #: into 128 × 96, the resolution the pipeline was built and timed at.
+    depth_decimation: int = 1
     map_cloud_period_s: float = 5.0
     diagnostics_period_s: float = 1.0
     #: Voxel size for the published frame cloud (metres; 0 = no down-sampling).
@@ -405,6 +409,8 @@ class SlamFusionConfig:
             raise ValueError(f"checkpoint_period_s: must be finite and ≥ 0, got "
                              f"{self.checkpoint_period_s}")  # fmt: skip
         _non_negative(self, "instance_sync_tol_s", "frame_cloud_voxel_m")
+        if not (isinstance(self.depth_decimation, int) and self.depth_decimation >= 1):
+            raise ValueError(f"depth_decimation: an integer ≥ 1, got {self.depth_decimation!r}")
         if len(self.camera_xyz_m) != 3 or len(self.camera_rpy_rad) != 3:
             raise ValueError("SlamFusionConfig.camera_xyz_m/camera_rpy_rad: 3 numbers each")
         o = self.odom_origin_xyyaw

@@ -24,6 +24,7 @@ from tf2_msgs.msg import TFMessage
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
+from scanbot_common.core.camera import decimate_image
 from scanbot_common.core.cloud_codec import FLOAT32, UINT32, fields_to_dtype
 from scanbot_common.core.safe_files import output_file
 from scanbot_common.core.transforms import invert, se2_to_matrix
@@ -225,7 +226,8 @@ class SlamFusionNode(Node):
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
         try:
-            self.intrinsics = cv.camera_info_to_intrinsics(msg)
+            self.intrinsics = cv.camera_info_to_intrinsics(msg).decimated(
+                self.cfg.depth_decimation)
         except ValueError as exc:
             self.rejects("bad_camera_info", str(exc))
 
@@ -266,7 +268,7 @@ class SlamFusionNode(Node):
 
     def _on_instances(self, msg: Image) -> None:
         try:
-            ids = cv.instance_image_to_ids(msg)
+            ids = decimate_image(cv.instance_image_to_ids(msg), self.cfg.depth_decimation)
             stamp = cv.time_to_ns(msg.header.stamp)
         except ValueError as exc:
             self.rejects("bad_instances", str(exc))
@@ -287,7 +289,7 @@ class SlamFusionNode(Node):
             return
         try:
             stamp = cv.time_to_ns(msg.header.stamp)
-            depth = cv.depth_image_to_metres(msg)
+            depth = decimate_image(cv.depth_image_to_metres(msg), self.cfg.depth_decimation)
         except ValueError as exc:
             self.rejects("bad_depth", str(exc))
             return

@@ -429,6 +429,78 @@ def test_slam_fusion_tracks_frames_against_its_model(rclpy_context, tmp_path):
         h.close()
 
 
+def test_slam_fusion_keeps_up_with_640x480_at_30_hz_by_decimation(rclpy_context, tmp_path):
+    """The Fetch head camera's stream: 640 × 480 depth and ids at 30 Hz from another thread for
+    3 s while the node fuses. With depth_decimation 5 it fuses 128 × 96 frames, its camera is
+    the scaled one, the frames it cannot take are dropped (best-effort, keep last 5; one held
+    frame; 10 instance images), never queued without bound, and its pose follows the drive."""
+    import threading
+    import tracemalloc
+
+
+    fetch = CameraIntrinsics(640, 480, 554.3, 554.3, 320.5, 240.5)
+    node = SlamFusionNode(context=rclpy_context, parameter_overrides=[
+        Parameter("tsdf.block_count", value=3000), Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
+        Parameter("pose.mode", value="odometry"), Parameter("depth_decimation", value=5),
+        Parameter("output_dir", value=str(tmp_path)), Parameter("map_cloud_period_s", value=60.0),
+    ])  # fmt: skip
+    h = Harness(rclpy_context, node)
+    frames = []
+    for k in range(6):  # a short drive, rendered once at full resolution
+        T = base_pose(-1.0 + 0.05 * k, -1.0, 0.4)
+        depth, ids = render(fetch, T @ MOUNT, ROOM, BOXES, 6.0)
+        frames.append((T, depth, ids))
+    streamer = rclpy.create_node("fetch_camera", context=rclpy_context)
+    depth_pub = streamer.create_publisher(Image, "/camera/depth/image_raw", qos.SENSOR)
+    ids_pub = streamer.create_publisher(Image, "/camera/instances/image_raw", qos.SENSOR)
+    info_pub = streamer.create_publisher(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
+    odom_pub = streamer.create_publisher(Odometry, "/odom", qos.COMMAND)
+    info = cv.intrinsics_to_camera_info(fetch, "camera_depth_optical_frame")
+    sent = []
+    stop = threading.Event()
+
+    def stream():
+        t0 = time.monotonic()
+        n = 0
+        while not stop.is_set() and time.monotonic() - t0 < 3.0:
+            T, depth, ids = frames[min(n // 15, len(frames) - 1)]
+            stamp = (n + 1) * SEC // 30
+            info_pub.publish(info)
+            odom_pub.publish(_odom(stamp, T))
+            ids_pub.publish(cv.ids_to_instance_image(ids, "camera_depth_optical_frame", stamp))
+            depth_pub.publish(cv.metres_to_depth_image(depth, "camera_depth_optical_frame", stamp))
+            sent.append(stamp)
+            n += 1
+            time.sleep(max(0.0, t0 + n / 30.0 - time.monotonic()))
+
+    h.listen(Odometry, "/scanbot/pose", qos.COMMAND)
+    tracemalloc.start()
+    th = threading.Thread(target=stream)
+    th.start()
+    try:
+        deadline = time.monotonic() + 4.0
+        while time.monotonic() < deadline:
+            h.ex.spin_once(timeout_sec=0.02)
+        th.join(timeout=5.0)
+        h.spin_until(lambda: False, timeout_s=1.0)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        stop.set()
+        th.join(timeout=5.0)
+        tracemalloc.stop()
+        streamer.destroy_node()
+    try:
+        assert len(sent) >= 60, "the stream ran at ~30 Hz"
+        assert (node.intrinsics.width, node.intrinsics.height) == (128, 96)
+        assert 5 <= node.frames <= len(sent), (node.frames, len(sent))
+        assert len(node.instances) <= 10 and node.instances[-1][1].shape == (96, 128)
+        assert peak < 200e6, f"Python heap peaked at {peak / 1e6:.0f} MB"
+        est = cv.odometry_to_transform(h.got["/scanbot/pose"][-1]).T
+        assert np.linalg.norm(est[:2, 3] - frames[-1][0][:2, 3]) < 0.06
+    finally:
+        h.close()
+
+
 def test_map_to_odom_is_published_with_the_odometry_of_the_pose_stamp(rclpy_context, tmp_path):
     """External poses (GT / a robot's localisation) arrive on their own topic, the odometry on
     /odom — here after the pose: the map→odom edge waits for the odometry of its stamp, so

@@ -62,6 +62,18 @@ class CameraIntrinsics:
     def vfov_rad(self) -> float:
         return 2.0 * math.atan2(self.height / 2.0, self.fy)
 
+    def decimated(self, k: int) -> CameraIntrinsics:
+        """The intrinsics of :func:`decimate_image` (every k-th pixel from k // 2, in u and v)."""
+        k = _check_factor(k)
+        if k == 1:
+            return self
+        o = k // 2
+        return CameraIntrinsics(
+            width=len(range(o, self.width, k)), height=len(range(o, self.height, k)),
+            fx=self.fx / k, fy=self.fy / k, cx=(self.cx - o) / k, cy=(self.cy - o) / k,
+            distortion_model=self.distortion_model, distortion=self.distortion,
+        )  # fmt: skip
+
     def rays(self) -> np.ndarray:
         """(H, W, 3) float32 ray directions in the optical frame with z = 1."""
         u = np.arange(self.width, dtype=np.float32)
@@ -80,3 +92,20 @@ class CameraIntrinsics:
             )
         valid = np.isfinite(depth) & (depth > 0)
         return (self.rays()[valid] * depth[valid][:, None]).astype(np.float32)
+
+
+def _check_factor(k) -> int:
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ValueError(f"decimation factor: must be an integer ≥ 1, got {k!r}")
+    return int(k)
+
+
+def decimate_image(image: np.ndarray, k: int) -> np.ndarray:
+    """Every k-th pixel of an (H, W) image from k // 2 in rows and columns (nearest sample:
+    depth is never averaged across an edge, ids never mixed); pairs with
+    :meth:`CameraIntrinsics.decimated`."""
+    k = _check_factor(k)
+    if k == 1:
+        return image
+    o = k // 2
+    return np.ascontiguousarray(image[o::k, o::k])
