@@ -12,13 +12,19 @@ launch:
 - arg: {name: odom_topic, default: /odom}
 - arg: {name: cmd_vel_topic, default: /cmd_vel}
 - arg: {name: max_distance_m, default: "100.0"}
+# the head camera streams 640 x 480: slam_fusion uses every 5th pixel (128 x 96); 1 = all
+- arg: {name: depth_decimation, default: "5"}
+# odometry_icp (KISS-ICP on the odometry) | odometry_model (frame-to-model tracking against
+# the TSDF, Kalman-fused with the odometry: docs/perception.md)
+- arg: {name: pose_mode, default: odometry_icp}
 - node:
     pkg: scanbot_perception
     exec: slam_fusion
     name: slam_fusion
     param:
     - {from: "$(find-pkg-share scanbot_perception)/config/slam_fusion.yaml"}
-    - {name: pose.mode, value: odometry_icp}
+    - {name: pose.mode, value: $(var pose_mode)}
+    - {name: depth_decimation, value: $(var depth_decimation)}
     - {name: output_dir, value: $(var run_dir)}
     - {name: depth_topic, value: $(var depth_topic)}
     - {name: camera_info_topic, value: $(var camera_info_topic)}
