@@ -4,7 +4,8 @@
 # Topic names are the Fetch's own: the head camera's registered depth and camera_info, /odom,
 # /cmd_vel. An instance segmentation node may publish /camera/instances/* (16UC1 ids + JSON
 # categories); without one the object channels stay empty and ScanBot still explores and
-# reconstructs. No ground truth exists on a robot: poses come from KISS-ICP on the odometry.
+# reconstructs. No ground truth exists on a robot: poses come from frame-to-model tracking
+# fused with the odometry (pose_mode).
 launch:
 - arg: {name: run_dir, default: runs/robot}
 - arg: {name: depth_topic, default: /head_camera/depth_registered/image_raw}
@@ -14,9 +15,9 @@ launch:
 - arg: {name: max_distance_m, default: "100.0"}
 # the head camera streams 640 x 480: slam_fusion uses every 5th pixel (128 x 96); 1 = all
 - arg: {name: depth_decimation, default: "5"}
-# odometry_icp (KISS-ICP on the odometry) | odometry_model (frame-to-model tracking against
-# the TSDF, Kalman-fused with the odometry: docs/perception.md)
-- arg: {name: pose_mode, default: odometry_icp}
+# odometry_model (frame-to-model tracking against the TSDF, Kalman-fused with the odometry:
+# docs/perception.md; lower ATE than KISS-ICP on every drive measured) | odometry_icp (KISS-ICP)
+- arg: {name: pose_mode, default: odometry_model}
 - node:
     pkg: scanbot_perception
     exec: slam_fusion
