@@ -29,7 +29,7 @@ slam_fusion:
     checkpoint_period_s: 5.0   # TSDF, object map, pose to <output_dir>/checkpoint/
     restore_checkpoint: false   # the launcher sets it true when it respawns the node
     pose:
-      mode: "odometry_icp"        # odometry_icp | odometry_model | odometry | external
+      mode: "odometry_model"      # odometry_model | odometry_icp | odometry | external
       voxel_size_m: 0.08
       max_range_m: 6.0
       min_range_m: 0.2
