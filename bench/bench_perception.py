@@ -92,8 +92,13 @@ def _path(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> li
     return out[::-1]
 
 
-def drive(split: str, seed: int, length_m: float, max_frames: int | None = None,
-          spin_every_m: float | None = None):
+def drive(
+    split: str,
+    seed: int,
+    length_m: float,
+    max_frames: int | None = None,
+    spin_every_m: float | None = None,
+):
     """Drive between random reachable goals until ``length_m`` (GT) is travelled; with
     ``spin_every_m``, turn a full circle in place (0.75 rad/s, the missions' look-around) after
     every that many metres — the wheels' turning drift is what missions accumulate most.

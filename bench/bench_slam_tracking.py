@@ -96,7 +96,7 @@ def main():
     args = ap.parse_args()
     modes = args.modes.split(",")
     rows = parse_log(Path(args.report_from).read_text(), modes) if args.report_from else []
-    for split in ([] if args.report_from else args.splits.split(",")):
+    for split in [] if args.report_from else args.splits.split(","):
         for seed in parse_seeds(args.seeds):
             _, world, frames = drive(split, seed, args.length_m, spin_every_m=args.spin_every_m)
             path = metrics.path_length(np.array([f.T_map_base for f in frames]))

@@ -49,8 +49,10 @@ def main(argv=None) -> int:
     res = ratios(a.est, a.gt, a.method, a.pose, a.sensor)
     if not res:
         raise SystemExit("no pair of episodes found")
-    print(f"| split | n | SC@5 {a.pose} / gt | mean ratio [95 % CI] | ≥ 0.9× | OC {a.pose} / gt "
-          "| mean ratio [95 % CI] | ≥ 0.9× |")
+    print(
+        f"| split | n | SC@5 {a.pose} / gt | mean ratio [95 % CI] | ≥ 0.9× | OC {a.pose} / gt "
+        "| mean ratio [95 % CI] | ≥ 0.9× |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for split, rows in res.items():
         sc = np.array([r["sc"] / r["sc_gt"] for r in rows])
@@ -59,10 +61,12 @@ def main(argv=None) -> int:
         o_lo, o_hi = boot_ci(oc)
         m_sc = np.mean([r["sc"] for r in rows]), np.mean([r["sc_gt"] for r in rows])
         m_oc = np.mean([r["oc"] for r in rows]), np.mean([r["oc_gt"] for r in rows])
-        print(f"| {split} | {len(rows)} | {m_sc[0]:.3f} / {m_sc[1]:.3f} | {sc.mean():.2f} "
-              f"[{s_lo:.2f}, {s_hi:.2f}] | {int((sc >= 0.9).sum())}/{len(rows)} | "
-              f"{m_oc[0]:.3f} / {m_oc[1]:.3f} | {oc.mean():.2f} [{o_lo:.2f}, {o_hi:.2f}] | "
-              f"{int((oc >= 0.9).sum())}/{len(rows)} |")
+        print(
+            f"| {split} | {len(rows)} | {m_sc[0]:.3f} / {m_sc[1]:.3f} | {sc.mean():.2f} "
+            f"[{s_lo:.2f}, {s_hi:.2f}] | {int((sc >= 0.9).sum())}/{len(rows)} | "
+            f"{m_oc[0]:.3f} / {m_oc[1]:.3f} | {oc.mean():.2f} [{o_lo:.2f}, {o_hi:.2f}] | "
+            f"{int((oc >= 0.9).sum())}/{len(rows)} |"
+        )
     return 0
 
 

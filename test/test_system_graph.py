@@ -66,7 +66,9 @@ def test_the_graph_scans_a_small_house_to_sc_0_8_and_leaves_every_output(graph_s
     assert m["sc"]["0.05"] >= 0.8, (m, why)
     assert m["mc"] >= 0.9 and m["distance_m"] > 5.0, (m, why)
     # every decision of the global policy is recorded with the observation it was made on
-    assert len(list((run / "decisions").glob("*.npz"))) >= max(1, m["mission"]["rois"]), m["mission"]
+    assert len(list((run / "decisions").glob("*.npz"))) >= max(1, m["mission"]["rois"]), m[
+        "mission"
+    ]
     assert "[progress]" in stdout  # not a terminal: plain lines
     logs = run / "logs"
     assert {"launcher.log", "mission.log", "slam_fusion.log", "navigator.log",

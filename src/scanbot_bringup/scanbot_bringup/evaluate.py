@@ -130,8 +130,11 @@ def main(argv=None) -> int:
         help="evaluate on scene files instead of generated houses: a directory of *.json or a "
         "glob; each file's split comes from its navigable area (--splits and --seeds ignored)",
     )
-    p.add_argument("--pose-modes", default="gt",
-                   help="comma-separated: gt, slam (KISS-ICP), slam_model (frame-to-model)")
+    p.add_argument(
+        "--pose-modes",
+        default="gt",
+        help="comma-separated: gt, slam (KISS-ICP), slam_model (frame-to-model)",
+    )
     p.add_argument(
         "--sensors",
         default="realistic",

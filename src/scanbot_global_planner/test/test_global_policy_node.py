@@ -1,7 +1,7 @@
 """global_policy node with real rclpy, in-process: select → ROI goal published."""
 
+import io
 import json
-import os
 import time
 
 import numpy as np
@@ -90,7 +90,7 @@ def test_select_publishes_a_frontier_goal_and_blacklists_failures(rclpy_context,
     obs1, answer1, visited1 = load_decision(records / "0001.npz")
     assert answer1 == {"success": False, "message": "no goal left"}
     assert obs1.failed_goals_xy == ((goal["x"], goal["y"]),) and len(visited1) == 1
-    report = explain(records / "0001.npz", out=open(os.devnull, "w"))
+    report = explain(records / "0001.npz", out=io.StringIO())
     assert report["frontiers_connected"] == 0 and report["frontiers_unconnected"] == 0
     assert report["frontiers_without_memory_or_blacklist"] == 1
     ex.shutdown()

@@ -133,8 +133,10 @@ class PoseConfig:
         _positive(self, "model_gate_chi2")
         _non_negative(self, "odom_sigma_per_m", "odom_yaw_sigma_per_rad", "odom_yaw_sigma_per_m")
         if not -1.0 <= self.model_normal_agreement <= 1.0:
-            raise ValueError("PoseConfig.model_normal_agreement: a cosine in [-1, 1], got "
-                             f"{self.model_normal_agreement}")
+            raise ValueError(
+                "PoseConfig.model_normal_agreement: a cosine in [-1, 1], got "
+                f"{self.model_normal_agreement}"
+            )
         if not 0.0 <= self.model_min_fitness <= 1.0:
             raise ValueError(
                 f"PoseConfig.model_min_fitness: must be in [0, 1], got {self.model_min_fitness}"

@@ -227,7 +227,8 @@ class SlamFusionNode(Node):
     def _on_camera_info(self, msg: CameraInfo) -> None:
         try:
             self.intrinsics = cv.camera_info_to_intrinsics(msg).decimated(
-                self.cfg.depth_decimation)
+                self.cfg.depth_decimation
+            )
         except ValueError as exc:
             self.rejects("bad_camera_info", str(exc))
 

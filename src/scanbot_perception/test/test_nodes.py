@@ -437,7 +437,6 @@ def test_slam_fusion_keeps_up_with_640x480_at_30_hz_by_decimation(rclpy_context,
     import threading
     import tracemalloc
 
-
     fetch = CameraIntrinsics(640, 480, 554.3, 554.3, 320.5, 240.5)
     node = SlamFusionNode(context=rclpy_context, parameter_overrides=[
         Parameter("tsdf.block_count", value=3000), Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),

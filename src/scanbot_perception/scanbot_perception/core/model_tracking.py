@@ -65,7 +65,11 @@ class FrameToModelTracker:
         self._model_pts = np.zeros((0, 3))  # the KD-tree's points (near the robot)
         self._model_nrm = np.zeros((0, 3))
         self._model_at = None  # (tsdf frames, x, y) of the last refresh
-        self._all = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64))  # whole surface
+        self._all = (
+            np.zeros((0, 3), np.float32),
+            np.zeros((0, 3), np.float32),
+            np.zeros(0, np.int64),
+        )  # the whole surface: points, normals, block codes
         self._tsdf_id = None
 
     def _refresh(self, tsdf, center_xy) -> None:
@@ -84,7 +88,7 @@ class FrameToModelTracker:
             self._tsdf_id = tsdf.uid
             tsdf.record_touched = True
             pts, nrm, keys = tsdf.surface_of_blocks(None)
-            self._all = (pts, nrm, _encode(keys))
+            self._all = (pts.astype(np.float32), nrm.astype(np.float32), _encode(keys))
         elif len(touched):
             offsets = np.array([[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0],
                                 [0, 0, 1], [0, 0, -1]], np.int64)  # fmt: skip
@@ -92,16 +96,20 @@ class FrameToModelTracker:
             pts, nrm, keys = tsdf.surface_of_blocks(dirty)
             old_p, old_n, old_k = self._all
             stay = ~np.isin(old_k, _encode(dirty))
-            self._all = (np.concatenate([old_p[stay], pts]), np.concatenate([old_n[stay], nrm]),
+            # float32: the whole house's surface is kept (~30 B a point)
+            self._all = (np.concatenate([old_p[stay], pts.astype(np.float32)]),
+                         np.concatenate([old_n[stay], nrm.astype(np.float32)]),
                          np.concatenate([old_k[stay], _encode(keys)]))  # fmt: skip
         pts, nrm, _ = self._all
         radius = c.model_depth_max_m + c.model_refresh_m + 0.5
         keep = (np.hypot(pts[:, 0] - center_xy[0], pts[:, 1] - center_xy[1]) < radius) & (
-            np.isfinite(nrm).all(axis=1))
+            np.isfinite(nrm).all(axis=1)
+        )
         if keep.sum() < 100:
             self._tree = None
             return
-        self._model_pts, self._model_nrm = pts[keep], nrm[keep]
+        self._model_pts = pts[keep].astype(np.float64)
+        self._model_nrm = nrm[keep].astype(np.float64)
         self._tree = cKDTree(self._model_pts)
 
     def register(self, tsdf, depth_m: np.ndarray, intr: CameraIntrinsics,
@@ -133,7 +141,9 @@ class FrameToModelTracker:
             # the search radius shrinks from model_correspondence_m to model_depth_outlier_m:
             # wide to pull in a poor prediction, narrow so points of surfaces the model has
             # not seen yet are not matched to neighbouring ones (they bias the pose)
-            d_max = c.model_correspondence_m + (c.model_depth_outlier_m - c.model_correspondence_m) * min(1.0, k / max(1, n_it // 2))
+            d_max = c.model_correspondence_m + (
+                c.model_depth_outlier_m - c.model_correspondence_m
+            ) * min(1.0, k / max(1, n_it // 2))
             p = src @ T[:3, :3].T + T[:3, 3]
             dist, idx = self._tree.query(p, distance_upper_bound=d_max)
             ok = np.isfinite(dist)
@@ -148,7 +158,9 @@ class FrameToModelTracker:
             lever = pp[:, :2] - centre[:2]
             J = np.column_stack([n[:, 0], n[:, 1], n[:, 1] * lever[:, 0] - n[:, 0] * lever[:, 1]])
             a = np.abs(r)
-            w = np.where(a <= c.model_depth_huber_m, 1.0, c.model_depth_huber_m / np.maximum(a, 1e-12))
+            w = np.where(
+                a <= c.model_depth_huber_m, 1.0, c.model_depth_huber_m / np.maximum(a, 1e-12)
+            )
             H = J.T @ (J * w[:, None])
             g = J.T @ (w * r)
             if np.linalg.cond(H) > 1e8:

@@ -238,7 +238,9 @@ class PoseEstimator:
         weak = None
         if points_cam is not None:
             pts, nrm = self._icp_cloud(points_cam, normals_cam)
-            reason, weak = structure_check(pts, nrm, self.cfg) if len(pts) else (TOO_FEW_POINTS, None)
+            reason, weak = (
+                structure_check(pts, nrm, self.cfg) if len(pts) else (TOO_FEW_POINTS, None)
+            )
             if reason not in (OK, DEGENERATE):
                 return self._accept(PoseEstimate(pred, True, reason, False))
         reg = register(pred)

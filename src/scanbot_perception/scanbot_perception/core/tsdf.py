@@ -41,7 +41,11 @@ def voxel_at(tsdf, weight, lut, lut_off, lut_shape, res, kx, ky, kz, buf, x, y, 
     coordinates allowed one step outside the block; weight −1 when that block is absent."""
     if 0 <= x < res and 0 <= y < res and 0 <= z < res:
         return tsdf[buf, z, y, x], weight[buf, z, y, x]
-    bx, by, bz = kx + (x // res) - lut_off[0], ky + (y // res) - lut_off[1], kz + (z // res) - lut_off[2]
+    bx, by, bz = (
+        kx + (x // res) - lut_off[0],
+        ky + (y // res) - lut_off[1],
+        kz + (z // res) - lut_off[2],
+    )
     if not (0 <= bx < lut_shape[0] and 0 <= by < lut_shape[1] and 0 <= bz < lut_shape[2]):
         return 0.0, -1.0
     nbuf = lut[bx, by, bz]
