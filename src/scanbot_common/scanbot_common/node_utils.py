@@ -114,3 +114,14 @@ class RejectCounter:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+def start_checkpointing(node: Node, restore: bool, restore_fn: Callable[[], None],
+                        period_s: float, checkpoint_fn: Callable[[], object]) -> None:  # fmt: skip
+    """A node's checkpoint/restore wiring: ``restore_fn()`` now when ``restore`` (the launcher
+    sets it on a respawn), then ``checkpoint_fn()`` every ``period_s`` of *wall* time (a
+    paused /clock must not stop it; 0 = never)."""
+    if restore:
+        restore_fn()
+    if period_s > 0:
+        node.create_timer(period_s, checkpoint_fn, clock=Clock(clock_type=ClockType.STEADY_TIME))

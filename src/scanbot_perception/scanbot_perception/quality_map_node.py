@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String, UInt8MultiArray
@@ -24,7 +23,12 @@ from std_srvs.srv import Trigger
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.safe_files import output_file
-from scanbot_common.node_utils import RejectCounter, declare_config, run_node
+from scanbot_common.node_utils import (
+    RejectCounter,
+    declare_config,
+    run_node,
+    start_checkpointing,
+)
 from scanbot_perception.config import QualityMapConfig, QualityMapNodeConfig
 from scanbot_perception.core.quality_map import QualityMap
 from scanbot_perception.core.render import render_png
@@ -63,11 +67,8 @@ class QualityMapNode(Node):
         self.checkpoint_path = Path(self.get_parameter("output_dir").value) / "checkpoint" / (
             "quality_map.npz")  # fmt: skip
         self._checkpointed_updates = -1
-        if cfg.restore_checkpoint:
-            self._restore()
-        if cfg.checkpoint_period_s > 0:  # wall time: a paused /clock must not stop it
-            self.create_timer(cfg.checkpoint_period_s, self.checkpoint,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))  # fmt: skip
+        start_checkpointing(self, cfg.restore_checkpoint, self._restore,
+                            cfg.checkpoint_period_s, self.checkpoint)  # fmt: skip
 
     # ------------------------------------------------------------------ checkpoint
 

@@ -28,7 +28,12 @@ from scanbot_common.core.camera import decimate_image
 from scanbot_common.core.cloud_codec import FLOAT32, UINT32, fields_to_dtype
 from scanbot_common.core.safe_files import output_file
 from scanbot_common.core.transforms import invert, se2_to_matrix
-from scanbot_common.node_utils import RejectCounter, declare_config, run_node
+from scanbot_common.node_utils import (
+    RejectCounter,
+    declare_config,
+    run_node,
+    start_checkpointing,
+)
 from scanbot_perception.config import (
     CloudConfig,
     ObjectMapConfig,
@@ -134,11 +139,8 @@ class SlamFusionNode(Node):
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
         self.checkpoint_dir = Path(cfg.output_dir) / "checkpoint"
         self._checkpointed_frames = -1
-        if cfg.restore_checkpoint:
-            self._restore()
-        if cfg.checkpoint_period_s > 0:  # wall time: a paused /clock must not stop it
-            self.create_timer(cfg.checkpoint_period_s, self.checkpoint,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))  # fmt: skip
+        start_checkpointing(self, cfg.restore_checkpoint, self._restore,
+                            cfg.checkpoint_period_s, self.checkpoint)  # fmt: skip
         self.get_logger().info(
             f"pose mode {self.pose_cfg.mode}, TSDF voxel {self.tsdf_cfg.voxel_size_m} m, "
             f"{self.tsdf_cfg.block_count} blocks preallocated; odometry from {odom_topic}"
