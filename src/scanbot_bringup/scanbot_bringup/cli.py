@@ -5,6 +5,8 @@ scanbot launch GRAPH   start a graph file's nodes with the launcher
 scanbot compare RUN... paired comparison of methods against a baseline (see --help)
 scanbot train global tables|run ...   view tables / DAgger training of the learned global
                        policy (docs/training.md)
+scanbot train local run|evaluate ...  DAgger training of the learned local policy, and its
+                       Fig. 17 / 18 evaluation on held-out rooms (docs/local_policy.md)
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ def _launch(argv) -> int:
 
 
 def _compare(argv) -> int:
-    from scanbot_bringup.paired import DEFAULT_METRICS, METRICS, compare_episodes, method_of
+    from scanbot_common.core.paired import DEFAULT_METRICS, METRICS, compare_episodes, method_of
     from scanbot_bringup.report import HOW_TO_READ, load_runs, paired_tables
 
     p = argparse.ArgumentParser(
@@ -107,10 +109,14 @@ def _compare(argv) -> int:
 
 
 def _train(argv) -> int:
-    if not argv or argv[0] != "global":
-        print("usage: scanbot train global tables|run ... (docs/training.md)", file=sys.stderr)
+    if not argv or argv[0] not in ("global", "local"):
+        print("usage: scanbot train global tables|run ... | scanbot train local run|evaluate "
+              "... (docs/training.md)", file=sys.stderr)  # fmt: skip
         return 2
-    from scanbot_global_planner.training.cli import main as train_main
+    if argv[0] == "local":
+        from scanbot_local_planner.training.cli import main as train_main
+    else:
+        from scanbot_global_planner.training.cli import main as train_main
 
     return train_main(argv[1:])
 

@@ -33,7 +33,7 @@ from scanbot_common.core.seeds import (  # noqa: F401 (re-exported)
 )
 
 METHODS = ("frontier+greedy", "frontier", "random", "random+greedy", "oracle", "learned",
-           "learned+greedy")  # fmt: skip
+           "learned+greedy", "frontier+learned", "learned+learned")  # fmt: skip
 
 
 def episode_id(split: str, scene: int | str, method: str, pose: str, sensor: str) -> str:
@@ -86,6 +86,8 @@ def _episode_config(job: dict):
         cfg = replace(cfg, frontier=replace(cfg.frontier, **job["frontier"]))
     if job.get("model"):
         cfg = replace(cfg, model_path=job["model"])
+    if job.get("local_model"):
+        cfg = replace(cfg, local_model_path=job["local_model"])
     return cfg
 
 
@@ -163,9 +165,16 @@ def main(argv=None) -> int:
         default=0.0,
         help="distance budget for every split (default: per split, see BUDGET_M)",
     )
-    p.add_argument("--model", default="", metavar="DIR",
-                   help="the learned methods' model directory (default: the shipped "
-                        "models/global_policy)")  # fmt: skip
+    p.add_argument(
+        "--model",
+        default="",
+        metavar="DIR",
+        help="the learned global policy's model directory (default: the shipped "
+        "models/global_policy)",
+    )
+    p.add_argument("--local-model", default="", metavar="DIR",
+                   help="the learned local policy's model directory (default: the shipped "
+                        "models/local_policy)")  # fmt: skip
     p.add_argument("--report-only", action="store_true", help="rebuild the report, run nothing")
     p.add_argument(
         "--allow-training-seeds",
@@ -216,6 +225,14 @@ def main(argv=None) -> int:
             model = str(find_model_dir(args.model))
         except FileNotFoundError as exc:
             p.error(f"--model: {exc}")
+    local_model = ""
+    if any(m.endswith("+learned") for m in methods):
+        from scanbot_local_planner.core.learned_nbv import find_model_dir as local_model_dir
+
+        try:
+            local_model = str(local_model_dir(args.local_model))
+        except FileNotFoundError as exc:
+            p.error(f"--local-model: {exc}")
     try:
         seeds = parse_seeds(args.seeds)
     except ValueError as exc:
@@ -260,6 +277,8 @@ def main(argv=None) -> int:
                         job["frontier"] = frontier
                     if model and method.startswith("learned"):
                         job["model"] = model
+                    if local_model and method.endswith("+learned"):
+                        job["local_model"] = local_model
                     jobs.append(job)
     # cheapest and most-used first: GT before SLAM, small before medium, then by scene
     jobs.sort(key=lambda j: (poses.index(j["pose"]), sensors.index(j["sensor"]),

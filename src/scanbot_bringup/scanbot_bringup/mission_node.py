@@ -28,7 +28,12 @@ from std_srvs.srv import Trigger
 
 from scanbot_bringup.config import MissionNodeConfig
 from scanbot_bringup.console import format_progress
-from scanbot_bringup.core.mission import CommandKind, Mission, MissionConfig
+from scanbot_bringup.core.mission import (
+    CommandKind,
+    Mission,
+    MissionConfig,
+    parse_navigation_result,
+)
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.select_protocol import is_not_ready
@@ -58,6 +63,7 @@ class MissionNode(Node):
         self.explored_m2 = 0.0
         self.distance_m = 0.0
         self.results: list[dict] = []
+        self.rejected = 0
         self.create_subscription(Odometry, c.pose_topic, self._on_pose, qos.COMMAND)
         self.create_subscription(OccupancyGrid, c.occupancy_topic, self._on_grid, qos.LATCHED)
         self.create_subscription(String, c.navigation_result_topic, self._on_result, qos.COMMAND)
@@ -73,6 +79,7 @@ class MissionNode(Node):
         try:
             x, y, yaw = matrix_to_se2(cv.odometry_to_transform(msg).T)
         except ValueError as exc:
+            self.rejected += 1
             self.get_logger().warning(f"pose rejected: {exc}", throttle_duration_sec=5.0)
             return
         if self.pose is not None:
@@ -83,15 +90,17 @@ class MissionNode(Node):
         try:
             g = cv.occupancy_to_grid(msg)
         except ValueError as exc:
+            self.rejected += 1
             self.get_logger().warning(f"occupancy rejected: {exc}", throttle_duration_sec=5.0)
             return
         self.explored_m2 = float(np.count_nonzero(g.data >= 0)) * g.resolution_m**2
 
     def _on_result(self, msg: String) -> None:
         try:
-            self.results.append(json.loads(msg.data))
+            self.results.append(parse_navigation_result(msg.data))
         except ValueError as exc:
-            self.get_logger().warning(f"navigation result rejected: {exc}")
+            self.rejected += 1
+            self.get_logger().warning(f"{exc}: rejected", throttle_duration_sec=5.0)
 
     # ------------------------------------------------------------------ helpers
     def now_s(self) -> float:
@@ -105,7 +114,7 @@ class MissionNode(Node):
             "detail": self.mission.detail,
             "rois": s.rois, "nbvs": s.nbvs, "failed_goals": s.failed_goals,
             "distance_m": round(self.distance_m, 3), "explored_m2": round(self.explored_m2, 2),
-            "time_s": round(self.now_s(), 2),
+            "time_s": round(self.now_s(), 2), "rejected_inputs": self.rejected,
         }  # fmt: skip
 
     def publish_state(self) -> None:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scanbot_bringup.paired import (
+from scanbot_common.core.paired import (
     DEFAULT_METRICS,
     SPLIT_ORDER,
     GroupComparison,

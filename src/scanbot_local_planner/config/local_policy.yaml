@@ -1,6 +1,7 @@
 local_policy:
   ros__parameters:
-    policy: greedy
+    policy: greedy            # or learned (the 3D-CNN view scorer of model_path)
+    model_path: ""            # learned: model directory ("" = the shipped models/local_policy)
     map_frame: map
     occupancy_topic: /scanbot/occupancy
     pose_topic: /scanbot/pose

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-POLICIES = ("greedy",)
+POLICIES = ("greedy", "learned")
 
 
 @dataclass(frozen=True)
 class LocalPolicyNodeConfig:
     policy: str = "greedy"
-    """Which policy answers ``~/select`` ('greedy'; learned policies later)."""
+    """Which policy answers ``~/select``: 'greedy' (information gain per metre, the
+    ``greedy.*`` parameters) or 'learned' (the 3D-CNN view scorer of ``model_path``; its own
+    saved candidate settings apply)."""
+    model_path: str = ""
+    """The learned policy's model directory ('' = the shipped models/local_policy)."""
     map_frame: str = "map"
     occupancy_topic: str = "/scanbot/occupancy"
     pose_topic: str = "/scanbot/pose"

@@ -1,6 +1,8 @@
 """The local_policy node: answers ``~/select`` with a next-best view, or STOP.
 
-Thin wrapper of :class:`scanbot_local_planner.core.greedy_nbv.GreedyNbvPolicy`. Inputs: the
+Thin wrapper of :class:`scanbot_local_planner.core.greedy_nbv.GreedyNbvPolicy` (``policy:
+greedy``) or :class:`scanbot_local_planner.core.learned_nbv.LearnedNbvPolicy` (``policy:
+learned``, weights from ``model_path``, read with ``weights_only``). Inputs: the
 object map (``/scanbot/object_map``: PointCloud2 x, y, z voxel centres, ``instance``,
 ``quality``), the occupancy grid, the pose, and the current ROI (the last ``/scanbot/roi_goal``).
 A ``std_srvs/Trigger`` call on ``/local_policy/select`` returns the view as JSON and publishes it
@@ -53,7 +55,13 @@ class LocalPolicyNode(Node):
     def __init__(self, **kwargs):
         super().__init__("local_policy", **kwargs)
         self.cfg = declare_config(self, LocalPolicyNodeConfig)
-        self.policy = GreedyNbvPolicy(declare_config(self, GreedyNbvConfig, "greedy."))
+        greedy = GreedyNbvPolicy(declare_config(self, GreedyNbvConfig, "greedy."))
+        if self.cfg.policy == "learned":
+            from scanbot_local_planner.core.learned_nbv import LearnedNbvPolicy, find_model_dir
+
+            self.policy = LearnedNbvPolicy.from_dir(find_model_dir(self.cfg.model_path))
+        else:
+            self.policy = greedy
         c = self.cfg
         self.grid = None
         self.objects = ObjectMapView(np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0))

@@ -8,7 +8,7 @@ named sensor models (camera range + noise) come from :func:`sensor_preset`.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
@@ -310,6 +310,14 @@ class WorldConfig:
             self.renderer in ("raycast", "pybullet"),
             f"renderer: 'raycast' or 'pybullet', got {self.renderer!r}",
         )
+
+
+def with_sensor(world: WorldConfig, name: str, seed: int = 0) -> WorldConfig:
+    """``world`` with the named sensor model (:func:`sensor_preset`) applied: its camera's depth
+    range and its noise (seeded by ``seed``); the rest of ``world`` is kept."""
+    cam, noise = sensor_preset(name, seed=seed)
+    camera = replace(world.camera, min_range_m=cam.min_range_m, max_range_m=cam.max_range_m)
+    return replace(world, camera=camera, noise=noise)
 
 
 @dataclass(frozen=True)

@@ -37,14 +37,14 @@ from scanbot_local_planner.core.greedy_nbv import GreedyNbvPolicy
 from scanbot_local_planner.core.interface import LocalObservation
 from scanbot_navigation.config import NavigatorConfig
 from scanbot_navigation.core.navigator import SUCCEEDED, Navigator
-from scanbot_sim_bridge.config import SENSOR_NAMES, NoiseConfig, WorldConfig, sensor_preset
+from scanbot_sim_bridge.config import SENSOR_NAMES, NoiseConfig, WorldConfig, with_sensor
 from scanbot_sim_bridge.core import ground_truth as gt
 from scanbot_sim_bridge.core.generator import GENERATOR_VERSION
 from scanbot_sim_bridge.core.scene import Scene, generate_scene
 from scanbot_sim_bridge.core.world import SimWorld
 
 GLOBAL_POLICIES = ("frontier", "random", "oracle", "learned")
-LOCAL_POLICIES = ("greedy", "none")
+LOCAL_POLICIES = ("greedy", "learned", "none")
 POSE_MODES = ("gt", "slam", "slam_model")
 #: Sensor models of an episode: the named presets of the simulator, or 'custom' (``world`` as
 #: given).
@@ -94,6 +94,8 @@ class EpisodeConfig:
     model_path: str = ""
     """The learned global policy's model directory ('' = the shipped models/global_policy:
     ``scanbot_global_planner.core.learned.find_model_dir``)."""
+    local_model_path: str = ""
+    """The learned local policy's model directory ('' = the shipped models/local_policy)."""
 
     def __post_init__(self):
         if self.global_policy not in GLOBAL_POLICIES:
@@ -152,11 +154,10 @@ def sensor_world(cfg: EpisodeConfig) -> WorldConfig:
         if is_slam(cfg.pose_mode) and not wcfg.noise.enabled:
             wcfg = replace(wcfg, noise=replace(SLAM_NOISE, seed=cfg.seed))
         return wcfg
-    cam, noise = sensor_preset(cfg.sensor, seed=cfg.seed)
+    wcfg = with_sensor(wcfg, cfg.sensor, cfg.seed)
     if cfg.sensor == "ideal" and is_slam(cfg.pose_mode):
-        noise = replace(SLAM_NOISE, seed=cfg.seed)
-    camera = replace(wcfg.camera, min_range_m=cam.min_range_m, max_range_m=cam.max_range_m)
-    return replace(wcfg, camera=camera, noise=noise)
+        wcfg = replace(wcfg, noise=replace(SLAM_NOISE, seed=cfg.seed))
+    return wcfg
 
 
 class GroundTruth:
@@ -228,7 +229,15 @@ class Episode:
             else cfg.look_around_at_roi
         )
         self.global_policy.reset(cfg.seed)
-        self.local_policy = GreedyNbvPolicy() if cfg.local_policy == "greedy" else None
+        if cfg.local_policy == "learned":
+            from scanbot_local_planner.core.learned_nbv import LearnedNbvPolicy
+            from scanbot_local_planner.core.learned_nbv import find_model_dir as local_model_dir
+
+            self.local_policy = LearnedNbvPolicy.from_dir(local_model_dir(cfg.local_model_path))
+        else:
+            self.local_policy = GreedyNbvPolicy() if cfg.local_policy == "greedy" else None
+        if self.local_policy is not None:
+            self.local_policy.reset(cfg.seed)
         cam = wcfg.camera
         om_cfg = self.objects.cfg
         self.gt = GroundTruth(scene, observability=gt.ObservabilityModel(

@@ -219,3 +219,40 @@ class Mission:
     def _expect(self, state: State) -> None:
         if self.state is not state:
             raise RuntimeError(f"mission is in state {self.state.value}, expected {state.value}")
+
+
+#: Values of a navigation result's ``status`` (the navigator's NavResult).
+NAV_STATUSES = ("succeeded", "unreachable", "aborted")
+
+
+def parse_navigation_result(text: str) -> dict:
+    """A navigator result (``/scanbot/navigation_result`` JSON) checked for what the mission
+    reads: an object with ``source`` and ``status`` strings (status one of
+    :data:`NAV_STATUSES`), an optional ``reason`` string and an optional ``goal_xy`` of two
+    finite numbers. ValueError names the first problem."""
+    import json
+
+    try:
+        d = json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise ValueError(f"navigation result: not JSON ({exc})") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"navigation result: a JSON object expected, got {type(d).__name__}")
+    for key in ("source", "status"):
+        if not isinstance(d.get(key), str):
+            raise ValueError(f"navigation result: {key!r} must be a string")
+    if d["status"] not in NAV_STATUSES:
+        raise ValueError(f"navigation result: status {d['status']!r} not in {NAV_STATUSES}")
+    if "reason" in d and not isinstance(d["reason"], str):
+        raise ValueError("navigation result: 'reason' must be a string")
+    g = d.get("goal_xy")
+    if g is not None:
+        ok = (
+            isinstance(g, list)
+            and len(g) == 2
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in g)
+            and all(math.isfinite(v) for v in g)
+        )
+        if not ok:
+            raise ValueError("navigation result: 'goal_xy' must be two finite numbers")
+    return d

@@ -55,3 +55,21 @@ def parse_seeds(text: str, role: str | None = None) -> list[int]:
             if seed_role(s) != role:
                 raise ValueError(f"seed {s} is a {seed_role(s)} seed; only {role} seeds here")
     return sorted(out)
+
+
+def parse_scenes(text: str, role: str) -> list[tuple[str, int]]:
+    """'small:0-39;medium:0-9' → [(split, seed), …], every seed of ``role``."""
+    out = []
+    for part in text.split(";"):
+        part = part.strip()
+        if not part:
+            continue
+        if ":" not in part:
+            raise ValueError(f"scenes {part!r}: expected split:seeds")
+        split, seeds = part.split(":", 1)
+        if split not in BUDGET_M:
+            raise ValueError(f"split {split!r}: one of {', '.join(BUDGET_M)}")
+        out += [(split, s) for s in parse_seeds(seeds, role)]
+    if not out:
+        raise ValueError("no scenes given")
+    return out

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from scanbot_common.core.seeds import BUDGET_M, parse_seeds
+from scanbot_common.core.seeds import BUDGET_M, parse_scenes
 from scanbot_global_planner.core.candidates import CandidateConfig, find_candidates
 from scanbot_global_planner.core.decision_env import DecisionEnvConfig, FastDecisionEnv
 from scanbot_global_planner.core.frontier import FrontierPolicy
@@ -77,24 +77,6 @@ class TrainConfig:
                 raise ValueError(f"{name}: must be ≥ 1")
         if not (self.lr > 0 and 0 <= self.beta_decay <= 1):
             raise ValueError("lr > 0 and beta_decay in [0, 1]")
-
-
-def parse_scenes(text: str, role: str) -> list[tuple[str, int]]:
-    """'small:0-39;medium:0-9' → [(split, seed), …], every seed of ``role``."""
-    out = []
-    for part in text.split(";"):
-        part = part.strip()
-        if not part:
-            continue
-        if ":" not in part:
-            raise ValueError(f"scenes {part!r}: expected split:seeds")
-        split, seeds = part.split(":", 1)
-        if split not in BUDGET_M:
-            raise ValueError(f"split {split!r}: one of {', '.join(BUDGET_M)}")
-        out += [(split, s) for s in parse_seeds(seeds, role)]
-    if not out:
-        raise ValueError("no scenes given")
-    return out
 
 
 # ---------------------------------------------------------------------- data

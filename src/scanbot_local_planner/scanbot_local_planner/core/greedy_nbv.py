@@ -81,6 +81,48 @@ class GreedyNbvConfig:
             raise ValueError(f"hfov_rad: must be in (0, π), got {self.hfov_rad}")
 
 
+@dataclass(frozen=True)
+class CandidateSet:
+    """The k objects and their k·n_v candidates (object-major order) of one local step.
+
+    ``objects``: [(instance, centre (3,), hypothesised bounds (2, 3), proxy points, normals,
+    area per point, current proxy quality)]; per candidate (K,): ``pose`` (K, 3) x, y, yaw in
+    the map frame, ``instance``, ``why_infeasible`` ('' = passes the map checks), the proxy
+    ``gain_m2`` (computed for every candidate), the straight-line ``travel_m`` from the robot,
+    the map's obstacle clearance at the view (``clearance_m``) and its occupancy value
+    (``cell``: −1 unknown or outside, 0..100); ``taken``: within the revisit distance and angle
+    of a view taken before (whatever the other checks say)."""
+
+    objects: list
+    pose: np.ndarray
+    instance: np.ndarray
+    why_infeasible: tuple[str, ...]
+    gain_m2: np.ndarray
+    travel_m: np.ndarray
+    clearance_m: np.ndarray
+    cell: np.ndarray
+    taken: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return len(self.pose)
+
+    def candidates(self, distance_offset_m: float) -> list[Candidate]:
+        """As :class:`Candidate` records; gain and score (gain per metre) only where the map
+        checks pass, as the greedy policy ranks them."""
+        out = []
+        for j in range(self.count):
+            xy_yaw = tuple(float(v) for v in self.pose[j])
+            why = self.why_infeasible[j]
+            if why:
+                out.append(Candidate(xy_yaw, int(self.instance[j]), False, why_infeasible=why))
+            else:
+                g = float(self.gain_m2[j])
+                score = g / (float(self.travel_m[j]) + distance_offset_m)
+                out.append(Candidate(xy_yaw, int(self.instance[j]), True, g, score))
+        return out
+
+
 def proxy_surface(bounds: np.ndarray, spacing_m: float) -> tuple[np.ndarray, np.ndarray, float]:
     """Points on the 4 vertical sides and the top of an axis-aligned box.
 
@@ -192,27 +234,27 @@ class GreedyNbvPolicy:
         x, y = centre[0] + r * np.cos(a), centre[1] + r * np.sin(a)
         return np.stack([x, y, np.arctan2(centre[1] - y, centre[0] - x)], axis=1)
 
-    def select(self, obs: LocalObservation) -> NbvDecision:
+    def candidate_set(self, obs: LocalObservation) -> CandidateSet:
+        """Objects (step 1), every candidate (step 2) with its map checks (step 3) and proxy
+        gain (step 4): the candidate generator the greedy and the learned policies share."""
         cfg, grid = self.cfg, obs.occupancy
         om = obs.object_map
         tree = cKDTree(om.centres()) if om.size else None
         objects = self.select_objects(obs, tree)
-        if not objects:
-            return NbvDecision(None, info={"why": "no incomplete object near the ROI"})
         blocked = grid.data >= 50
         free = (grid.data >= 0) & (grid.data < 50)
-        clear_cells = cfg.robot_radius_m / grid.resolution_m
-        clearance = ndimage.distance_transform_edt(~blocked) > clear_cells
-        navigable = free & clearance
+        edt = ndimage.distance_transform_edt(~blocked)
+        navigable = free & (edt > cfg.robot_radius_m / grid.resolution_m)
         labels, _ = ndimage.label(navigable, structure=np.ones((3, 3), bool))
         robot_rc = grid.world_to_cell(np.array(obs.pose_xy_yaw[:2]))[0]
         robot_label = labels[robot_rc[0], robot_rc[1]] if grid.in_bounds(robot_rc[None])[0] else 0
-        cands: list[Candidate] = []
-        for inst, centre, bounds, pts, nrm, area, q_now in objects:
+        poses, inst, why_all, gains, clear, cells, taken = [], [], [], [], [], [], []
+        for o_inst, centre, bounds, pts, nrm, area, q_now in objects:
             for x, y, yaw in self.candidates_for(centre, bounds):
                 rc = grid.world_to_cell(np.array([x, y]))[0]
+                inside = bool(grid.in_bounds(rc[None])[0])
                 why = ""
-                if not grid.in_bounds(rc[None])[0]:
+                if not inside:
                     why = "outside map"
                 elif not navigable[rc[0], rc[1]]:
                     why = "not known free with clearance"
@@ -224,17 +266,28 @@ class GreedyNbvPolicy:
                     obj_rc = grid.world_to_cell(centre[None, :2])[0]
                     if not line_of_sight(blocked & ~self._footprint(grid, bounds), rc, obj_rc):
                         why = "line of sight blocked"
-                pose = (float(x), float(y), float(yaw))
-                if why:
-                    cands.append(Candidate(pose, inst, False, why_infeasible=why))
-                    continue
                 cam = np.array([x, y, cfg.camera_height_m])
-                gain = self._gain(cam, yaw, pts, nrm, q_now, area)
-                dist = math.hypot(x - obs.pose_xy_yaw[0], y - obs.pose_xy_yaw[1])
-                score = gain / (dist + cfg.distance_offset_m)
-                cands.append(Candidate(pose, inst, True, gain, score))
-        feasible = [c for c in cands if c.feasible and c.gain >= cfg.min_gain_m2]
-        objs = tuple(o[0] for o in objects)
+                poses.append((float(x), float(y), float(yaw)))
+                inst.append(o_inst)
+                why_all.append(why)
+                gains.append(self._gain(cam, yaw, pts, nrm, q_now, area))
+                clear.append(edt[rc[0], rc[1]] * grid.resolution_m if inside else 0.0)
+                cells.append(int(grid.data[rc[0], rc[1]]) if inside else -1)
+                taken.append(self._taken_before(x, y, yaw))
+        pose = np.asarray(poses, np.float64).reshape(-1, 3)
+        travel = np.hypot(pose[:, 0] - obs.pose_xy_yaw[0], pose[:, 1] - obs.pose_xy_yaw[1])
+        return CandidateSet(objects, pose, np.asarray(inst, np.int64), tuple(why_all),
+                            np.asarray(gains, np.float64), travel,
+                            np.asarray(clear, np.float64), np.asarray(cells, np.int64),
+                            np.asarray(taken, bool))  # fmt: skip
+
+    def select(self, obs: LocalObservation) -> NbvDecision:
+        cs = self.candidate_set(obs)
+        if not cs.objects:
+            return NbvDecision(None, info={"why": "no incomplete object near the ROI"})
+        cands = cs.candidates(self.cfg.distance_offset_m)
+        feasible = [c for c in cands if c.feasible and c.gain >= self.cfg.min_gain_m2]
+        objs = tuple(o[0] for o in cs.objects)
         if not feasible:
             return NbvDecision(None, tuple(cands), objs, {"why": "no feasible view gains enough"})
         best = max(feasible, key=lambda c: c.score)

@@ -90,18 +90,16 @@ class ObjectMap:
             arr[: self.size] = old[: self.size]
             setattr(self, name, arr)
 
-    def update(
+    def frame_voxels(
         self,
         points_cam: np.ndarray,
         normals_cam: np.ndarray,
         instance: np.ndarray,
         T_map_camera: np.ndarray,
-    ) -> int:
-        """Add the labelled points of one frame; returns the number of voxels touched.
-
-        ``points_cam``: (N, 3) metres in the camera frame; ``normals_cam``: (N, 3) unit normals
-        (NaN = unknown: the point is skipped); ``instance``: (N,) ids, 0 = none (skipped).
-        """
+    ) -> tuple[np.ndarray, ...]:
+        """The voxels one frame touches, best observation each: (keys, quality, distance,
+        angle, instance, hits) (M,) arrays sorted by key; the map is not changed. Arguments
+        as :meth:`update`."""
         cfg = self.cfg
         p = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
         n = np.asarray(normals_cam, dtype=np.float64).reshape(-1, 3)
@@ -116,8 +114,6 @@ class ObjectMap:
             & (d > cfg.min_range_m)
             & (d < cfg.max_range_m)
         )
-        if not ok.any():
-            return 0
         p, n, inst, d = p[ok], n[ok], inst[ok], d[ok]
         cos = np.abs(np.sum(n * (-p / d[:, None]), axis=1))
         psi = np.arccos(np.clip(cos, 0.0, 1.0))
@@ -131,8 +127,31 @@ class ObjectMap:
         first = np.ones(len(keys), bool)
         first[1:] = keys[1:] != keys[:-1]
         counts = np.diff(np.flatnonzero(np.r_[first, True]))
-        keys, q, d, psi, inst = keys[first], q[first], d[first], psi[first], inst[first]
+        return keys[first], q[first], d[first], psi[first], inst[first], counts
 
+    def is_new(self, keys: np.ndarray) -> np.ndarray:
+        """(M,) bool: which voxel keys the map does not hold yet."""
+        get = self._index.get
+        return np.fromiter((get(k, -1) < 0 for k in np.asarray(keys).tolist()), dtype=bool,
+                           count=len(keys))  # fmt: skip
+
+    def update(
+        self,
+        points_cam: np.ndarray,
+        normals_cam: np.ndarray,
+        instance: np.ndarray,
+        T_map_camera: np.ndarray,
+    ) -> int:
+        """Add the labelled points of one frame; returns the number of voxels touched.
+
+        ``points_cam``: (N, 3) metres in the camera frame; ``normals_cam``: (N, 3) unit normals
+        (NaN = unknown: the point is skipped); ``instance``: (N,) ids, 0 = none (skipped).
+        """
+        keys, q, d, psi, inst, counts = self.frame_voxels(
+            points_cam, normals_cam, instance, T_map_camera
+        )
+        if not len(keys):
+            return 0
         rows = np.fromiter(
             (self._index.get(k, -1) for k in keys.tolist()), dtype=np.int64, count=len(keys)
         )

@@ -57,6 +57,21 @@ class PerceptionPipeline:
         self.frames = 0
         self.degraded_frames = 0
 
+    def object_points(
+        self,
+        depth_m: np.ndarray,
+        intr: CameraIntrinsics,
+        instance_ids: np.ndarray | None,
+        normal_img: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(points (N, 3) camera frame, normals (N, 3), instance (N,)) of a frame's pixels in
+        the object map's range: what :meth:`ObjectMap.update` takes."""
+        if normal_img is None:
+            normal_img = depth_normals(depth_m, intr)
+        oc = self.objects.cfg
+        obj = depth_to_cloud(depth_m, intr, oc.min_range_m, oc.max_range_m, instance_ids)
+        return obj.points, normal_img[obj.pixels[:, 0], obj.pixels[:, 1]], obj.instance
+
     def process(
         self,
         depth_m: np.ndarray,
@@ -89,10 +104,8 @@ class PerceptionPipeline:
             )
         T_map_camera = est.T_map_base @ self.T_base_camera
         self.tsdf.integrate(depth_m, intr, T_map_camera)
-        oc = self.objects.cfg
-        obj = depth_to_cloud(depth_m, intr, oc.min_range_m, oc.max_range_m, instance_ids)
-        normals = normal_img[obj.pixels[:, 0], obj.pixels[:, 1]]
-        self.objects.update(obj.points, normals, obj.instance, T_map_camera)
+        self.objects.update(*self.object_points(depth_m, intr, instance_ids, normal_img),
+                            T_map_camera)  # fmt: skip
         cc = self.cloud_cfg
         fc = depth_to_cloud(
             depth_m, intr, cc.min_depth_m, cc.max_depth_m, instance_ids, cc.pixel_stride

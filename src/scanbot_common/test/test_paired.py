@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from scanbot_bringup.paired import (
+from scanbot_common.core.paired import (
     METRICS,
     bootstrap_mean_ci,
     compare,

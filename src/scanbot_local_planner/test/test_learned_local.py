@@ -1,0 +1,165 @@
+"""The learned local policy: tensors, the fast environment's labels, training, shipped weights."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from scanbot_common import conversions as cv
+from scanbot_local_planner.core.greedy_nbv import GreedyNbvPolicy
+from scanbot_local_planner.core.interface import LocalObservation
+from scanbot_local_planner.core.learned_nbv import (
+    LearnedNbvConfig,
+    LearnedNbvPolicy,
+    LocalNet,
+    find_model_dir,
+    load_model,
+    save_model,
+)
+from scanbot_local_planner.core.local_tensors import CANDIDATE_FEATURES, TensorConfig
+from scanbot_local_planner.local_policy_node import object_map_from_cloud
+from scanbot_local_planner.training.local_env import LocalEnv, LocalEnvConfig
+from scanbot_local_planner.training.train_local import (
+    TrainLocalConfig,
+    compact,
+    expand,
+    run_episode,
+    train,
+)
+from scanbot_perception.slam_fusion_node import object_map_cloud
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = LocalEnv(LocalEnvConfig(scenes=(("small", 1),), sensor="ideal"))
+    yield e
+    e.close()
+
+
+def _policy(seed=0):
+    torch.manual_seed(seed)
+    return LearnedNbvPolicy(LocalNet(), LearnedNbvConfig())
+
+
+def test_tensor_shapes_and_vacant_objects(env):
+    obs = env.reset(3)
+    pol = _policy()
+    t, cs = pol.tensors(obs)
+    k, n_v, L = 3, 8, TensorConfig().grid_cells
+    assert t.objects.shape == (k, 5, L, L, L) and t.region.shape == (3, 64, 64)
+    assert t.cand.shape == (k * n_v, len(CANDIDATE_FEATURES))
+    n = len(cs.objects)
+    assert 1 <= n <= k and t.object_valid.sum() == n
+    assert np.all(t.objects[n:] == 1.0) and not t.mask[n * n_v :].any()
+    # the object's own voxels are in its cube, the region grid is one-hot
+    assert t.objects[0, 0].sum() > 0 and np.allclose(t.region.sum(0), 1.0)
+    assert np.all(np.abs(t.cand_uv) <= 1.0)
+
+
+def test_node_and_in_process_tensors_are_equal(env):
+    """The node gets the object map and the grid as messages: the same tensors result."""
+    obs = env.reset(5)
+    a, cs_a = _policy().tensors(obs)
+    view = object_map_from_cloud(object_map_cloud(obs.object_map, "map", 0))
+    grid = cv.occupancy_to_grid(cv.grid_to_occupancy(obs.occupancy))
+    b, cs_b = _policy().tensors(LocalObservation(view, grid, obs.pose_xy_yaw, obs.roi_xy))
+    assert len(cs_a.objects) == len(cs_b.objects) > 0
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        assert np.array_equal(np.asarray(x), np.asarray(y)), f"{f.name} differs"
+
+
+def test_compact_round_trip_is_exact(env):
+    obs = env.reset(7)
+    t, cs = _policy().tensors(obs)
+    lab = env.labels(cs.pose, cs.instance)
+    back = expand(compact(t, lab))
+    for name in ("objects", "region", "cand", "cand_uv"):
+        assert np.array_equal(back[name], getattr(t, name)), name
+
+
+def test_labels_predict_the_step_exactly_with_the_ideal_sensor(env):
+    obs = env.reset(11)
+    pol = _policy()
+    t, cs = pol.tensors(obs)
+    lab = env.labels(cs.pose, cs.instance)
+    ok = np.flatnonzero(lab.reachable & (lab.gain > 0))
+    assert len(ok), "some candidate must be reachable and gain"
+    j = int(ok[np.argmax(lab.gain[ok])])
+    _, _, info = env.step(tuple(cs.pose[j]))
+    assert info["reached"] and info["gain"] == lab.gain[j]
+    # an unreachable view fails like a refused goal: no motion, no gain
+    bad = np.flatnonzero(~lab.reachable)
+    if len(bad):
+        pose = env.pose
+        _, _, info = env.step(tuple(cs.pose[bad[0]]))
+        assert not info["reached"] and info["gain"] == 0 and env.pose == pose
+
+
+def test_episodes_of_each_kind_and_bad_kind(env):
+    pol = _policy()
+    for kind in ("greedy", "teacher", "learned"):
+        r = run_episode(env, 2, kind, pol, with_labels=True)
+        assert r["steps"] <= env.cfg.max_steps and r["gained"] >= 0
+        assert r["chosen_feasible"] <= r["chosen"]
+    t = run_episode(env, 2, "teacher", pol, with_labels=True)
+    assert t["chosen"] == t["chosen_feasible"], "the teacher only takes feasible views"
+    with pytest.raises(ValueError, match="kind"):
+        run_episode(env, 2, "oracle", pol)
+
+
+def test_reset_is_reproducible(env):
+    a = env.reset(4)
+    na, pa = a.object_map.size, a.pose_xy_yaw
+    b = env.reset(4)
+    assert b.object_map.size == na and b.pose_xy_yaw == pa
+
+
+def test_train_smoke_and_resume(tmp_path):
+    cfg = TrainLocalConfig(out=str(tmp_path / "run"), train="small:1", val="small:90000",
+                           iterations=1, episodes_per_iteration=2, val_episodes=2, epochs=1,
+                           batch=4)  # fmt: skip
+    best = train(cfg, progress=lambda s: None)
+    assert (best / "model.pt").is_file()
+    rows = (tmp_path / "run" / "log.csv").read_text().splitlines()
+    assert len(rows) == 2
+    train(dataclasses.replace(cfg, iterations=2), progress=lambda s: None)
+    rows = (tmp_path / "run" / "log.csv").read_text().splitlines()
+    assert len(rows) == 3 and rows[-1].startswith("1,")
+    with pytest.raises(SystemExit, match="another configuration"):
+        train(dataclasses.replace(cfg, iterations=3, lr=0.5), progress=lambda s: None)
+
+
+def test_save_load_round_trip(tmp_path):
+    net = LocalNet()
+    cfg = LearnedNbvConfig(min_gain_voxels=10.0)
+    save_model(tmp_path / "m", net, cfg, {"note": "x"})
+    net2, cfg2, card = load_model(tmp_path / "m")
+    assert cfg2 == cfg and card == {"note": "x"}
+    for a, b in zip(net.state_dict().values(), net2.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    with pytest.raises(FileNotFoundError):
+        load_model(tmp_path / "nothing")
+
+
+def test_config_rejects_nonsense():
+    with pytest.raises(ValueError):
+        LearnedNbvConfig(feasible_threshold=1.5)
+    with pytest.raises(ValueError):
+        TensorConfig(grid_cells=30)
+    with pytest.raises(ValueError):
+        LocalEnvConfig(scenes=())
+
+
+def test_shipped_weights_run_a_local_episode(env):
+    d = find_model_dir()
+    card = json.loads((d / "config.json").read_text())["card"]
+    assert "val_voxels_per_m" in card
+    pol = LearnedNbvPolicy.from_dir(d)
+    r = run_episode(env, 6, "learned", pol, with_labels=True)
+    assert r["steps"] >= 1
+    greedy = GreedyNbvPolicy(pol.cfg.greedy)
+    obs = env.reset(6)
+    assert greedy.select(obs).candidates, "the shared generator gives the greedy its candidates"
