@@ -43,8 +43,8 @@ def _launch(argv) -> int:
 
 
 def _compare(argv) -> int:
-    from scanbot_common.core.paired import DEFAULT_METRICS, METRICS, compare_episodes, method_of
     from scanbot_bringup.report import HOW_TO_READ, load_runs, paired_tables
+    from scanbot_common.core.paired import DEFAULT_METRICS, METRICS, compare_episodes, method_of
 
     p = argparse.ArgumentParser(
         prog="scanbot compare",

@@ -33,8 +33,8 @@ from scanbot_local_planner.core.interface import LocalObservation
 from scanbot_perception.config import ObjectMapConfig, map_size_for_extent
 from scanbot_perception.core.fusion import Fusion
 from scanbot_perception.core.object_map import pack_keys
-from scanbot_sim_bridge.core import ground_truth as gt
 from scanbot_sim_bridge.config import WorldConfig, with_sensor
+from scanbot_sim_bridge.core import ground_truth as gt
 from scanbot_sim_bridge.core.scene import Scene, generate_scene, scene_extent_m
 from scanbot_sim_bridge.core.world import SimWorld
 
