@@ -20,7 +20,6 @@ the same observation, one forward pass per decision.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -30,6 +29,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from scanbot_common.core import model_files
 from scanbot_global_planner.core.candidates import (
     FEATURES,
     CandidateConfig,
@@ -225,7 +225,6 @@ class LearnedConfig:
         return cls(NetConfig(**d["net"]), CandidateConfig(**c), bool(d.get("deterministic", True)))
 
 
-MODEL_FILE, CONFIG_FILE = "model.pt", "config.json"
 #: The shipped model (``scanbot train global run``; models/global_policy/README.md).
 DEFAULT_MODEL_DIR = "models/global_policy"
 
@@ -234,41 +233,22 @@ def find_model_dir(path: str = "") -> Path:
     """A model directory: ``path`` if it exists (or is absolute), else the same relative path
     under the nearest parent of this file that has it (the workspace root holds ``models/``);
     '' = :data:`DEFAULT_MODEL_DIR`."""
-    p = Path(path or DEFAULT_MODEL_DIR)
-    if p.exists() or p.is_absolute():
-        return p
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        if (parent / p).exists():
-            return parent / p
-    raise FileNotFoundError(
-        f"model directory {p} not found (here or above {here.parent}); "
-        "train one with `scanbot train global run` or pass its path"
-    )
+    return model_files.find_model_dir(path, DEFAULT_MODEL_DIR, __file__,
+                                      "train one with `scanbot train global run` or pass its path")  # fmt: skip
 
 
 def save_model(directory, net: RankNet, cfg: LearnedConfig, card: dict | None = None) -> Path:
     """``directory/model.pt`` (state dict) + ``config.json`` (configs and ``card``)."""
-    d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
-    tmp = d / (MODEL_FILE + ".tmp")
-    torch.save(net.state_dict(), tmp)
-    tmp.replace(d / MODEL_FILE)
-    (d / CONFIG_FILE).write_text(json.dumps({"config": cfg.to_json(), "card": card or {}},
-                                            indent=1))  # fmt: skip
-    return d
+    return model_files.save_model(directory, net.state_dict(), cfg.to_json(), card)
 
 
 def load_model(directory) -> tuple[RankNet, LearnedConfig, dict]:
     """(net in eval mode, config, card) from :func:`save_model`'s directory; weights are read
     with ``torch.load(weights_only=True)``."""
-    d = Path(directory)
-    if not (d / MODEL_FILE).is_file() or not (d / CONFIG_FILE).is_file():
-        raise FileNotFoundError(f"{d}: no {MODEL_FILE} + {CONFIG_FILE} (a trained model dir)")
-    meta = json.loads((d / CONFIG_FILE).read_text())
+    state, meta = model_files.read_model(directory)
     cfg = LearnedConfig.from_json(meta["config"])
     net = RankNet(cfg.net)
-    net.load_state_dict(torch.load(d / MODEL_FILE, map_location="cpu", weights_only=True))
+    net.load_state_dict(state)
     net.eval()
     return net, cfg, meta.get("card", {})
 

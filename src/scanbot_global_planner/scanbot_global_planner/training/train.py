@@ -14,19 +14,23 @@ choose the checkpoint (``best/``).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import json
 import math
-import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from scanbot_common.core.model_files import (
+    append_row,
+    config_from_argv,
+    resume_checkpoint,
+    save_checkpoint,
+)
 from scanbot_common.core.seeds import BUDGET_M, parse_scenes
 from scanbot_global_planner.core.candidates import CandidateConfig, find_candidates
 from scanbot_global_planner.core.decision_env import DecisionEnvConfig, FastDecisionEnv
@@ -274,13 +278,9 @@ def plot_curves(log_path: Path, png: Path) -> None:
     plt.close(fig)
 
 
-def _resume_key(config_json: str) -> dict:
-    """The configuration a resumed run must share: all but ``iterations`` (a finished run can
-    be extended) and where things live (``out``, ``cache``) or how fast (``threads``)."""
-    d = json.loads(config_json)
-    for k in ("iterations", "out", "cache", "threads"):
-        d.pop(k, None)
-    return d
+#: What a resumed run may change: ``iterations`` (a finished run can be extended) and where
+#: things live (``out``, ``cache``) or how fast (``threads``).
+MAY_CHANGE = ("iterations", "out", "cache", "threads")
 
 
 def train(cfg: TrainConfig, progress=print) -> Path:
@@ -295,16 +295,9 @@ def train(cfg: TrainConfig, progress=print) -> Path:
     net = RankNet(lcfg.net)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     ckpt = out / "checkpoint.pt"
-    start_it = 0
     rng = np.random.default_rng(cfg.seed)
-    if ckpt.exists():
-        state = torch.load(ckpt, weights_only=True)
-        if _resume_key(state["config"]) != _resume_key(json.dumps(asdict(cfg), sort_keys=True)):
-            raise SystemExit(f"{ckpt}: made with another configuration (only --iterations, --out, "
-                             "--cache and --threads may change on resume); use another --out")  # fmt: skip
-        net.load_state_dict(state["net"])
-        opt.load_state_dict(state["opt"])
-        start_it = int(state["iteration"]) + 1
+    start_it = resume_checkpoint(ckpt, net, opt, cfg, MAY_CHANGE)
+    if start_it:
         rng = np.random.default_rng([cfg.seed, start_it])
         progress(f"resuming after iteration {start_it - 1}")
     episodes = load_data(out / "data.npz")
@@ -372,37 +365,20 @@ def train(cfg: TrainConfig, progress=print) -> Path:
             "val_sc": round(float(np.mean([r["sc"] for r in val])), 4),
             "rollout_s": round(t_roll, 1), "wall_s": round(wall, 1),
         }  # fmt: skip
-        new = not log_path.exists()
-        with log_path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(row))
-            if new:
-                w.writeheader()
-            w.writerow(row)
+        append_row(log_path, row)
         card = {"iteration": it, "val_auc_fast": val_auc, "train": cfg.train, "val": cfg.val}
         if val_auc > best_auc:
             best_auc = val_auc
             save_model(out / "best", net, lcfg, card)
         save_model(out / "last", net, lcfg, card)
         save_data(out / "data.npz", episodes)
-        tmp = ckpt.with_suffix(".tmp")
-        torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "iteration": it,
-                    "config": json.dumps(asdict(cfg), sort_keys=True)}, tmp)  # fmt: skip
-        os.replace(tmp, ckpt)
+        save_checkpoint(ckpt, net, opt, it, cfg)
         plot_curves(log_path, out / "curves.png")
         progress(" ".join(f"{k}={v}" for k, v in row.items()))
     return out / "best"
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(
-        prog="scanbot train global run", description=__doc__.split("\n")[0]
-    )
-    for f in dataclasses.fields(TrainConfig):
-        p.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)
-    a = p.parse_args(argv)
-    try:
-        cfg = TrainConfig(**{f.name: getattr(a, f.name) for f in dataclasses.fields(TrainConfig)})
-    except ValueError as exc:
-        p.error(str(exc))
+    cfg = config_from_argv(TrainConfig, argv, "scanbot train global run", __doc__.split("\n")[0])
     train(cfg, progress=lambda s: print(s, flush=True))
     return 0

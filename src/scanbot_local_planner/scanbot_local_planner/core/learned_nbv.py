@@ -24,7 +24,6 @@ actor and why.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -34,6 +33,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from scanbot_common.core import model_files
 from scanbot_local_planner.core.greedy_nbv import GreedyNbvConfig, GreedyNbvPolicy
 from scanbot_local_planner.core.interface import (
     Candidate,
@@ -146,7 +146,6 @@ class LearnedNbvConfig:
                    GreedyNbvConfig(**d["greedy"]), **rest)  # fmt: skip
 
 
-MODEL_FILE, CONFIG_FILE = "model.pt", "config.json"
 #: The shipped model (``scanbot train local run``; models/local_policy/README.md).
 DEFAULT_MODEL_DIR = "models/local_policy"
 
@@ -154,39 +153,20 @@ DEFAULT_MODEL_DIR = "models/local_policy"
 def find_model_dir(path: str = "") -> Path:
     """``path`` if it exists (or is absolute), else the same relative path under the nearest
     parent of this file that has it; '' = :data:`DEFAULT_MODEL_DIR`."""
-    p = Path(path or DEFAULT_MODEL_DIR)
-    if p.exists() or p.is_absolute():
-        return p
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        if (parent / p).exists():
-            return parent / p
-    raise FileNotFoundError(
-        f"model directory {p} not found (here or above {here.parent}); "
-        "train one with `scanbot train local run` or pass its path"
-    )
+    return model_files.find_model_dir(path, DEFAULT_MODEL_DIR, __file__,
+                                      "train one with `scanbot train local run` or pass its path")  # fmt: skip
 
 
 def save_model(directory, net: LocalNet, cfg: LearnedNbvConfig, card: dict | None = None) -> Path:
-    d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
-    tmp = d / (MODEL_FILE + ".tmp")
-    torch.save(net.state_dict(), tmp)
-    tmp.replace(d / MODEL_FILE)
-    (d / CONFIG_FILE).write_text(json.dumps({"config": cfg.to_json(), "card": card or {}},
-                                            indent=1))  # fmt: skip
-    return d
+    return model_files.save_model(directory, net.state_dict(), cfg.to_json(), card)
 
 
 def load_model(directory) -> tuple[LocalNet, LearnedNbvConfig, dict]:
     """(net in eval mode, config, card); weights read with ``torch.load(weights_only=True)``."""
-    d = Path(directory)
-    if not (d / MODEL_FILE).is_file() or not (d / CONFIG_FILE).is_file():
-        raise FileNotFoundError(f"{d}: no {MODEL_FILE} + {CONFIG_FILE} (a trained model dir)")
-    meta = json.loads((d / CONFIG_FILE).read_text())
+    state, meta = model_files.read_model(directory)
     cfg = LearnedNbvConfig.from_json(meta["config"])
     net = LocalNet(cfg.net)
-    net.load_state_dict(torch.load(d / MODEL_FILE, map_location="cpu", weights_only=True))
+    net.load_state_dict(state)
     net.eval()
     return net, cfg, meta.get("card", {})
 

@@ -17,19 +17,23 @@ the log live in ``--out``; rerunning the same command continues.
 
 from __future__ import annotations
 
-import argparse
 import csv
-import dataclasses
 import json
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch.nn import functional as F
 
+from scanbot_common.core.model_files import (
+    append_row,
+    config_from_argv,
+    resume_checkpoint,
+    save_checkpoint,
+)
 from scanbot_common.core.seeds import parse_scenes
 from scanbot_local_planner.core.greedy_nbv import GreedyNbvPolicy
 from scanbot_local_planner.core.learned_nbv import (
@@ -296,11 +300,8 @@ def plot_curves(log_path: Path, png: Path) -> None:
     plt.close(fig)
 
 
-def _resume_key(config_json: str) -> dict:
-    d = json.loads(config_json)
-    for k in ("iterations", "out", "threads"):
-        d.pop(k, None)
-    return d
+#: What a resumed run may change: the iteration count, where it lives, how fast.
+MAY_CHANGE = ("iterations", "out", "threads")
 
 
 def val_seeds(cfg: TrainLocalConfig) -> list[int]:
@@ -319,15 +320,8 @@ def train(cfg: TrainLocalConfig, progress=print) -> Path:
     net = LocalNet(lcfg.net)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     ckpt = out / "checkpoint.pt"
-    start_it = 0
-    if ckpt.exists():
-        state = torch.load(ckpt, weights_only=True)
-        if _resume_key(state["config"]) != _resume_key(json.dumps(asdict(cfg), sort_keys=True)):
-            raise SystemExit(f"{ckpt}: made with another configuration (only --iterations, "
-                             "--out and --threads may change on resume); use another --out")  # fmt: skip
-        net.load_state_dict(state["net"])
-        opt.load_state_dict(state["opt"])
-        start_it = int(state["iteration"]) + 1
+    start_it = resume_checkpoint(ckpt, net, opt, cfg, MAY_CHANGE)
+    if start_it:
         progress(f"resuming after iteration {start_it - 1}")
     data = load_data(out / "data.npz")
     policy = LearnedNbvPolicy(net, lcfg)
@@ -370,12 +364,7 @@ def train(cfg: TrainLocalConfig, progress=print) -> Path:
             "val_distance_m": round(float(np.mean([r["distance_m"] for r in val])), 3),
             "rollout_s": round(t_roll, 1), "wall_s": round(time.perf_counter() - t0, 1),
         }  # fmt: skip
-        new = not log_path.exists()
-        with log_path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(row))
-            if new:
-                w.writeheader()
-            w.writerow(row)
+        append_row(log_path, row)
         card = {"iteration": it, "val_voxels_per_m": vpm, "val_precision": prec,
                 "val_recall": rec, "train": cfg.train, "val": cfg.val}  # fmt: skip
         if vpm > best:
@@ -383,27 +372,15 @@ def train(cfg: TrainLocalConfig, progress=print) -> Path:
             save_model(out / "best", net, lcfg, card)
         save_model(out / "last", net, lcfg, card)
         save_data(out / "data.npz", data)
-        tmp = ckpt.with_suffix(".tmp")
-        torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "iteration": it,
-                    "config": json.dumps(asdict(cfg), sort_keys=True)}, tmp)  # fmt: skip
-        os.replace(tmp, ckpt)
+        save_checkpoint(ckpt, net, opt, it, cfg)
         plot_curves(log_path, out / "curves.png")
         progress(" ".join(f"{k}={v}" for k, v in row.items()))
     return out / "best"
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="scanbot train local run",
-                                description=__doc__.split("\n")[0])  # fmt: skip
-    for f in dataclasses.fields(TrainLocalConfig):
-        p.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)
-    a = p.parse_args(argv)
-    try:
-        cfg = TrainLocalConfig(
-            **{f.name: getattr(a, f.name) for f in dataclasses.fields(TrainLocalConfig)}
-        )
-    except ValueError as exc:
-        p.error(str(exc))
+    cfg = config_from_argv(TrainLocalConfig, argv, "scanbot train local run",
+                           __doc__.split("\n")[0])  # fmt: skip
     train(cfg, progress=lambda s: print(s, flush=True))
     return 0
 
