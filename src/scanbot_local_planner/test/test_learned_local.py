@@ -163,3 +163,34 @@ def test_shipped_weights_run_a_local_episode(env):
     greedy = GreedyNbvPolicy(pol.cfg.greedy)
     obs = env.reset(6)
     assert greedy.select(obs).candidates, "the shared generator gives the greedy its candidates"
+
+
+def test_a_point_of_a_reachable_cell_where_the_footprint_does_not_fit(env):
+    """Regression (training crashed in set_pose): the GT cell of (x, y) is reachable but the
+    point lies off its centre, closer to an obstacle than the robot radius. It is not
+    reachable, its labels are computed, and a step there fails like a refused goal."""
+    from scanbot_sim_bridge.core.robot import penetration_m
+
+    env.reset(1)
+    h, r = env.house, env.house.world.config.robot.radius_m
+    found = None
+    for px, py in h.free_xy[:: max(1, len(h.free_xy) // 4000)]:
+        for dx in np.linspace(-0.025, 0.025, 6):
+            for dy in np.linspace(-0.025, 0.025, 6):
+                x, y = px + dx, py + dy
+                if env._cell_label(x, y) == env.label and penetration_m(h.world.base.rects, x,
+                                                                         y, r) > 0:  # fmt: skip
+                    found = (x, y)
+                    break
+            if found:
+                break
+        if found:
+            break
+    assert found, "no such point in this house: pick another"
+    x, y = found
+    assert not env.reachable(x, y)
+    lab = env.labels(np.array([[x, y, 0.0]]), np.array([1]))
+    assert not lab.reachable[0]
+    pose = env.pose
+    _, _, info = env.step((x, y, 0.0))
+    assert not info["reached"] and env.pose == pose

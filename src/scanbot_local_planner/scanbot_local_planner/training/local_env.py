@@ -35,6 +35,7 @@ from scanbot_perception.core.fusion import Fusion
 from scanbot_perception.core.object_map import pack_keys
 from scanbot_sim_bridge.config import WorldConfig, with_sensor
 from scanbot_sim_bridge.core import ground_truth as gt
+from scanbot_sim_bridge.core.robot import penetration_m
 from scanbot_sim_bridge.core.scene import Scene, generate_scene, scene_extent_m
 from scanbot_sim_bridge.core.world import SimWorld
 
@@ -93,6 +94,9 @@ class _House:
     object_centres: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     gt_keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     """Sorted object-map keys of the GT object voxels: only these count as gains."""
+    free_rc: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    """Reachable GT cells where the footprint fits (starts and prior views come from these)."""
+    free_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
 class LocalEnv:
@@ -115,7 +119,13 @@ class LocalEnv:
                               for o in scene.objects]).reshape(-1, 2)  # fmt: skip
             vox = gt.object_voxels(scene, ObjectMapConfig().voxel_size_m)
             gkeys = np.unique(pack_keys(np.floor(vox.centers / vox.voxel_size_m)))
-            self._houses[key] = _House(scene, world, reach, lab, cents, gkeys)
+            free_rc = np.argwhere(reach.data == gt.FREE)
+            xy = reach.cell_to_world(free_rc)
+            r = world.config.robot.radius_m
+            fits = np.array([penetration_m(world.base.rects, px, py, r) <= 0.0 for px, py in xy],
+                            bool).reshape(-1)  # fmt: skip
+            self._houses[key] = _House(scene, world, reach, lab, cents, gkeys, free_rc[fits],
+                                       xy[fits])  # fmt: skip
             if len(self._houses) > 16:  # bounded memory over many houses
                 self._houses.pop(next(iter(self._houses)))
         return self._houses[key]
@@ -151,9 +161,8 @@ class LocalEnv:
         scene = h.scene
         self.fusion = Fusion("gt", h.world.T_base_camera, (scene.start.x_m, scene.start.y_m),
                              scene.categories(), map_size_m=map_size_for_extent(scene_extent_m(scene)))  # fmt: skip
-        free_rc = np.argwhere(h.reach.data == gt.FREE)
+        free_rc, xy = h.free_rc, h.free_xy
         # the robot where objects are (an ROI with ≥ 1 object within reach), else anywhere
-        xy = h.reach.cell_to_world(free_rc)
         if len(h.object_centres):
             d = np.min(np.linalg.norm(xy[:, None] - h.object_centres[None], axis=2), axis=1)
             near = np.flatnonzero(d < 2.5)
@@ -189,7 +198,13 @@ class LocalEnv:
         return int(np.sum(np.linalg.norm(oc - self.roi, axis=1) < self.cfg.objects_within_m))
 
     def reachable(self, x: float, y: float) -> bool:
-        return self.label > 0 and self._cell_label(x, y) == self.label
+        """The robot can drive to (x, y): its GT cell is connected to the robot's with the
+        clearance, and the footprint there overlaps no obstacle of the simulator (which also
+        knows the obstacles above the GT grid's band)."""
+        if not (self.label > 0 and self._cell_label(x, y) == self.label):
+            return False
+        w = self.house.world
+        return penetration_m(w.base.rects, x, y, w.config.robot.radius_m) <= 0.0
 
     def labels(self, pose: np.ndarray, instance: np.ndarray) -> Labels:
         """The oracle's labels of candidate views ``pose`` (K, 3) aimed at ``instance`` (K,)."""
