@@ -12,6 +12,9 @@ launch:
 # the global policy: frontier | random | learned (model_path: "" = the shipped models/global_policy)
 - arg: {name: global_policy, default: frontier}
 - arg: {name: model_path, default: ""}
+# the local policy: greedy | learned (local_model_path: "" = the shipped models/local_policy)
+- arg: {name: local_policy, default: greedy}
+- arg: {name: local_model_path, default: ""}
 # lockstep: the simulator holds sim time until the occupancy grid of each camera frame is out
 # (repeatable runs on any machine); '' = free-running at real_time_factor
 - arg: {name: lockstep_topic, default: /scanbot/occupancy}
@@ -113,6 +116,8 @@ launch:
     respawn: true        # restarted when it dies (perception resumes its checkpoint)
     param:
     - {from: "$(find-pkg-share scanbot_local_planner)/config/local_policy.yaml"}
+    - {name: policy, value: $(var local_policy)}
+    - {name: model_path, value: $(var local_model_path)}
 - node:
     pkg: scanbot_bringup
     exec: recorder

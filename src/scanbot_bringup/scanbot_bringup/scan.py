@@ -164,6 +164,15 @@ def main(argv=None) -> int:
         metavar="DIR",
         help="the learned policy's model directory (default: models/global_policy)",
     )
+    p.add_argument(
+        "--local-policy",
+        default="greedy",
+        choices=["greedy", "learned"],
+        help="the local_policy node's policy (learned: --local-model)",
+    )
+    p.add_argument("--local-model", default="", metavar="DIR",
+                   help="the learned local policy's model directory (default: "
+                        "models/local_policy)")  # fmt: skip
     p.add_argument("--real-time-factor", type=float, default=1.0)
     p.add_argument("--max-distance-m", type=float, default=60.0)
     p.add_argument("--timeout-s", type=float, default=3600.0, help="wall-clock limit")
@@ -188,6 +197,14 @@ def main(argv=None) -> int:
             model = str(find_model_dir(a.model).resolve())
         except FileNotFoundError as exc:
             p.error(f"--model: {exc}")
+    local_model = ""
+    if a.local_policy == "learned":
+        from scanbot_local_planner.core.learned_nbv import find_model_dir as local_model_dir
+
+        try:
+            local_model = str(local_model_dir(a.local_model).resolve())
+        except FileNotFoundError as exc:
+            p.error(f"--local-model: {exc}")
     run_dir = Path(a.out or f"runs/{time.strftime('%Y%m%d_%H%M%S')}").resolve()
     if (run_dir / "bag").exists():
         p.error(f"{run_dir} already holds a run; choose another --out")
@@ -200,6 +217,7 @@ def main(argv=None) -> int:
          **_sensor_args(a.split, a.seed, a.sensor, a.pose_mode),
          **_map_args(a.split, a.seed),
          "global_policy": a.global_policy, "model_path": model,
+         "local_policy": a.local_policy, "local_model_path": local_model,
          "max_distance_m": str(a.max_distance_m)},
     )  # fmt: skip
     print(f"scan: {a.split} house, seed {a.seed}, run directory {run_dir}", flush=True)

@@ -261,3 +261,16 @@ def test_a_respawn_node_that_keeps_dying_ends_the_run_after_its_limit(prefix, tm
 def test_bad_respawn_settings_are_refused(node, match):
     with pytest.raises(ValueError, match=match):
         _graph(node)
+
+
+def test_sim_graph_passes_the_local_policy_choice_to_its_node():
+    from scanbot_bringup.graph import find_pkg_share
+
+    share = find_pkg_share("scanbot_bringup")
+    g = load_graph(share / "launch" / "sim.launch.yaml",
+                   {"run_dir": "/tmp/x", "local_policy": "learned", "local_model_path": "/m"})  # fmt: skip
+    node = next(n for n in g.nodes if n.name == "local_policy")
+    assert dict(node.params) == {"policy": "learned", "model_path": "/m"}
+    default = load_graph(share / "launch" / "sim.launch.yaml", {"run_dir": "/tmp/x"})
+    node = next(n for n in default.nodes if n.name == "local_policy")
+    assert dict(node.params)["policy"] == "greedy"
