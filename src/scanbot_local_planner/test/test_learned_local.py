@@ -194,3 +194,22 @@ def test_a_point_of_a_reachable_cell_where_the_footprint_does_not_fit(env):
     pose = env.pose
     _, _, info = env.step((x, y, 0.0))
     assert not info["reached"] and env.pose == pose
+
+
+def test_room_evaluation_command_writes_a_resumable_report(tmp_path, capsys):
+    from scanbot_local_planner.training.evaluate_local import main as evaluate_main
+
+    model = tmp_path / "m"
+    torch.manual_seed(0)
+    save_model(model, LocalNet(), LearnedNbvConfig())
+    args = ["--model", str(model), "--out", str(tmp_path / "ev"), "--scenes", "small:100001",
+            "--rooms", "2", "--prior-views", "1-2"]  # fmt: skip
+    assert evaluate_main(args) == 0
+    rows = (tmp_path / "ev" / "rooms.jsonl").read_text().splitlines()
+    assert len(rows) == 2 * 4, "4 methods × 2 rooms"
+    report = (tmp_path / "ev" / "report.md").read_text()
+    assert "Fig. 17" in report and "1-2 prior frames" in report and "precision" in report
+    assert evaluate_main(args) == 0  # resumed: nothing new is run
+    assert len((tmp_path / "ev" / "rooms.jsonl").read_text().splitlines()) == 8
+    with pytest.raises(SystemExit):
+        evaluate_main([*args[:4], "--scenes", "small:5"])  # a training seed is refused

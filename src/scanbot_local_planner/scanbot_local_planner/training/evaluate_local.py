@@ -67,14 +67,15 @@ def precision_recall(rows: list[dict], threshold: float = 0.5) -> tuple[float, f
     return tp / max(int(p.sum()), 1), tp / max(int(t.sum()), 1), len(t)
 
 
-def report(rows: list[dict], model: str) -> str:
+def report(rows: list[dict], model: str, condition: str = "") -> str:
     by = {m: {r["seed"]: r for r in rows if r["kind_name"] == m} for m in METHODS}
     seeds = sorted(set.intersection(*(set(v) for v in by.values() if v)) if rows else [])
     lines = [
         "## Local policy on held-out rooms (Fig. 17 / Fig. 18 protocols)", "",
         f"Model: `{model}`. {len(seeds)} rooms (evaluation houses), each method from the same "
-        "start state; one local episode of ≤ 4 views. Voxels = GT object voxels (2 cm) newly "
-        "in the object map; per metre = gained / (distance + 1 m).", "",
+        f"start state ({condition or 'the training distribution'} and a look-around); one "
+        "local episode of ≤ 4 views. Voxels = GT object voxels (2 cm) newly in the object map; "
+        "per metre = gained / (distance + 1 m).", "",
         "### Object voxels per metre, by the room's object count", "",
         "| objects | rooms | greedy | learned | teacher | learned − greedy per room [95 % CI] "
         "| ratio of sums learned/greedy − 1 [95 % CI] | P(learned better) |",
@@ -131,11 +132,23 @@ def main(argv=None) -> int:
         help="evaluation houses (split:seeds; seeds ≥ 100000)",
     )
     p.add_argument("--rooms", type=int, default=80, help="rooms (reset seeds 0..rooms−1)")
+    p.add_argument(
+        "--prior-views",
+        default="0-3",
+        metavar="LO-HI",
+        help="frames of earlier exploration fused before the look-around (uniform "
+        "count; the training environment's default 0-3; more known space "
+        "around the ROI, as after a long drive, e.g. 6-16)",
+    )
+    p.add_argument("--prior-radius-m", type=float, default=3.0)
     p.add_argument("--report-only", action="store_true")
     a = p.parse_args(argv)
     try:
         scenes = parse_scenes(a.scenes, "eval")
         model = find_model_dir(a.model)
+        lo, hi = (int(v) for v in a.prior_views.split("-", 1))
+        env_cfg = LocalEnvConfig(scenes=tuple(scenes), prior_views=(lo, hi),
+                                 prior_radius_m=a.prior_radius_m)  # fmt: skip
     except (ValueError, FileNotFoundError) as exc:
         p.error(str(exc))
     out = Path(a.out)
@@ -145,7 +158,7 @@ def main(argv=None) -> int:
     done = {(r["seed"], r["kind_name"]) for r in rows}
     if not a.report_only:
         net, cfg, _ = load_model(model)
-        env = LocalEnv(LocalEnvConfig(scenes=tuple(scenes)))
+        env = LocalEnv(env_cfg)
         policies = {
             "learned": LearnedNbvPolicy(net, cfg),
             "learned_map": LearnedNbvPolicy(net, dataclasses.replace(cfg, use_predictor=False)),
@@ -164,7 +177,7 @@ def main(argv=None) -> int:
             print(f"room {seed}: " + ", ".join(
                 f"{r['kind_name']} {r['gained']}/{r['distance_m']:.1f} m"
                 for r in rows if r["seed"] == seed), flush=True)  # fmt: skip
-    text = report(rows, str(model))
+    text = report(rows, str(model), f"{a.prior_views} prior frames within {a.prior_radius_m} m")
     (out / "report.md").write_text(text)
     print(text)
     return 0
