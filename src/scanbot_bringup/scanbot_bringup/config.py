@@ -12,6 +12,11 @@ class MissionNodeConfig:
     occupancy_topic: str = "/scanbot/occupancy"
     navigation_result_topic: str = "/scanbot/navigation_result"
     nbv_goal_topic: str = "/scanbot/nbv_goal"
+    roi_goal_topic: str = "/scanbot/roi_goal"
+    reissue_goal_on_restart: bool = True
+    """When a new navigator instance appears (a respawned node: a new publisher on
+    ``navigation_result_topic``) while a goal is being driven, publish that goal again on its
+    topic: the respawned navigator never got it."""
     mission_topic: str = "/scanbot/mission"
     #: the same state as numbers (std_msgs/Float64MultiArray, labelled in its layout:
     #: PROGRESS_FIELDS) for plots — Foxglove's Plot panel, rqt_plot

@@ -68,6 +68,8 @@ class MissionNode(Node):
         self.create_subscription(OccupancyGrid, c.occupancy_topic, self._on_grid, qos.LATCHED)
         self.create_subscription(String, c.navigation_result_topic, self._on_result, qos.COMMAND)
         self.goal_pub = self.create_publisher(PoseStamped, c.nbv_goal_topic, qos.COMMAND)
+        self.roi_pub = self.create_publisher(PoseStamped, c.roi_goal_topic, qos.COMMAND)
+        self.reissued = 0
         self.state_pub = self.create_publisher(String, c.mission_topic, qos.LATCHED)
         self.progress_pub = self.create_publisher(Float64MultiArray, c.progress_topic, qos.COMMAND)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
@@ -115,6 +117,7 @@ class MissionNode(Node):
             "rois": s.rois, "nbvs": s.nbvs, "failed_goals": s.failed_goals,
             "distance_m": round(self.distance_m, 3), "explored_m2": round(self.explored_m2, 2),
             "time_s": round(self.now_s(), 2), "rejected_inputs": self.rejected,
+            "reissued_goals": self.reissued,
         }  # fmt: skip
 
     def publish_state(self) -> None:
@@ -185,19 +188,46 @@ class MissionRunner:
             while time.monotonic() < pause:
                 self.spin()
 
-    def wait_result(self, source: str, since: int) -> tuple[bool, str, tuple | None]:
+    def navigators(self) -> set[bytes]:
+        """GIDs of the publishers of navigation results (one per navigator instance)."""
+        n = self.node
+        infos = n.get_publishers_info_by_topic(n.cfg.navigation_result_topic)
+        return {bytes(i.endpoint_gid) for i in infos}
+
+    def reissue(self, source: str, goal) -> None:
+        """Publish ``goal`` (x, y, yaw; NaN yaw = any heading) again on its ``source`` topic."""
+        n = self.node
+        x, y, yaw = (float(v) for v in goal)
+        msg = cv.transform_to_pose_stamped(se2_to_matrix(x, y, 0.0 if math.isnan(yaw) else yaw),
+                                           n.cfg.map_frame, n.get_clock().now().nanoseconds)  # fmt: skip
+        if math.isnan(yaw):  # the zero quaternion: "any heading", as the planners send it
+            q = msg.pose.orientation
+            q.x = q.y = q.z = q.w = 0.0
+        (n.roi_pub if source == "roi" else n.goal_pub).publish(msg)
+        n.reissued += 1
+        n.get_logger().warning(f"a new navigator instance appeared: {source} goal "
+                               f"({x:.2f}, {y:.2f}) published again")  # fmt: skip
+
+    def wait_result(self, source: str, since: int, goal=None) -> tuple[bool, str, tuple | None]:
         """The first navigation result for ``source`` goals after result number ``since``
         (counted before the goal was requested: a fast result may arrive while the planner's
-        service call is still being answered): (succeeded, reason, goal_xy)."""
+        service call is still being answered): (succeeded, reason, goal_xy). With ``goal``
+        (x, y, yaw), a navigator that restarts meanwhile is sent the goal again."""
         n = self.node
         start = n.now_s()
         seen = since
+        known = self.navigators()
         while n.now_s() - start < n.cfg.goal_timeout_s and rclpy.ok(context=n.context):
             for r in n.results[seen:]:
                 if r.get("source") == source:
                     return r.get("status") == "succeeded", r.get("reason", ""), r.get("goal_xy")
             seen = len(n.results)
             self.spin()
+            if goal is not None and n.cfg.reissue_goal_on_restart:
+                now = self.navigators()
+                if now - known and known:  # a new instance beside (or after) the known one
+                    self.reissue(source, goal)
+                known |= now
             self._report_progress()
             if n.mission.finished:
                 return False, "mission finished", None
@@ -256,7 +286,7 @@ class MissionRunner:
                 cmd = n.mission.on_nbv(view)
             elif cmd.kind is CommandKind.NAVIGATE:
                 # the planner already published this goal; wait for the navigator's verdict
-                ok, reason, goal_xy = self.wait_result(cmd.goal_kind, mark)
+                ok, reason, goal_xy = self.wait_result(cmd.goal_kind, mark, cmd.goal)
                 if n.mission.finished:
                     break
                 gx, gy = (goal_xy or cmd.goal[:2])[:2]

@@ -131,3 +131,53 @@ def test_a_planner_that_never_gets_inputs_counts_as_no_goal_after_input_wait_s(r
     assert _run(node, graph) == 0
     assert 1.0 <= time.monotonic() - t0 < 15.0 and 3 <= graph.calls <= 10
     assert node.mission.termination.value == "no_reachable_goal" and node.mission.stats.rois == 0
+
+
+def test_a_respawned_navigator_is_sent_the_goal_again(rclpy_context):
+    """kill -9 of the navigator mid-goal (issue #17): its respawned instance never got the goal;
+    the mission sees a new navigator (a new result publisher) and publishes the goal again,
+    and the new instance's result ends the wait."""
+    import math
+    import threading
+
+    from geometry_msgs.msg import PoseStamped
+
+    node = _mission(rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    first = rclpy.create_node("navigator", context=rclpy_context)
+    first.create_publisher(String, "/scanbot/navigation_result", qos.COMMAND)
+    ex.add_node(first)
+    runner = MissionRunner(node, ex)
+    end = time.monotonic() + 10
+    while not runner.navigators() and time.monotonic() < end:
+        runner.spin(0.05)
+    assert runner.navigators(), "the first navigator was never discovered"
+    out = {}
+    t = threading.Thread(target=lambda: out.update(r=runner.wait_result("roi", 0,
+                                                                        (2.0, 3.0, math.nan))))  # fmt: skip
+    t.start()
+    time.sleep(0.5)
+    ex.remove_node(first)
+    first.destroy_node()  # the navigator dies before it answers
+    second = rclpy.create_node("navigator", context=rclpy_context)
+    pub = second.create_publisher(String, "/scanbot/navigation_result", qos.COMMAND)
+    got = []
+
+    def on_goal(msg):
+        got.append((msg.pose.position.x, msg.pose.position.y, msg.pose.orientation.w))
+        pub.publish(String(data=json.dumps({"source": "roi", "status": "succeeded",
+                                            "reason": "", "goal_xy": [2.0, 3.0]})))  # fmt: skip
+
+    second.create_subscription(PoseStamped, "/scanbot/roi_goal", on_goal, qos.COMMAND)
+    ex.add_node(second)
+    t.join(timeout=30)
+    try:
+        assert not t.is_alive(), "the mission never got a result from the new navigator"
+        assert out["r"][0] is True and out["r"][2] == [2.0, 3.0]
+        assert got and got[0] == (2.0, 3.0, 0.0), "any-heading goal: the zero quaternion"
+        assert node.reissued >= 1 and node.state()["reissued_goals"] == node.reissued
+    finally:
+        ex.shutdown()
+        second.destroy_node()
+        node.destroy_node()
