@@ -213,3 +213,22 @@ def test_room_evaluation_command_writes_a_resumable_report(tmp_path, capsys):
     assert len((tmp_path / "ev" / "rooms.jsonl").read_text().splitlines()) == 8
     with pytest.raises(SystemExit):
         evaluate_main([*args[:4], "--scenes", "small:5"])  # a training seed is refused
+
+
+def test_resume_accepts_a_checkpoint_from_before_a_new_config_field(tmp_path):
+    """A field added to the config later (prior_views) counts as its default on resume."""
+    from scanbot_common.core.model_files import resume_checkpoint, save_checkpoint
+
+    net = LocalNet()
+    opt = torch.optim.Adam(net.parameters())
+    cfg = TrainLocalConfig(out=str(tmp_path))
+    save_checkpoint(tmp_path / "c.pt", net, opt, 2, cfg)
+    state = torch.load(tmp_path / "c.pt", weights_only=True)
+    old = json.loads(state["config"])
+    del old["prior_views"]
+    state["config"] = json.dumps(old)
+    torch.save(state, tmp_path / "c.pt")
+    assert resume_checkpoint(tmp_path / "c.pt", net, opt, cfg, ("iterations",)) == 3
+    with pytest.raises(SystemExit, match="another configuration"):
+        resume_checkpoint(tmp_path / "c.pt", net, opt,
+                          dataclasses.replace(cfg, prior_views="4-9"), ("iterations",))  # fmt: skip

@@ -80,7 +80,8 @@ def save_checkpoint(path: Path, net, opt, iteration: int, cfg) -> None:
 def resume_checkpoint(path: Path, net, opt, cfg, may_change: tuple[str, ...]) -> int:
     """Load ``path`` into ``net`` / ``opt`` when it exists; returns the next iteration (0 when
     there is no checkpoint). SystemExit when it was made with another configuration than
-    ``cfg`` in any field but ``may_change``."""
+    ``cfg`` in any field but ``may_change`` (a field the checkpoint does not name, added to
+    the config since, counts as its default)."""
     import torch
 
     if not path.exists():
@@ -90,7 +91,11 @@ def resume_checkpoint(path: Path, net, opt, cfg, may_change: tuple[str, ...]) ->
     def key(d: dict) -> dict:
         return {k: v for k, v in d.items() if k not in may_change}
 
-    if key(json.loads(state["config"])) != key(json.loads(json.dumps(dataclasses.asdict(cfg)))):
+    # a field added since the checkpoint was written counts as its default
+    defaults = {f.name: f.default for f in dataclasses.fields(cfg)
+                if f.default is not dataclasses.MISSING}  # fmt: skip
+    stored = {**json.loads(json.dumps(defaults)), **json.loads(state["config"])}
+    if key(stored) != key(json.loads(json.dumps(dataclasses.asdict(cfg)))):
         flags = ", ".join("--" + k.replace("_", "-") for k in may_change)
         raise SystemExit(f"{path}: made with another configuration (only {flags} may change "
                          "on resume); use another --out")  # fmt: skip

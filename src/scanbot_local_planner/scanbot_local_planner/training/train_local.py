@@ -66,6 +66,9 @@ class TrainLocalConfig:
     lr: float = 1e-3
     weight_decay: float = 1e-5
     alpha_mask: float = 1.0
+    prior_views: str = "0-3"
+    """Frames of earlier exploration before each episode's look-around (``lo-hi``, uniform):
+    how much is known around the ROI (more = closer to the state after a long drive)."""
     seed: int = 0
     threads: int = 1
 
@@ -79,6 +82,16 @@ class TrainLocalConfig:
                 raise ValueError(f"{name}: in [0, 1], got {getattr(self, name)}")
         if not (self.lr > 0 and self.alpha_mask >= 0):
             raise ValueError("lr must be > 0 and alpha_mask ≥ 0")
+        self.prior_range()
+
+    def prior_range(self) -> tuple[int, int]:
+        try:
+            lo, hi = (int(v) for v in self.prior_views.split("-", 1))
+        except ValueError:
+            raise ValueError(f"prior_views: 'lo-hi', got {self.prior_views!r}") from None
+        if not 0 <= lo <= hi:
+            raise ValueError(f"prior_views: 0 ≤ lo ≤ hi, got {self.prior_views!r}")
+        return lo, hi
 
 
 # ---------------------------------------------------------------------- compact steps
@@ -313,8 +326,11 @@ def train(cfg: TrainLocalConfig, progress=print) -> Path:
     torch.set_num_threads(cfg.threads)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    train_env = LocalEnv(LocalEnvConfig(scenes=tuple(parse_scenes(cfg.train, "train"))))
-    val_env = LocalEnv(LocalEnvConfig(scenes=tuple(parse_scenes(cfg.val, "validation"))))
+    prior = cfg.prior_range()
+    train_env = LocalEnv(LocalEnvConfig(scenes=tuple(parse_scenes(cfg.train, "train")),
+                                        prior_views=prior))  # fmt: skip
+    val_env = LocalEnv(LocalEnvConfig(scenes=tuple(parse_scenes(cfg.val, "validation")),
+                                      prior_views=prior))  # fmt: skip
     lcfg = LearnedNbvConfig()
     torch.manual_seed(cfg.seed)
     net = LocalNet(lcfg.net)
