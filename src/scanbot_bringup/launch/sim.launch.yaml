@@ -122,6 +122,7 @@ launch:
     pkg: scanbot_bringup
     exec: recorder
     name: recorder
+    respawn: true        # a respawned recorder goes on in <run>/bag.2 (bag.3, …); bag stays
     param:
     - {name: bag_path, value: $(var run_dir)/bag}
 - node:

@@ -10,7 +10,9 @@ Parameters: ``bag_path`` (directory to create), ``topics`` (``"name:pkg/msg/Type
 optionally ``"name:pkg/msg/Type@period_s"``: at most one message per period of node-clock time,
 the newest held back one always written at close, so a map's final state is in the bag),
 ``segment_s`` (durability granularity: a SIGKILL loses at most this much) and ``compression``
-(``zstd`` MCAP chunk compression, the default, or ``none``). Each topic's ``offered_qos_profiles`` in the
+(``zstd`` MCAP chunk compression, the default, or ``none``). Started with
+``restore_checkpoint`` (the launcher adds it on a respawn) it records into the next free
+``<bag_path>.<n>`` instead, leaving the bag of the instance that died as it was. Each topic's ``offered_qos_profiles`` in the
 bag's metadata is the profile its publishers offer (``scanbot_common.qos``; tf2's for /tf and
 /tf_static), so a replay republishes the latched topics as transient-local.
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import importlib
 import math
+from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -83,6 +86,18 @@ def parse_topic(spec: str) -> tuple[str, str, float]:
     return name, msgtype, period
 
 
+def continuation_path(bag_path) -> str:
+    """Where a respawned recorder goes on: ``bag_path`` if it does not exist yet, else the
+    first free ``<bag_path>.<n>`` (n = 2, 3, …) beside it."""
+    base = Path(bag_path)
+    if not base.exists():
+        return str(base)
+    n = 2
+    while base.with_name(f"{base.name}.{n}").exists():
+        n += 1
+    return str(base.with_name(f"{base.name}.{n}"))
+
+
 def topic_qos(name: str):
     """The profile a topic's publishers offer (and the recorder subscribes with)."""
     if name == "/tf":
@@ -111,11 +126,15 @@ class RecorderNode(Node):
         self.declare_parameter("topics", DEFAULT_TOPICS)
         self.declare_parameter("segment_s", 1.0)
         self.declare_parameter("compression", "zstd")
+        # set by the launcher on a respawn: the first bag stays as it is (crash-safe: its
+        # complete segments are listed), the recording goes on in the next free one
+        self.declare_parameter("restore_checkpoint", False)
         p = {n: self.get_parameter(n).value for n in ("bag_path", "topics", "segment_s",
-                                                      "compression")}  # fmt: skip
+                                                      "compression", "restore_checkpoint")}  # fmt: skip
         if not p["bag_path"]:
             raise ValueError("parameter bag_path: required (the bag directory to create)")
-        self.bag = BagRecorder(p["bag_path"], segment_s=float(p["segment_s"]),
+        path = continuation_path(p["bag_path"]) if p["restore_checkpoint"] else p["bag_path"]
+        self.bag = BagRecorder(path, segment_s=float(p["segment_s"]),
                                compression=str(p["compression"]))  # fmt: skip
         self.counts: dict[str, int] = {}
         self.periods_ns: dict[str, int] = {}
@@ -131,7 +150,7 @@ class RecorderNode(Node):
                 message_class(msgtype), name, lambda raw, n=name: self._on_raw(n, raw),
                 profile, raw=True,
             )  # fmt: skip
-        self.get_logger().info(f"recording {len(p['topics'])} topics into {p['bag_path']}")
+        self.get_logger().info(f"recording {len(p['topics'])} topics into {path}")
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds

@@ -128,3 +128,33 @@ def test_a_throttled_topic_keeps_its_first_and_its_newest_message(rclpy_context,
         got = [TYPESTORE.deserialize_cdr(raw, c.msgtype).data for c, _, raw in r.messages()
                if c.topic == "/scanbot/mission"]  # fmt: skip
     assert got[0] == "m0" and got[-1] == "m4" and len(got) == 2, got
+
+
+def test_a_respawned_recorder_goes_on_in_the_next_bag(rclpy_context, tmp_path):
+    """Respawned (restore_checkpoint:=true), the recorder leaves the first bag as it is and
+    records into bag.2, then bag.3; a fresh start on an existing bag is refused."""
+    import pytest
+
+    from scanbot_bringup.recorder_node import continuation_path
+
+    bag = tmp_path / "bag"
+    topics = ["/odom:nav_msgs/msg/Odometry"]
+    first = RecorderNode(context=rclpy_context, parameter_overrides=[
+        Parameter("bag_path", value=str(bag)), Parameter("topics", value=topics)])  # fmt: skip
+    first.close()
+    first.destroy_node()
+    listed = sorted(p.name for p in bag.iterdir())
+    for k in (2, 3):
+        again = RecorderNode(context=rclpy_context, parameter_overrides=[
+            Parameter("bag_path", value=str(bag)), Parameter("topics", value=topics),
+            Parameter("restore_checkpoint", value=True)])  # fmt: skip
+        assert again.bag.path == tmp_path / f"bag.{k}"
+        again.close()
+        again.destroy_node()
+        with Reader(tmp_path / f"bag.{k}") as r:
+            assert [c.topic for c in r.connections] == ["/odom"]
+    assert sorted(p.name for p in bag.iterdir()) == listed, "the first bag was not touched"
+    assert continuation_path(tmp_path / "new") == str(tmp_path / "new")
+    with pytest.raises(FileExistsError):
+        RecorderNode(context=rclpy_context, parameter_overrides=[
+            Parameter("bag_path", value=str(bag)), Parameter("topics", value=topics)])  # fmt: skip
