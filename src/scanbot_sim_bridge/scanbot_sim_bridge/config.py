@@ -155,6 +155,16 @@ class NoiseConfig:
     odom_linear_bias: float = 0.0
     #: systematic relative scale error of the odometry's rotation (0.02 = 2 %: 7.2° per turn)
     odom_turn_bias: float = 0.0
+    #: wheel-slip bursts (a Poisson process, bursts per second of sim time; 0 = off): for
+    #: slip_duration_s the base moves only slip_factor of what the wheels turn, while the
+    #: odometry reports the full wheel motion (a wet floor, a rug edge)
+    slip_rate_hz: float = 0.0
+    slip_duration_s: float = 1.0
+    slip_factor: float = 0.3
+    #: camera freezes (Poisson, per second of sim time; 0 = off): for freeze_duration_s the
+    #: camera delivers no frame at all (a stalled driver or USB link)
+    freeze_rate_hz: float = 0.0
+    freeze_duration_s: float = 5.0
 
     def __post_init__(self):
         _check(
@@ -194,6 +204,12 @@ class NoiseConfig:
             and math.isfinite(self.odom_yaw_drift_radps),
             f"odom_yaw_drift_radps: not finite: {self.odom_yaw_drift_radps}",
         )
+        for n in ("slip_rate_hz", "freeze_rate_hz", "slip_duration_s", "freeze_duration_s"):
+            v = getattr(self, n)
+            _check(isinstance(v, int | float) and math.isfinite(v) and v >= 0,
+                   f"{n}: must be finite and ≥ 0, got {v}")  # fmt: skip
+        _check(isinstance(self.slip_factor, int | float) and 0.0 < self.slip_factor <= 1.0,
+               f"slip_factor: must be in (0, 1], got {self.slip_factor}")  # fmt: skip
         for n in ("odom_linear_bias", "odom_turn_bias"):
             v = getattr(self, n)
             _check(

@@ -325,8 +325,8 @@ class SimBridgeNode(Node):
                     step.T_odom_base, c.odom_frame, c.base_frame, ns))),)  # fmt: skip
             for pub, msg in self._odom_msgs:
                 pub.publish(msg)
-        if publish_due(w.steps, c.camera_rate_hz, r):
-            frame = w.render()
+        frame = w.render() if publish_due(w.steps, c.camera_rate_hz, r) else None
+        if frame is not None:  # None: not due, or the camera is frozen (NoiseConfig freeze_*)
             # camera_info and instances first: a consumer of the depth image needs both
             msgs = (
                 (self.pub_info, conv.intrinsics_to_camera_info(w.intrinsics, c.camera_frame, ns)),

@@ -362,3 +362,49 @@ def test_new_fields_round_trip_as_parameters_and_json():
     assert flat["camera.max_range_m"] == 4.0
     assert SimBridgeConfig.from_flat(flat) == cfg
     assert NoiseConfig(**json.loads(json.dumps(asdict(nz)))) == nz
+
+
+def _drive_for(world, v, w, seconds):
+    for _ in range(round(seconds / world.dt_s)):
+        world.step(v, w)
+
+
+def test_wheel_slip_bursts_move_the_base_less_than_the_odometry_says():
+    scene = open_room()
+    nz = NoiseConfig(slip_rate_hz=1e6, slip_duration_s=10.0, slip_factor=0.5)
+    world = SimWorld(scene, WorldConfig(noise=nz))
+    x0 = world.x
+    _drive_for(world, 0.4, 0.0, 2.0)
+    moved, odo = world.x - x0, world.ox
+    assert world.slips == 1
+    assert moved == pytest.approx(0.4, rel=0.05) and odo == pytest.approx(0.8, rel=0.05)
+    # off (the default): no slip, and the random streams are not touched (same as before)
+    a = SimWorld(scene, WorldConfig(noise=replace(sensor_preset("realistic")[1], seed=3)))
+    b = SimWorld(scene, WorldConfig(noise=replace(sensor_preset("realistic")[1], seed=3,
+                                                  slip_rate_hz=0.0)))  # fmt: skip
+    _drive_for(a, 0.4, 0.3, 1.0)
+    _drive_for(b, 0.4, 0.3, 1.0)
+    assert (a.ox, a.oy, a.oyaw) == (b.ox, b.oy, b.oyaw) and a.slips == 0
+
+
+def test_a_frozen_camera_delivers_no_frame_for_its_duration():
+    scene = open_room()
+    world = SimWorld(scene, WorldConfig(noise=NoiseConfig(freeze_rate_hz=1e6,
+                                                          freeze_duration_s=1.0)))  # fmt: skip
+    assert world.render() is not None, "no time has passed: no freeze yet"
+    _drive_for(world, 0.0, 0.0, 0.1)
+    assert world.render() is None and world.freezes == 1
+    _drive_for(world, 0.0, 0.0, 0.5)
+    assert world.render() is None, "still within the 1 s freeze"
+    _drive_for(world, 0.0, 0.0, 0.6)
+    world.config = replace(world.config, noise=NoiseConfig())  # no new freeze from here on
+    assert world.render() is not None
+
+
+def test_slip_and_freeze_settings_are_validated():
+    with pytest.raises(ValueError, match="slip_factor"):
+        NoiseConfig(slip_factor=0.0)
+    with pytest.raises(ValueError, match="freeze_rate_hz"):
+        NoiseConfig(freeze_rate_hz=-1.0)
+    with pytest.raises(ValueError, match="slip_duration_s"):
+        NoiseConfig(slip_duration_s=float("nan"))

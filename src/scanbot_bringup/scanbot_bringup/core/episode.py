@@ -248,6 +248,7 @@ class Episode:
         ))  # fmt: skip
         self.global_ms: list[float] = []
         self.local_ms: list[float] = []
+        self.frozen_frames = 0
         # state
         self.t_s = 0.0
         self.distance_m = 0.0
@@ -269,6 +270,9 @@ class Episode:
     def sense(self) -> None:
         """Render a frame at the current pose and fuse it into every map."""
         frame = self.world.render()
+        if frame is None:  # a frozen camera: nothing to fuse, the maps stay as they are
+            self.frozen_frames += 1
+            return
         # odometry expressed in the map frame from the known start pose, so the SLAM estimate
         # and the ground truth share one frame (the metrics compare them there)
         T_odom = self._T_map_odom @ self.world.T_odom_base
@@ -403,7 +407,8 @@ class Episode:
             "rois": s.rois, "nbvs": s.nbvs, "failed_goals": s.failed_goals,
             "replans": sum(r.get("replans", 0) for r in self.nav_results),
             "frames": self.fusion.frames, "degraded_frames": self.fusion.degraded_frames,
-            "collisions": self.world.collisions,
+            "collisions": self.world.collisions, "frozen_frames": self.frozen_frames,
+            "slip_bursts": self.world.slips,
             "distance_to_threshold_m": ttt[0], "time_to_threshold_s": ttt[1],
             "observable_share": self.gt.observable_share,
             "observable_voxels": int(self.gt.observable.sum()),

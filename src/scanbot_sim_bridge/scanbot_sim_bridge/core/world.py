@@ -130,6 +130,12 @@ class SimWorld:
         self.steps = 0
         self.collisions = 0
         self.rng = np.random.default_rng(self.config.noise.seed if seed is None else seed)
+        # degraded-sensing events (NoiseConfig slip_* / freeze_*): the end of the current one
+        self.slip_until_s = -1.0
+        self.frozen_until_s = -1.0
+        self.slips = 0
+        self.freezes = 0
+        self._last_render_s = 0.0
 
     def set_pose(
         self, x_m: float, y_m: float, yaw_rad: float, reset_odometry: bool = True
@@ -173,12 +179,21 @@ class SimWorld:
         rc = self.config.robot
         cmd = validate_command(v_mps, w_radps, rc.max_linear_mps, rc.max_angular_radps)
         dt = rc.dt_s
-        m = self.base.move(self.x, self.y, self.yaw, cmd.v_mps, cmd.w_radps, dt)
+        nz = self.config.noise
+        slip = 1.0
+        if nz.slip_rate_hz > 0:  # no draw when off: the other noise streams stay as they were
+            if self.time_s >= self.slip_until_s and self.rng.random() < nz.slip_rate_hz * dt:
+                self.slip_until_s = self.time_s + nz.slip_duration_s
+                self.slips += 1
+            if self.time_s < self.slip_until_s:
+                slip = nz.slip_factor
+        m = self.base.move(self.x, self.y, self.yaw, cmd.v_mps * slip, cmd.w_radps * slip, dt)
         # wheel odometry: the travelled increment in the base frame, with seeded noise
         dx_b = math.cos(self.yaw) * (m.x_m - self.x) + math.sin(self.yaw) * (m.y_m - self.y)
         dy_b = -math.sin(self.yaw) * (m.x_m - self.x) + math.cos(self.yaw) * (m.y_m - self.y)
         dth = m.turn_rad
-        nz = self.config.noise
+        if slip < 1.0:  # the wheels turned for the full command: so says the odometry
+            dx_b, dy_b, dth = dx_b / slip, dy_b / slip, dth / slip
         # systematic scale errors (wheel radius / track width), then random per-step errors
         if nz.odom_linear_bias:
             dx_b, dy_b = dx_b * (1.0 + nz.odom_linear_bias), dy_b * (1.0 + nz.odom_linear_bias)
@@ -205,8 +220,24 @@ class SimWorld:
         )  # fmt: skip
 
     # ------------------------------------------------------------------ sensing
-    def render(self) -> Frame:
-        """Depth and instance frame from the current pose, noise applied when configured."""
+    def camera_frozen(self) -> bool:
+        """Whether the camera delivers nothing now (a freeze of NoiseConfig freeze_*): decided
+        at each call, for the sim time since the previous call."""
+        nz = self.config.noise
+        if nz.freeze_rate_hz <= 0:
+            return False
+        elapsed = self.time_s - self._last_render_s
+        self._last_render_s = self.time_s
+        if self.time_s >= self.frozen_until_s and self.rng.random() < nz.freeze_rate_hz * elapsed:
+            self.frozen_until_s = self.time_s + nz.freeze_duration_s
+            self.freezes += 1
+        return self.time_s < self.frozen_until_s
+
+    def render(self) -> Frame | None:
+        """Depth and instance frame from the current pose, noise applied when configured; None
+        while the camera is frozen (:meth:`camera_frozen`)."""
+        if self.camera_frozen():
+            return None
         cam = self.config.camera
         T = self.T_map_camera
         if self.config.renderer == "pybullet":
