@@ -6,8 +6,8 @@ local episode (≤ 4 views, as the mission allows per ROI):
 
 - **Fig. 17**: GT object voxels reconstructed per metre, ``gained / (distance + 1 m)`` per room
   (the 1 m keeps a room where a method stops at once finite), greedy NBV against the learned
-  policy, paired room by room, binned by the room's object count (GT objects within 4 m of the
-  ROI); plus the ratio of sums Σ gained / Σ (distance + 1) with a paired bootstrap CI;
+  policy, paired room by room, binned by the number of GT objects in the ROI's room; plus the
+  ratio of sums Σ gained / Σ (distance + 1) with a paired bootstrap CI;
 - **Fig. 18**: the share of chosen views that are feasible (reachable and seeing their object,
   by the simulator's labels) with the feasibility predictor and with the map checks instead
   (``use_predictor: false``), and the predictor's precision and recall over every candidate.
@@ -60,6 +60,12 @@ def ratio_ci(a: list[dict], b: list[dict], n_boot: int = 10000, seed: int = 0):
     return float(stat(np.arange(len(ga))) - 1), (float(lo), float(hi))
 
 
+def pct(x: float) -> str:
+    """A relative change as a signed percentage; beyond ±999 % (a near-zero baseline in some
+    bootstrap resamples) only the bound."""
+    return f"{x:+.1%}" if abs(x) < 9.99 else (">+999%" if x > 0 else "<-999%")
+
+
 def precision_recall(rows: list[dict], threshold: float = 0.5) -> tuple[float, float, int]:
     p = np.array([x for r in rows for x in r["p_feasible"]]) >= threshold
     t = np.array([x for r in rows for x in r["feasible"]], bool)
@@ -76,13 +82,13 @@ def report(rows: list[dict], model: str, condition: str = "") -> str:
         f"start state ({condition or 'the training distribution'} and a look-around); one "
         "local episode of ≤ 4 views. Voxels = GT object voxels (2 cm) newly in the object map; "
         "per metre = gained / (distance + 1 m).", "",
-        "### Object voxels per metre, by the room's object count", "",
+        "### Object voxels per metre, by the number of GT objects in the ROI's room", "",
         "| objects | rooms | greedy | learned | teacher | learned − greedy per room [95 % CI] "
         "| ratio of sums learned/greedy − 1 [95 % CI] | P(learned better) |",
         "|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
     for lo, hi in (*BINS, (4, 1000), (0, 1000)):
-        ss = [s for s in seeds if lo <= by["greedy"][s]["objects"] <= hi]
+        ss = [s for s in seeds if lo <= by["greedy"][s]["room_objects"] <= hi]
         if not ss:
             continue
         g = [by["greedy"][s] for s in ss]
@@ -91,12 +97,13 @@ def report(rows: list[dict], model: str, condition: str = "") -> str:
         c = compare([room_vpm(r) for r in g], [room_vpm(r) for r in learned], True)
         ratio, (rlo, rhi) = ratio_ci(g, learned)
         name = f"{lo}–{hi}" if hi < 1000 else (f"≥ {lo}" if lo else "all")
+        rtext = (f"{pct(ratio)} [{pct(rlo)}, {pct(rhi)}]" if sum(r["gained"] for r in g)
+                 else "n/a (greedy gained nothing)")  # fmt: skip
         lines.append(
             f"| {name} | {len(ss)} | {np.mean([room_vpm(r) for r in g]):.0f} | "
             f"{np.mean([room_vpm(r) for r in learned]):.0f} | "
             f"{np.mean([room_vpm(r) for r in t]):.0f} | {c.mean_diff:+.0f} "
-            f"[{c.ci_low:+.0f}, {c.ci_high:+.0f}] | {ratio:+.1%} [{rlo:+.1%}, {rhi:+.1%}] | "
-            f"{c.p_improvement:.2f} |"
+            f"[{c.ci_low:+.0f}, {c.ci_high:+.0f}] | {rtext} | {c.p_improvement:.2f} |"
         )
     lines += ["", "### Distance and views per room (means)", "",
               "| method | gained voxels | distance m | views | failed goals |", "|---|---|---|---|---|"]  # fmt: skip
@@ -156,6 +163,16 @@ def main(argv=None) -> int:
     path = out / "rooms.jsonl"
     rows = [json.loads(x) for x in path.read_text().splitlines()] if path.exists() else []
     done = {(r["seed"], r["kind_name"]) for r in rows}
+    if any("room_objects" not in r for r in rows):  # rows from before the room count
+        env = LocalEnv(env_cfg)
+        counts = {}
+        for r in rows:
+            if "room_objects" not in r:
+                if r["seed"] not in counts:
+                    env.reset(r["seed"])
+                    counts[r["seed"]] = env.room_object_count()
+                r["room_objects"] = counts[r["seed"]]
+        path.write_text("".join(json.dumps(r) + "\n" for r in rows))
     if not a.report_only:
         net, cfg, _ = load_model(model)
         env = LocalEnv(env_cfg)

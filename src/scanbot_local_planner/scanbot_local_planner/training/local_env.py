@@ -97,6 +97,7 @@ class _House:
     free_rc: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     """Reachable GT cells where the footprint fits (starts and prior views come from these)."""
     free_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    room_labels: np.ndarray | None = None
 
 
 class LocalEnv:
@@ -190,8 +191,19 @@ class LocalEnv:
         self.failed = 0
         return self.observation()
 
+    def room_object_count(self) -> int:
+        """GT objects of the room the ROI lies in (the Fig. 17 bin); 0 outside any room."""
+        h = self.house
+        if h.room_labels is None:
+            h.room_labels = gt.room_label_grid(h.scene)
+        rc = h.reach.world_to_cell(np.array([self.roi]))[0]  # the scene grid's geometry
+        if not h.reach.in_bounds(rc[None])[0]:
+            return 0
+        room = int(h.room_labels[rc[0], rc[1]])
+        return sum(1 for o in h.scene.objects if room and o.room == room)
+
     def room_objects(self) -> int:
-        """GT objects within ``objects_within_m`` of the ROI (the Fig. 17 bin)."""
+        """GT objects within ``objects_within_m`` of the ROI."""
         oc = self.house.object_centres
         if not len(oc):
             return 0

@@ -231,6 +231,7 @@ def run_episode(
         "gained": int(env.gained_voxels),
         "distance_m": float(env.distance_m), "steps": int(env.steps),
         "failed": int(env.failed), "objects": env.room_objects(),
+        "room_objects": env.room_object_count(), "roi": list(env.roi),
         "chosen": chosen, "chosen_feasible": chosen_feasible,
         "p_feasible": pred, "feasible": true,
     }  # fmt: skip
