@@ -16,4 +16,5 @@ for split in ${SPLITS:-small medium}; do
     --seeds "$SEEDS" --pose-modes gt --sensors realistic ${LOCAL_MODEL:+--local-model "$LOCAL_MODEL"} \
     ${GLOBAL_MODEL:+--model "$GLOBAL_MODEL"}
 done
-python -m scanbot_bringup.cli compare "$OUT" --baseline frontier+greedy --out "$OUT/paired.md"
+python -m scanbot_bringup.cli compare "$OUT" --baseline frontier+greedy --out "$OUT/paired.md" \
+  --metrics auc_oc_distance,auc_oq_distance,final_oc,final_oq,distance,auc_sc_distance,final_sc,distance_to_threshold

@@ -194,3 +194,11 @@ def test_pairing_by_scene_and_sensor():
     assert compare_episodes(eps, "nobody") == []
     only = compare_episodes(eps, "frontier", methods=["learned"], metrics=["final_sc"])
     assert {c.method for c in only} == {"learned"}
+
+
+def test_distance_travelled_is_a_lower_is_better_metric():
+    m = METRICS["distance"]
+    ep = _ep(1, "x")
+    ep["final"]["distance_m"] = 42.5
+    assert m.value(ep) == (42.5, False) and not m.higher_is_better
+    assert m.value(_ep(1, "x")) == (None, False), "an episode without it is skipped"

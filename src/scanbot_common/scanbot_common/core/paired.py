@@ -230,6 +230,7 @@ METRICS: dict[str, Metric] = {m.name: m for m in (
     _M("time_to_threshold", "time to SC≥0.7 & MC≥0.6 (s)", False,
        ("stats", "time_to_threshold_s"), ("config", "max_time_s"), 0),
     _M("collisions", "collisions", False, ("stats", "collisions"), digits=2),
+    _M("distance", "distance travelled (m)", False, ("final", "distance_m"), digits=1),
 )}  # fmt: skip
 #: The metric rows of the report's paired comparison.
 DEFAULT_METRICS = ("auc_sc_distance", "auc_mc_distance", "auc_oc_distance", "final_sc",
