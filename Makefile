@@ -9,7 +9,7 @@ PYTEST_ARGS ?=
 
 SCAN_ARGS ?=
 
-.PHONY: setup build lint test scan bench fuzz reliability clean
+.PHONY: setup build lint test scan bench fuzz reliability degraded clean
 
 setup:
 	@scripts/setup.sh
@@ -39,6 +39,11 @@ fuzz: build
 reliability: build
 	@source install/setup.bash && SCANBOT_RELIABILITY=1 python -m pytest -q -p no:cacheprovider \
 	  test/test_system_graph.py -k "respawned or dead_node"
+
+# the degraded-sensing table (frontier scans under dropout, 3x noise, wheel slip, camera
+# freezes; GT and estimated poses): runs/degraded/table.md, resumable
+degraded: build
+	@source install/setup.bash && python -m scanbot_bringup.cli degraded --out runs/degraded
 
 bench: build
 	@source install/setup.bash && python bench/run_all.py

@@ -5,6 +5,7 @@ scanbot launch GRAPH   start a graph file's nodes with the launcher
 scanbot compare RUN... paired comparison of methods against a baseline (see --help)
 scanbot train global tables|run ...   view tables / DAgger training of the learned global
                        policy (docs/training.md)
+scanbot degraded [--seeds ...]        the degraded-sensing table (docs/reliability.md)
 scanbot train local run|evaluate ...  DAgger training of the learned local policy, and its
                        Fig. 17 / 18 evaluation on held-out rooms (docs/local_policy.md)
 """
@@ -124,7 +125,7 @@ def _train(argv) -> int:
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     commands = {"evaluate": None, "scan": None, "replay": None, "launch": _launch,
-                "compare": _compare, "train": _train}  # fmt: skip
+                "compare": _compare, "train": _train, "degraded": None}  # fmt: skip
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in commands:
         print(__doc__.strip(), file=sys.stderr)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
@@ -137,6 +138,10 @@ def main(argv=None) -> int:
         from scanbot_bringup.replay import main as replay_main
 
         return replay_main(rest)
+    if cmd == "degraded":
+        from scanbot_bringup.degraded import main as degraded_main
+
+        return degraded_main(rest)
     if cmd == "scan":
         from scanbot_bringup.scan import main as scan_main
 
