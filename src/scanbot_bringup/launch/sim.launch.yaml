@@ -34,6 +34,11 @@ launch:
 - arg: {name: edge_dropout_prob, default: "1.0"}
 - arg: {name: odom_linear_bias, default: "0.0"}
 - arg: {name: odom_turn_bias, default: "0.0"}
+- arg: {name: slip_rate_hz, default: "0.0"}
+- arg: {name: slip_duration_s, default: "1.0"}
+- arg: {name: slip_factor, default: "0.3"}
+- arg: {name: freeze_rate_hz, default: "0.0"}
+- arg: {name: freeze_duration_s, default: "5.0"}
 - arg: {name: camera_min_range_m, default: "0.1"}
 - arg: {name: camera_max_range_m, default: "10.0"}
 # SLAM poses: the map-frame start pose of the robot (the odometry origin), "[x, y, yaw]"
@@ -68,6 +73,11 @@ launch:
     - {name: noise.edge_dropout_prob, value: $(var edge_dropout_prob)}
     - {name: noise.odom_linear_bias, value: $(var odom_linear_bias)}
     - {name: noise.odom_turn_bias, value: $(var odom_turn_bias)}
+    - {name: noise.slip_rate_hz, value: $(var slip_rate_hz)}
+    - {name: noise.slip_duration_s, value: $(var slip_duration_s)}
+    - {name: noise.slip_factor, value: $(var slip_factor)}
+    - {name: noise.freeze_rate_hz, value: $(var freeze_rate_hz)}
+    - {name: noise.freeze_duration_s, value: $(var freeze_duration_s)}
     - {name: camera.min_range_m, value: $(var camera_min_range_m)}
     - {name: camera.max_range_m, value: $(var camera_max_range_m)}
 - node:

@@ -274,3 +274,21 @@ def test_sim_graph_passes_the_local_policy_choice_to_its_node():
     default = load_graph(share / "launch" / "sim.launch.yaml", {"run_dir": "/tmp/x"})
     node = next(n for n in default.nodes if n.name == "local_policy")
     assert dict(node.params)["policy"] == "greedy"
+
+
+def test_every_sensor_argument_of_a_scan_is_an_argument_of_the_sim_graph():
+    """Regression: new NoiseConfig fields (slip_*, freeze_*) reached the scan's graph
+    arguments but not sim.launch.yaml, and every graph scan failed on "unknown args"."""
+    from scanbot_bringup.graph import find_pkg_share
+    from scanbot_bringup.scan import EVAL_POSE_MODE, _sensor_args
+
+    share = find_pkg_share("scanbot_bringup")
+    for sensor in ("realistic", "ideal"):
+        for pose in EVAL_POSE_MODE:
+            args = _sensor_args("small", 100000, sensor, pose)
+            g = load_graph(share / "launch" / "sim.launch.yaml", {"run_dir": "/tmp/x", **args})
+            sim = next(n for n in g.nodes if n.name == "sim_bridge")
+            params = dict(sim.params)
+            for k, v in args.items():
+                if not k.startswith("camera_"):
+                    assert params[f"noise.{k}"] == v, k
