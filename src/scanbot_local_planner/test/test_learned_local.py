@@ -232,3 +232,18 @@ def test_resume_accepts_a_checkpoint_from_before_a_new_config_field(tmp_path):
     with pytest.raises(SystemExit, match="another configuration"):
         resume_checkpoint(tmp_path / "c.pt", net, opt,
                           dataclasses.replace(cfg, prior_views="4-9"), ("iterations",))  # fmt: skip
+
+
+def test_reset_gives_the_same_noisy_start_state_whatever_ran_before():
+    """Regression: the realistic sensor's noise came from the house's one generator, so the
+    same reset seed after different episodes gave different start maps."""
+    e = LocalEnv(LocalEnvConfig(scenes=(("small", 1),), sensor="realistic"))
+    try:
+        a = e.reset(8)
+        keys_a = a.object_map.keys[: a.object_map.size].copy()
+        e.step(None)
+        e.reset(3)  # another episode on the same house draws noise in between
+        b = e.reset(8)
+        assert np.array_equal(b.object_map.keys[: b.object_map.size], keys_a)
+    finally:
+        e.close()

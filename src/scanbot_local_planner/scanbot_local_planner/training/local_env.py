@@ -159,6 +159,9 @@ class LocalEnv:
         split, hseed = c.scenes[int(rng.integers(len(c.scenes)))]
         self.house = h = self._house(split, hseed)
         self.house_key = (split, int(hseed))
+        # the sensor noise of this episode from its own seed, not from the episodes before it
+        # on this house: the same reset seed gives every method the same start state
+        h.world.rng = np.random.default_rng([int(hseed), int(seed)])
         scene = h.scene
         self.fusion = Fusion("gt", h.world.T_base_camera, (scene.start.x_m, scene.start.y_m),
                              scene.categories(), map_size_m=map_size_for_extent(scene_extent_m(scene)))  # fmt: skip
