@@ -172,13 +172,14 @@ def test_in_process_and_graph_runs_of_one_scene_agree(graph_scan):
 
 
 def test_a_dead_node_is_reported_and_the_graph_shuts_down(ros_domain, tmp_path):
-    """A node that is not marked respawn (the recorder) dies: the launcher names it and shuts
-    the whole graph down."""
+    """A node that is not marked respawn (the simulator: the recorder respawns since it can go
+    on in a new bag) dies: the launcher names it and shuts the whole graph down."""
     graph = load_graph(
         find_pkg_share("scanbot_bringup") / "launch" / "sim.launch.yaml",
         {"run_dir": str(tmp_path / "run"), "max_distance_m": "100"},
     )
-    assert not next(n for n in graph.nodes if n.name == "recorder").respawn
+    assert not next(n for n in graph.nodes if n.name == "sim_bridge").respawn
+    assert next(n for n in graph.nodes if n.name == "recorder").respawn
     out = io.StringIO()
     launcher = Launcher(graph, ros_domain, use_sim_time=True, grace_s=5.0, out=out)
     launcher.start()
@@ -187,7 +188,7 @@ def test_a_dead_node_is_reported_and_the_graph_shuts_down(ros_domain, tmp_path):
         end = time.monotonic() + 120
         while time.monotonic() < end and "travel_to_roi" not in out.getvalue():
             time.sleep(0.2)
-        victim = next(p for p in launcher.procs if p.spec.name == "recorder")
+        victim = next(p for p in launcher.procs if p.spec.name == "sim_bridge")
         os.killpg(victim.popen.pid, signal.SIGKILL)
 
     t = threading.Thread(target=kill_when_moving, daemon=True)
@@ -195,9 +196,9 @@ def test_a_dead_node_is_reported_and_the_graph_shuts_down(ros_domain, tmp_path):
     res = launcher.wait(timeout_s=300)
     t.join(5)
     log = out.getvalue()
-    assert not res.ok and res.failed_node == "recorder", res.reason
+    assert not res.ok and res.failed_node == "sim_bridge", res.reason
     assert "died with exit code -9" in res.reason
-    assert "[launcher] ERROR: node recorder died" in log
+    assert "[launcher] ERROR: node sim_bridge died" in log
     assert all(code is not None for code in res.exit_codes.values()), res.exit_codes
     for p in launcher.procs:
         assert p.popen.poll() is not None, f"{p.spec.name} still running"
