@@ -32,7 +32,7 @@ from scanbot_common.core.paired import compare
 from scanbot_common.core.seeds import parse_scenes
 from scanbot_local_planner.core.learned_nbv import LearnedNbvPolicy, find_model_dir, load_model
 from scanbot_local_planner.training.local_env import LocalEnv, LocalEnvConfig
-from scanbot_local_planner.training.train_local import run_episode
+from scanbot_local_planner.training.train_local import precision_recall, run_episode
 
 METHODS = ("greedy", "learned", "learned_map", "teacher")
 BINS = ((0, 3), (4, 6), (7, 1000))
@@ -64,13 +64,6 @@ def pct(x: float) -> str:
     """A relative change as a signed percentage; beyond ±999 % (a near-zero baseline in some
     bootstrap resamples) only the bound."""
     return f"{x:+.1%}" if abs(x) < 9.99 else (">+999%" if x > 0 else "<-999%")
-
-
-def precision_recall(rows: list[dict], threshold: float = 0.5) -> tuple[float, float, int]:
-    p = np.array([x for r in rows for x in r["p_feasible"]]) >= threshold
-    t = np.array([x for r in rows for x in r["feasible"]], bool)
-    tp = float(np.sum(p & t))
-    return tp / max(int(p.sum()), 1), tp / max(int(t.sum()), 1), len(t)
 
 
 def report(rows: list[dict], model: str, condition: str = "") -> str:
@@ -163,16 +156,6 @@ def main(argv=None) -> int:
     path = out / "rooms.jsonl"
     rows = [json.loads(x) for x in path.read_text().splitlines()] if path.exists() else []
     done = {(r["seed"], r["kind_name"]) for r in rows}
-    if any("room_objects" not in r for r in rows):  # rows from before the room count
-        env = LocalEnv(env_cfg)
-        counts = {}
-        for r in rows:
-            if "room_objects" not in r:
-                if r["seed"] not in counts:
-                    env.reset(r["seed"])
-                    counts[r["seed"]] = env.room_object_count()
-                r["room_objects"] = counts[r["seed"]]
-        path.write_text("".join(json.dumps(r) + "\n" for r in rows))
     if not a.report_only:
         net, cfg, _ = load_model(model)
         env = LocalEnv(env_cfg)

@@ -216,8 +216,10 @@ class LocalEnv:
         """The robot can drive to (x, y): its GT cell is connected to the robot's with the
         clearance, and the footprint there overlaps no obstacle of the simulator (which also
         knows the obstacles above the GT grid's band)."""
-        if not (self.label > 0 and self._cell_label(x, y) == self.label):
-            return False
+        return self.label > 0 and self._cell_label(x, y) == self.label and self._fits(x, y)
+
+    def _fits(self, x: float, y: float) -> bool:
+        """The footprint at (x, y) overlaps no obstacle (what ``SimWorld.set_pose`` demands)."""
         w = self.house.world
         return penetration_m(w.base.rects, x, y, w.config.robot.radius_m) <= 0.0
 
@@ -228,14 +230,12 @@ class LocalEnv:
         reach = np.zeros(K, bool)
         vis = np.zeros(K, bool)
         rendered = np.zeros(K, bool)
-        w, om = self.house.world, self.fusion.objects
+        om = self.fusion.objects
         for j in range(K):
             x, y, yaw = (float(v) for v in pose[j])
+            if not self._fits(x, y):
+                continue  # no view from there (hence not reachable either)
             reach[j] = self.reachable(x, y)
-            try:
-                w.set_pose(x, y, yaw)
-            except ValueError:
-                continue  # the footprint does not fit: no view from there
             rendered[j] = True
             keys, vinst = self._frame_keys(x, y, yaw)
             vis[j] = int(np.count_nonzero(vinst == instance[j])) >= self.cfg.visible_voxels

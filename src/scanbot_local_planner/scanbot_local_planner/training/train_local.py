@@ -244,11 +244,13 @@ def voxels_per_m(results: list[dict]) -> float:
     return g / d if d else 0.0
 
 
-def precision_recall(results: list[dict], threshold: float = 0.5) -> tuple[float, float]:
+def precision_recall(results: list[dict], threshold: float = 0.5) -> tuple[float, float, int]:
+    """The feasibility predictor's (precision, recall, candidates) over episodes' labelled
+    candidates (``run_episode(..., with_labels=True)``)."""
     p = np.array([x for r in results for x in r["p_feasible"]]) >= threshold
     t = np.array([x for r in results for x in r["feasible"]], bool)
     tp = float(np.sum(p & t))
-    return (tp / max(p.sum(), 1), tp / max(t.sum(), 1))
+    return tp / max(int(p.sum()), 1), tp / max(int(t.sum()), 1), len(t)
 
 
 # ---------------------------------------------------------------------- training
@@ -370,7 +372,7 @@ def train(cfg: TrainLocalConfig, progress=print) -> Path:
         val = [run_episode(val_env, s, "learned", policy, with_labels=True)
                for s in val_seeds(cfg)]  # fmt: skip
         vpm = voxels_per_m(val)
-        prec, rec = precision_recall(val)
+        prec, rec, _ = precision_recall(val)
         row = {
             "iteration": it, "steps": len(data), **{k: round(v, 5) for k, v in losses.items()},
             "val_vpm": round(vpm, 2), "val_vpm_greedy": round(vpm_g, 2),
