@@ -9,6 +9,8 @@ launch:
 - arg: {name: real_time_factor, default: "1.0"}
 - arg: {name: max_distance_m, default: "60.0"}
 - arg: {name: use_local_policy, default: "true"}
+# consecutive scans in this one graph (a soak: `scanbot soak`), the graph reset between two
+- arg: {name: scans, default: "1"}
 # the global policy: frontier | random | learned (model_path: "" = the shipped models/global_policy)
 - arg: {name: global_policy, default: frontier}
 - arg: {name: model_path, default: ""}
@@ -144,3 +146,4 @@ launch:
     - {from: "$(find-pkg-share scanbot_bringup)/config/mission.yaml"}
     - {name: mission.max_distance_m, value: $(var max_distance_m)}
     - {name: use_local_policy, value: $(var use_local_policy)}
+    - {name: scans, value: $(var scans)}

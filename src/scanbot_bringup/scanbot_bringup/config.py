@@ -25,6 +25,16 @@ class MissionNodeConfig:
     local_select_service: str = "/local_policy/select"
     save_services: tuple[str, ...] = ("/scanbot/save", "/scanbot/quality_map/save")
     """Trigger services called when the mission ends (mesh, quality-map PNG, ...)."""
+    scans: int = 1
+    """Consecutive scans in this running graph (a soak): after each, the save services, then
+    ``reset_services`` in order, then the next scan from the start pose."""
+    reset_services: tuple[str, ...] = (
+        "/navigator/reset", "/sim/reset", "/slam_fusion/reset", "/quality_map/reset",
+        "/global_policy/reset", "/local_policy/reset",
+    )  # fmt: skip
+    """Trigger services called between two scans, in this order: the navigator stops first,
+    the simulator puts the robot back (its clock goes on), then the maps and the planners are
+    emptied (after the simulator, so no frame of the last scan reaches the new maps)."""
     use_local_policy: bool = True
     look_around_steps: int = 3
     """The start look-around as this many in-place heading goals (3 × 120°)."""
@@ -38,6 +48,8 @@ class MissionNodeConfig:
     progress_period_s: float = 2.0
 
     def __post_init__(self):
+        if self.scans < 1:
+            raise ValueError(f"scans: must be ≥ 1, got {self.scans}")
         if self.look_around_steps < 0:
             raise ValueError("look_around_steps: must be ≥ 0")
         for n in ("startup_timeout_s", "goal_timeout_s", "progress_period_s", "input_wait_s"):

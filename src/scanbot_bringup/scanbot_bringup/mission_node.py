@@ -6,7 +6,9 @@ navigator's ``/scanbot/navigation_result``. The start look-around is a few in-pl
 goals. It publishes its state as JSON on ``/scanbot/mission`` and in ``/diagnostics``, logs
 progress (state, distance, explored area), calls the save services when the mission ends, and
 exits with code 0 — the graph file marks it ``on_exit: shutdown``, so the launcher then stops
-every node.
+every node. With ``scans`` > 1 (a soak) it runs that many scans in the same graph, calling the
+``reset_services`` (navigator, simulator, maps, planners) between two; its state carries
+``scan`` / ``scans``.
 """
 
 from __future__ import annotations
@@ -57,33 +59,47 @@ class MissionNode(Node):
     def __init__(self, **kwargs):
         super().__init__("mission", **kwargs)
         self.cfg = declare_config(self, MissionNodeConfig)
-        self.mission = Mission(declare_config(self, MissionConfig, "mission."))
+        self.mission_cfg = declare_config(self, MissionConfig, "mission.")
         c = self.cfg
-        self.pose = None
-        self.explored_m2 = 0.0
-        self.distance_m = 0.0
-        self.results: list[dict] = []
         self.rejected = 0
+        self.scan = 0
+        self.new_scan()
         self.create_subscription(Odometry, c.pose_topic, self._on_pose, qos.COMMAND)
         self.create_subscription(OccupancyGrid, c.occupancy_topic, self._on_grid, qos.LATCHED)
         self.create_subscription(String, c.navigation_result_topic, self._on_result, qos.COMMAND)
         self.goal_pub = self.create_publisher(PoseStamped, c.nbv_goal_topic, qos.COMMAND)
         self.roi_pub = self.create_publisher(PoseStamped, c.roi_goal_topic, qos.COMMAND)
-        self.reissued = 0
         self.state_pub = self.create_publisher(String, c.mission_topic, qos.LATCHED)
         self.progress_pub = self.create_publisher(Float64MultiArray, c.progress_topic, qos.COMMAND)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
         self.global_cli = self.create_client(Trigger, c.global_select_service)
         self.local_cli = self.create_client(Trigger, c.local_select_service)
 
+    def new_scan(self) -> None:
+        """A fresh mission (and pose, map, distance, results) for the next scan."""
+        self.mission = Mission(self.mission_cfg)
+        self.scan += 1
+        self.scan_start_s = 0.0 if self.scan == 1 else self.now_s()
+        #: poses and grids stamped at or before this belong to the previous scan (still in
+        #: flight when the graph was reset: the simulator's clock jumps ahead on a reset)
+        self.min_stamp_ns = -1 if self.scan == 1 else self.get_clock().now().nanoseconds
+        self.pose = None
+        self.explored_m2 = 0.0
+        self.distance_m = 0.0
+        self.results: list[dict] = []
+        self.reissued = 0
+
     # ------------------------------------------------------------------ inputs
     def _on_pose(self, msg: Odometry) -> None:
         try:
-            x, y, yaw = matrix_to_se2(cv.odometry_to_transform(msg).T)
+            st = cv.odometry_to_transform(msg)
+            x, y, yaw = matrix_to_se2(st.T)
         except ValueError as exc:
             self.rejected += 1
             self.get_logger().warning(f"pose rejected: {exc}", throttle_duration_sec=5.0)
             return
+        if st.stamp_ns <= self.min_stamp_ns:
+            return  # the previous scan's
         if self.pose is not None:
             self.distance_m += math.hypot(x - self.pose[0], y - self.pose[1])
         self.pose = (x, y, yaw)
@@ -91,10 +107,13 @@ class MissionNode(Node):
     def _on_grid(self, msg: OccupancyGrid) -> None:
         try:
             g = cv.occupancy_to_grid(msg)
+            stamp_ns = cv.time_to_ns(msg.header.stamp)
         except ValueError as exc:
             self.rejected += 1
             self.get_logger().warning(f"occupancy rejected: {exc}", throttle_duration_sec=5.0)
             return
+        if stamp_ns <= self.min_stamp_ns:
+            return  # the previous scan's
         self.explored_m2 = float(np.count_nonzero(g.data >= 0)) * g.resolution_m**2
 
     def _on_result(self, msg: String) -> None:
@@ -108,6 +127,10 @@ class MissionNode(Node):
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def scan_time_s(self) -> float:
+        """Node-clock time since this scan began (since the clock's 0 for the first)."""
+        return self.now_s() - self.scan_start_s
+
     def state(self) -> dict:
         s = self.mission.stats
         return {
@@ -116,8 +139,8 @@ class MissionNode(Node):
             "detail": self.mission.detail,
             "rois": s.rois, "nbvs": s.nbvs, "failed_goals": s.failed_goals,
             "distance_m": round(self.distance_m, 3), "explored_m2": round(self.explored_m2, 2),
-            "time_s": round(self.now_s(), 2), "rejected_inputs": self.rejected,
-            "reissued_goals": self.reissued,
+            "time_s": round(self.scan_time_s(), 2), "rejected_inputs": self.rejected,
+            "reissued_goals": self.reissued, "scan": self.scan, "scans": self.cfg.scans,
         }  # fmt: skip
 
     def publish_state(self) -> None:
@@ -235,7 +258,7 @@ class MissionRunner:
 
     def _report_progress(self) -> None:
         n = self.node
-        n.mission.on_progress(n.distance_m, n.now_s())
+        n.mission.on_progress(n.distance_m, n.scan_time_s())
 
     def look_around(self) -> None:
         n = self.node
@@ -253,7 +276,40 @@ class MissionRunner:
                 n.get_logger().warning(f"look-around step {i}/{k}: {reason}")
 
     def run(self) -> int:
+        """Every scan of ``scans``, with the graph reset between them; 0 when all ran."""
         n = self.node
+        while True:
+            code = self.run_scan()
+            if code != 0 or n.scan >= n.cfg.scans or not rclpy.ok(context=n.context):
+                return code
+            if not self.reset_graph():
+                return 1
+            n.new_scan()
+            n.publish_state()
+
+    def reset_graph(self) -> bool:
+        """Call ``reset_services`` in order; False (logged) when one is missing or fails."""
+        n = self.node
+        for name in n.cfg.reset_services:
+            cli = n.create_client(Trigger, name)
+            try:
+                if not cli.wait_for_service(timeout_sec=10.0):
+                    n.get_logger().error(f"[mission] {name}: service not available; stopping")
+                    return False
+                resp = self.call(cli)
+            finally:
+                n.destroy_client(cli)
+            if resp is None or not resp.success:
+                why = resp.message if resp is not None else "no answer"
+                n.get_logger().error(f"[mission] {name}: {why}; stopping")
+                return False
+            n.get_logger().info(f"[mission] {name}: {resp.message}")
+        return True
+
+    def run_scan(self) -> int:
+        n = self.node
+        if n.cfg.scans > 1:
+            n.get_logger().info(f"[mission] scan {n.scan} of {n.cfg.scans}")
         if not self.wait_ready():
             n.get_logger().error("planners, pose or map not available: mission aborted")
             n.mission.abort("startup timeout")
@@ -303,6 +359,7 @@ class MissionRunner:
                 n.get_logger().info(f"[mission] {name}: {resp.message if resp else 'no answer'}")
             else:
                 n.get_logger().warning(f"[mission] {name}: service not available")
+            n.destroy_client(cli)
         for _ in range(10):  # let the latched final state go out
             self.spin(0.05)
         return 0

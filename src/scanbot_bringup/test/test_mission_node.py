@@ -181,3 +181,49 @@ def test_a_respawned_navigator_is_sent_the_goal_again(rclpy_context):
         ex.shutdown()
         second.destroy_node()
         node.destroy_node()
+
+
+class ResettingGraph(Graph):
+    """Graph plus reset services that log their calls, and a grid published with every frame
+    as the quality map does (stamped now: the mission drops maps of the previous scan)."""
+
+    def __init__(self, ctx, roi_answers, fail: str = ""):
+        super().__init__(ctx, roi_answers)
+        self.resets: list[str] = []
+        for name in ("/test/reset_nav", "/test/reset_map"):
+            self.node.create_service(Trigger, name, self._reset(name, fail == name))
+        self.node.create_timer(0.2, lambda: self.grid_pub.publish(cv.grid_to_occupancy(
+            GridMap(np.zeros((20, 20), np.int8), 0.1),
+            self.node.get_clock().now().nanoseconds)))  # fmt: skip
+
+    def _reset(self, name, fail):
+        def handler(request, response):
+            self.resets.append(name)
+            response.success, response.message = not fail, "failed on purpose" if fail else "ok"
+            return response
+
+        return handler
+
+
+def test_a_multi_scan_mission_resets_the_graph_between_scans(rclpy_context):
+    """scans = 2: each scan runs to its end and is saved, the reset services are called once in
+    order between the two, and the second scan starts afresh (its own ROI count, distance and
+    time, scan = 2 in its state)."""
+    graph = ResettingGraph(rclpy_context, [(1.5, 1.0, "succeeded"), None,
+                                           (0.5, 1.5, "succeeded"), (1.0, 0.5, "succeeded")])  # fmt: skip
+    node = _mission(rclpy_context, scans=2, reset_services=["/test/reset_nav", "/test/reset_map"])
+    assert _run(node, graph) == 0
+    assert graph.resets == ["/test/reset_nav", "/test/reset_map"]
+    assert graph.saved == 2 and graph.calls == 5
+    finals = {s["scan"]: s for s in graph.states if s["state"] == "finished"}
+    assert set(finals) == {1, 2} and all(s["scans"] == 2 for s in finals.values())
+    assert (finals[1]["rois"], finals[2]["rois"]) == (1, 2)
+    assert finals[2]["time_s"] < node.now_s()  # the second scan's clock starts at its reset
+
+
+def test_a_failed_reset_ends_the_run_before_the_next_scan(rclpy_context):
+    graph = ResettingGraph(rclpy_context, [None, (1.5, 1.0, "succeeded")], fail="/test/reset_map")
+    node = _mission(rclpy_context, scans=3, reset_services=["/test/reset_nav", "/test/reset_map"])
+    assert _run(node, graph) == 1
+    assert graph.resets == ["/test/reset_nav", "/test/reset_map"] and graph.calls == 1
+    assert graph.saved == 1 and node.scan == 1

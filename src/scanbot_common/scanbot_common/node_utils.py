@@ -125,3 +125,32 @@ def start_checkpointing(node: Node, restore: bool, restore_fn: Callable[[], None
         restore_fn()
     if period_s > 0:
         node.create_timer(period_s, checkpoint_fn, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def add_reset_service(node: Node, reset_fn: Callable[[], str]) -> None:
+    """``~/reset`` (std_srvs/Trigger): ``reset_fn()`` puts the node back to the state of a new
+    scan in the same running graph (its map, goals and counters emptied, its parameters kept)
+    and returns what it did; the mission calls it between the scans of a multi-scan run (soak).
+    A failure (OSError / ValueError / RuntimeError) is answered, not raised."""
+    from std_srvs.srv import Trigger
+
+    def _on_reset(request, response):
+        try:
+            response.message = reset_fn()
+            response.success = True
+        except (OSError, ValueError, RuntimeError) as exc:
+            response.success, response.message = False, f"reset failed: {exc}"
+            node.get_logger().error(response.message)
+        else:
+            node.get_logger().info(f"reset: {response.message}")
+        return response
+
+    node.create_service(Trigger, "~/reset", _on_reset)
+
+
+def scan_output_dir(base, scan: int):
+    """Where a node writes the outputs of scan ``scan`` (1-based) of a run: the run directory
+    itself for the first, ``scan_<n>/`` in it for the next ones (a soak keeps every scan's)."""
+    from pathlib import Path
+
+    return Path(base) if scan <= 1 else Path(base) / f"scan_{scan}"

@@ -29,7 +29,7 @@ from scanbot_common.core.select_protocol import (
     GLOBAL_POSE_STALE,
 )
 from scanbot_common.core.transforms import matrix_to_se2
-from scanbot_common.node_utils import declare_config, run_node
+from scanbot_common.node_utils import add_reset_service, declare_config, run_node
 from scanbot_global_planner.config import GlobalPolicyNodeConfig
 from scanbot_global_planner.core.decision_record import save_decision
 from scanbot_global_planner.core.frontier import FrontierConfig, FrontierPolicy
@@ -91,8 +91,20 @@ class GlobalPolicyNode(Node):
         self.marker_pub = self.create_publisher(MarkerArray, c.markers_topic, qos.COMMAND)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
         self.create_service(Trigger, "~/select", self._on_select)
+        add_reset_service(self, self.reset_scan)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f"global policy '{c.policy}' ready on {self.get_name()}/select")
+
+    def reset_scan(self) -> str:
+        """``~/reset``: the next scan of the run — the policy reset with its seed (visited ROIs,
+        recurrent state), the map, pose and failed goals forgotten until new ones come. The
+        decision count goes on (decision records of the next scan do not overwrite these)."""
+        self.policy.reset(self.cfg.seed)
+        self.grid = self.quality = self.pose = self.pose_time_s = None
+        self.failed = []
+        self.selected = 0
+        self.last = "idle"
+        return f"policy '{self.cfg.policy}' reset"
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -93,6 +93,22 @@ def test_select_publishes_a_frontier_goal_and_blacklists_failures(rclpy_context,
     report = explain(records / "0001.npz", out=io.StringIO())
     assert report["frontiers_connected"] == 0 and report["frontiers_unconnected"] == 0
     assert report["frontiers_without_memory_or_blacklist"] == 1
+
+    # ~/reset (the next scan of one graph): blacklist, memory, map and pose forgotten; the
+    # same frontier is offered again once a new grid and pose came; the records go on
+    reset = _call(ex, peer.create_client(Trigger, "/global_policy/reset"))
+    assert reset.success and node.failed == [] and node.grid is None and node.pose is None
+    assert not _call(ex, client).success  # no map yet
+    grid_pub.publish(cv.grid_to_occupancy(GridMap(occ, 0.1, (0.0, 0.0))))
+    end = time.monotonic() + 10
+    while (node.grid is None or node.pose is None) and time.monotonic() < end:
+        pose_pub.publish(
+            cv.transform_to_odometry(se2_to_matrix(2.0, 2.0, 0.0), "map", "base_link")
+        )
+        ex.spin_once(timeout_sec=0.05)
+    after = _call(ex, client)
+    assert after.success and json.loads(after.message)["x"] == goal["x"], after.message
+    assert (records / "0002.npz").is_file(), "decision records are not overwritten"
     ex.shutdown()
     node.destroy_node()
     peer.destroy_node()

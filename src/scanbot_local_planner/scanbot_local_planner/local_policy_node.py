@@ -29,7 +29,7 @@ from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.select_protocol import LOCAL_NOT_READY, LOCAL_POSE_STALE
 from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix
-from scanbot_common.node_utils import declare_config, run_node
+from scanbot_common.node_utils import add_reset_service, declare_config, run_node
 from scanbot_local_planner.config import LocalPolicyNodeConfig
 from scanbot_local_planner.core.greedy_nbv import GreedyNbvConfig, GreedyNbvPolicy
 from scanbot_local_planner.core.interface import (
@@ -79,7 +79,18 @@ class LocalPolicyNode(Node):
         self.marker_pub = self.create_publisher(MarkerArray, c.markers_topic, qos.COMMAND)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
         self.create_service(Trigger, "~/select", self._on_select)
+        add_reset_service(self, self.reset_scan)
         self.create_timer(1.0, self._publish_diagnostics)
+
+    def reset_scan(self) -> str:
+        """``~/reset``: the next scan of the run — the policy's memory of taken views cleared,
+        the map, object map, pose and ROI forgotten until new ones come."""
+        self.policy.reset(0)  # both policies are deterministic: only their memory is cleared
+        self.grid = self.pose = self.pose_time_s = self.roi = None
+        self.objects = ObjectMapView(np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0))
+        self.selected = 0
+        self.last = "idle"
+        return f"policy '{self.cfg.policy}' reset"
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -96,6 +96,12 @@ def test_select_returns_a_view_of_the_unseen_side(rclpy_context):
     assert box.id == 5 and box.type == Marker.CUBE
     # the test cloud is the face the robot saw: x = 2.0 m, 0.6 m wide, 0.8 m high
     assert 1.9 < box.pose.position.x < 2.7 and box.scale.y > 0.4 and box.scale.z > 0.6
+    # ~/reset (the next scan of one graph): the taken view, map, objects, pose and ROI go
+    assert node.policy.taken
+    reset = _call(ex, peer.create_client(Trigger, "/local_policy/reset"))
+    assert reset.success and node.policy.taken == [] and node.roi is None
+    assert node.grid is None and node.pose is None and node.objects.size == 0
+    assert _call(ex, client).message.startswith("STOP: no occupancy")
     ex.shutdown()
     node.destroy_node()
     peer.destroy_node()

@@ -7,6 +7,7 @@ between two SLAM updates the robot is still placed at the odometry rate (the rob
 Thin wrapper of :class:`scanbot_navigation.core.navigator.Navigator`. Results are
 ``std_msgs/String`` JSON (one object per goal: goal_id, source, status, reason, distance_m,
 turns_left, turns_right, replans, ...), and the latest one is repeated in ``/diagnostics``.
+``~/reset`` drops the goal, the costmap and the pose for the next scan of the same graph.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from scanbot_common.conversions import (
     transform_to_pose_stamped,
 )
 from scanbot_common.core.transforms import check_finite, matrix_to_se2, se2_to_matrix
-from scanbot_common.node_utils import RejectCounter, run_node
+from scanbot_common.node_utils import RejectCounter, add_reset_service, run_node
 from scanbot_common.qos import TF, qos_from_name
 from scanbot_navigation.config import NavigatorConfig
 from scanbot_navigation.core.navigator import Navigator, NavResult
@@ -97,6 +98,7 @@ class NavigatorNode(Node):
         self._stopped = True
         self._last_level = DiagnosticStatus.OK
         self._pending: _PendingGoal | None = None
+        add_reset_service(self, self.reset_scan)
         self.create_timer(1.0 / nc.control_rate_hz, self._on_control)
         self.create_timer(1.0 / nc.diagnostics_rate_hz, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -121,6 +123,20 @@ class NavigatorNode(Node):
         self.cfg = new
         self.nav.reconfigure(new)
         return SetParametersResult(successful=True)
+
+    def reset_scan(self) -> str:
+        """``~/reset``: the next scan of the run. The goal (and a held one) is dropped without a
+        result, the base stopped, the costmap, pose and map→odom forgotten until new ones come
+        (the robot is somewhere else now); parameters and rejection counts are kept."""
+        goal = self.nav.goal
+        self.nav = Navigator(self.cfg)
+        self._pending = None
+        self._pose, self._pose_time_s = None, -math.inf
+        self._T_map_odom, self._map_odom_time_s = None, -math.inf
+        self.cmd_pub.publish(Twist())
+        self._stopped = True
+        self._last_level = DiagnosticStatus.OK
+        return "goal dropped, base stopped" if goal is not None else "idle, base stopped"
 
     # ---------------------------------------------------------------- callbacks
     def _on_occupancy(self, msg: OccupancyGrid) -> None:

@@ -214,3 +214,41 @@ def test_the_control_loop_gets_a_fresh_pose_every_step_from_odometry_and_map_to_
         assert h.node.pose_updates == before
     finally:
         h.close()
+
+
+def test_reset_drops_the_goal_and_the_map_and_stops_the_base(rclpy_context):
+    """~/reset (between two scans of one graph): the goal goes without a result, the base gets
+    a stop command, the costmap and pose are forgotten; a goal after the reset waits for a
+    new grid, and with one it is driven."""
+    from std_srvs.srv import Trigger
+
+    h = Harness(rclpy_context)
+    node, results, cmds, spin_until = h.node, h.results, h.cmds, h.spin_until
+    try:
+        assert spin_until(lambda: h.nbv_pub.get_subscription_count() > 0)
+        h.map_pub.publish(grid_to_occupancy(GridMap(np.zeros((60, 80), np.int8), 0.05)))
+        assert spin_until(lambda: node.nav.costmap is not None)
+        pose = transform_to_odometry(se2_to_matrix(0.5, 0.5, 0.0), "map", "base_link")
+        h.pose_pub.publish(pose)
+        h.nbv_pub.publish(goal_msg(3.0, 2.0))
+        assert spin_until(lambda: any(c.linear.x or c.angular.z for c in cmds))
+        cli = h.probe.create_client(Trigger, "/navigator/reset")
+        assert spin_until(cli.service_is_ready)
+        n_results = len(results)
+        fut = cli.call_async(Trigger.Request())
+        assert spin_until(fut.done) and fut.result().success
+        assert "goal dropped" in fut.result().message
+        assert node.nav.goal is None and node.nav.costmap is None and node._pose is None
+        assert spin_until(lambda: cmds[-1].linear.x == 0.0 and cmds[-1].angular.z == 0.0)
+        stop = len(cmds)
+        spin_until(lambda: False, 0.3)
+        assert len(results) == n_results, "a dropped goal is not reported"
+        assert all(c.linear.x == 0.0 and c.angular.z == 0.0 for c in cmds[stop:])
+        h.nbv_pub.publish(goal_msg(1.0, 1.0))  # held until the new scan's first grid
+        spin_until(lambda: False, 0.3)
+        assert node.nav.goal is None and node._pending is not None
+        h.map_pub.publish(grid_to_occupancy(GridMap(np.zeros((60, 80), np.int8), 0.05)))
+        h.pose_pub.publish(pose)
+        assert spin_until(lambda: node.nav.goal is not None)
+    finally:
+        h.close()

@@ -2,7 +2,8 @@
 
 Subscribes /scanbot/frame_cloud (map frame, x y z instance), /scanbot/pose and the category
 table; publishes /scanbot/quality_map (UInt8MultiArray C×H×W, channel names in dim[0].label),
-/scanbot/occupancy and /diagnostics; serves <quality_map_topic>/save (PNG + .npz).
+/scanbot/occupancy and /diagnostics; serves <quality_map_topic>/save (PNG + .npz) and
+~/reset (the next scan of the run starts with no map).
 The map is centred on the first pose. Bad input is logged, counted and skipped.
 """
 
@@ -25,8 +26,10 @@ from scanbot_common import qos
 from scanbot_common.core.safe_files import output_file
 from scanbot_common.node_utils import (
     RejectCounter,
+    add_reset_service,
     declare_config,
     run_node,
+    scan_output_dir,
     start_checkpointing,
 )
 from scanbot_perception.config import QualityMapConfig, QualityMapNodeConfig
@@ -48,13 +51,10 @@ class QualityMapNode(Node):
         self.declare_parameter("output_dir", "runs/perception")
         reject_runtime_changes(self)
         self.rejects = RejectCounter(self)
-        self.map: QualityMap | None = None
         self.categories: dict[int, str] = {}
-        self.poses = StampedBuffer()
-        self.pending: deque[tuple[int, np.ndarray, np.ndarray | None]] = deque(maxlen=20)
         self.last_cloud_ns: int | None = None
-        self.frames = 0
-        self._published_ns: dict[str, int] = {}  # stamp of each map's last publication
+        self.scan = 1  # scans of this run so far (each ~/reset starts the next)
+        self._new_map()
         cfg = self.cfg
         self.create_subscription(PointCloud2, cfg.frame_cloud_topic, self._on_cloud, qos.SENSOR)
         self.create_subscription(Odometry, cfg.pose_topic, self._on_pose, qos.COMMAND)
@@ -64,11 +64,31 @@ class QualityMapNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
         self.create_service(Trigger, cfg.quality_map_topic + "/save", self._on_save)
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
+        add_reset_service(self, self.reset_scan)
         self.checkpoint_path = Path(self.get_parameter("output_dir").value) / "checkpoint" / (
             "quality_map.npz")  # fmt: skip
-        self._checkpointed_updates = -1
         start_checkpointing(self, cfg.restore_checkpoint, self._restore,
                             cfg.checkpoint_period_s, self.checkpoint)  # fmt: skip
+
+    def _new_map(self) -> None:
+        """A scan's start: no map (the next pose creates it there), nothing buffered."""
+        self.map: QualityMap | None = None
+        self.poses = StampedBuffer()
+        self.pending: deque[tuple[int, np.ndarray, np.ndarray | None]] = deque(maxlen=20)
+        self.frames = 0
+        self._published_ns: dict[str, int] = {}  # stamp of each map's last publication
+        self._checkpointed_updates = -1
+
+    def reset_scan(self) -> str:
+        """``~/reset``: the next scan of this run starts with no map. The last cloud stamp is
+        kept (older clouds in flight are refused) and the buffered poses dropped, so nothing of
+        the previous scan reaches the new map; the checkpoint goes; outputs of scan n ≥ 2 go to
+        ``scan_<n>/``."""
+        frames = self.frames
+        self._new_map()
+        self.scan += 1
+        self.checkpoint_path.unlink(missing_ok=True)
+        return f"scan {self.scan}: map of {frames} frames dropped"
 
     # ------------------------------------------------------------------ checkpoint
 
@@ -78,7 +98,8 @@ class QualityMapNode(Node):
             return False
         try:
             with output_file(self.checkpoint_path.parent, self.checkpoint_path.name) as tmp:
-                np.savez(tmp, frames=np.int64(self.frames), **self.map.state())
+                np.savez(tmp, frames=np.int64(self.frames), scan=np.int64(self.scan),
+                         **self.map.state())  # fmt: skip
         except (OSError, ValueError) as exc:
             self.get_logger().error(f"checkpoint failed: {exc}", throttle_duration_sec=30.0)
             return False
@@ -93,6 +114,7 @@ class QualityMapNode(Node):
             with np.load(self.checkpoint_path, allow_pickle=False) as z:
                 self.map = QualityMap.from_state(self.map_cfg, z)
                 self.frames = int(z["frames"])
+                self.scan = int(z["scan"]) if "scan" in z.files else 1
         except (OSError, ValueError, KeyError) as exc:
             self.get_logger().warning(f"checkpoint {self.checkpoint_path} not restored: {exc}; "
                                       "starting with an empty map")  # fmt: skip
@@ -200,7 +222,7 @@ class QualityMapNode(Node):
         if self.map is None:
             response.success, response.message = False, "nothing to save: no pose yet"
             return response
-        out = Path(self.get_parameter("output_dir").value)
+        out = scan_output_dir(self.get_parameter("output_dir").value, self.scan)
         png, npz = out / "quality_map.png", out / "quality_map.npz"
         try:  # fixed names in the run directory, written aside and renamed in (safe_files)
             with output_file(out, png.name) as tmp:

@@ -2,7 +2,7 @@
 
 Subscribes depth, camera_info, instances, categories and /odom (or an external pose);
 publishes /scanbot/pose, /scanbot/frame_cloud, the latched /scanbot/map_cloud and
-/diagnostics; serves /scanbot/save. Bad input is logged, counted and skipped.
+/diagnostics; serves /scanbot/save and ~/reset (a new scan in the same graph). Bad input is logged, counted and skipped.
 """
 
 from __future__ import annotations
@@ -30,8 +30,10 @@ from scanbot_common.core.safe_files import output_file
 from scanbot_common.core.transforms import invert, se2_to_matrix
 from scanbot_common.node_utils import (
     RejectCounter,
+    add_reset_service,
     declare_config,
     run_node,
+    scan_output_dir,
     start_checkpointing,
 )
 from scanbot_perception.config import (
@@ -90,26 +92,14 @@ class SlamFusionNode(Node):
             if self.pose_cfg.mode == "external" or not any(cfg.odom_origin_xyyaw)
             else se2_to_matrix(*(float(v) for v in cfg.odom_origin_xyyaw))
         )
-        self.pipeline = PerceptionPipeline(self.T_base_camera, self.pose_cfg, self.tsdf_cfg,
-                                           self.object_cfg, self.cloud_cfg)  # fmt: skip
-        self.estimator = self.pipeline.estimator
-        self.tsdf, self.objects = self.pipeline.tsdf, self.pipeline.objects
         self.rejects = RejectCounter(self)
         self.intrinsics = None
         self.categories: dict[int, str] = {}
-        self.odom = StampedBuffer()
-        self.instances: deque[tuple[int, np.ndarray]] = deque(maxlen=10)
-        #: a depth frame waiting for its instance image: (stamp_ns, depth, T_odom_base)
-        self._pending: tuple[int, np.ndarray] | None = None  # (stamp_ns, depth)
-        self._pending_since_ns = 0
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)  # a paused /clock must not hold it
-        self.create_timer(0.05, self._flush_stale, clock=self._steady)
         self.last_depth_ns: int | None = None
-        self.frames = 0
-        self.degraded = 0
-        self.last_reason = ""
-        self.trajectory: list[tuple[int, np.ndarray]] = []
-        self._published_frames = -1
+        self.scan = 1  # scans of this run so far (each ~/reset starts the next)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)  # a paused /clock must not hold it
+        self._new_map()
+        self.create_timer(0.05, self._flush_stale, clock=self._steady)
 
         self.create_subscription(Image, cfg.depth_topic, self._on_depth, qos.SENSOR)
         self.create_subscription(
@@ -121,9 +111,6 @@ class SlamFusionNode(Node):
             cfg.external_pose_topic if self.pose_cfg.mode == "external" else cfg.odom_topic
         )
         self.create_subscription(Odometry, odom_topic, self._on_odom, qos.COMMAND)
-        #: the raw odometry (odom→base_link) for map→odom on /tf
-        self.raw_odom = StampedBuffer()
-        self._tf_pending: tuple[int, np.ndarray] | None = None  # a pose waiting for its odometry
         self.tf_pub = None
         if cfg.publish_tf:
             self.tf_pub = self.create_publisher(TFMessage, "/tf", qos.TF)
@@ -137,14 +124,52 @@ class SlamFusionNode(Node):
         self.create_service(Trigger, cfg.save_service, self._on_save)
         self.create_timer(cfg.map_cloud_period_s, self._publish_map_cloud)
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
+        add_reset_service(self, self.reset_scan)
         self.checkpoint_dir = Path(cfg.output_dir) / "checkpoint"
-        self._checkpointed_frames = -1
         start_checkpointing(self, cfg.restore_checkpoint, self._restore,
                             cfg.checkpoint_period_s, self.checkpoint)  # fmt: skip
         self.get_logger().info(
             f"pose mode {self.pose_cfg.mode}, TSDF voxel {self.tsdf_cfg.voxel_size_m} m, "
             f"{self.tsdf_cfg.block_count} blocks preallocated; odometry from {odom_topic}"
         )
+
+    def _new_map(self) -> None:
+        """The state of a scan's start: an empty TSDF and object map, no pose, no trajectory,
+        no buffered odometry or frames (camera intrinsics and categories are kept)."""
+        self.pipeline = PerceptionPipeline(self.T_base_camera, self.pose_cfg, self.tsdf_cfg,
+                                           self.object_cfg, self.cloud_cfg)  # fmt: skip
+        self.estimator = self.pipeline.estimator
+        self.tsdf, self.objects = self.pipeline.tsdf, self.pipeline.objects
+        self.odom = StampedBuffer()
+        #: the raw odometry (odom→base_link) for map→odom on /tf
+        self.raw_odom = StampedBuffer()
+        self._tf_pending: tuple[int, np.ndarray] | None = None  # a pose waiting for its odometry
+        self.instances: deque[tuple[int, np.ndarray]] = deque(maxlen=10)
+        #: a depth frame waiting for its odometry / instance image: (stamp_ns, depth)
+        self._pending: tuple[int, np.ndarray] | None = None
+        self._pending_since_ns = 0
+        self.frames = 0
+        self.degraded = 0
+        self.last_reason = ""
+        self.trajectory: list[tuple[int, np.ndarray]] = []
+        self._published_frames = -1
+        self._checkpointed_frames = -1
+
+    def reset_scan(self) -> str:
+        """``~/reset``: start the next scan of this run with an empty map. The last depth stamp
+        is kept (older frames still in flight are refused) and the buffered odometry dropped, so
+        no frame of the previous scan reaches the new map; the checkpoint is removed (a respawn
+        must not bring the old map back); outputs of scan n ≥ 2 go to ``scan_<n>/``."""
+        frames = self.frames
+        self._new_map()
+        self.scan += 1
+        for old in (
+            *self.checkpoint_dir.glob("tsdf_*.npz"),
+            self.checkpoint_dir / "slam_fusion.npz",
+        ):
+            old.unlink(missing_ok=True)
+        self._publish_map_cloud()  # the latched maps: empty again
+        return f"scan {self.scan}: map of {frames} frames dropped"
 
     # ------------------------------------------------------------------ checkpoint
 
@@ -169,6 +194,7 @@ class SlamFusionNode(Node):
                 np.savez(
                     tmp, tsdf_file=np.array(tsdf_name), tsdf_frames=np.int64(self.tsdf.frames),
                     config=np.array(self._config_fingerprint()), frames=np.int64(self.frames),
+                    scan=np.int64(self.scan),
                     degraded=np.int64(self.degraded), last_depth_ns=np.int64(
                         -1 if self.last_depth_ns is None else self.last_depth_ns),
                     traj_stamps=stamps, traj_poses=poses,
@@ -204,6 +230,7 @@ class SlamFusionNode(Node):
                                        int(z["tsdf_frames"]))  # fmt: skip
                 objects = ObjectMap.from_state(self.object_cfg, z)
                 frames, degraded = int(z["frames"]), int(z["degraded"])
+                scan = int(z["scan"]) if "scan" in z.files else 1
                 last = int(z["last_depth_ns"])
                 traj = list(zip(z["traj_stamps"].tolist(), list(z["traj_poses"]), strict=True))
                 T_map_base = np.array(z["T_map_base"]) if bool(z["has_pose"]) else None
@@ -216,6 +243,7 @@ class SlamFusionNode(Node):
         self.pipeline.tsdf = self.tsdf = tsdf
         self.pipeline.objects = self.objects = objects
         self.frames, self.degraded, self.trajectory = frames, degraded, traj
+        self.scan = scan
         self.last_depth_ns = None if last < 0 else last
         self.categories = categories
         est = self.estimator
@@ -457,7 +485,7 @@ class SlamFusionNode(Node):
         if self.frames == 0:
             response.success, response.message = False, "nothing to save: no frame fused yet"
             return response
-        directory = Path(self.cfg.output_dir)
+        directory = scan_output_dir(self.cfg.output_dir, self.scan)
         try:
             paths = self.save(directory)
         except (OSError, ValueError) as exc:

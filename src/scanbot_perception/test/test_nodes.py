@@ -654,3 +654,88 @@ def test_slam_fusion_checkpoints_and_a_restarted_node_resumes_its_map(rclpy_cont
         assert again.tsdf.blocks_used >= 1 and again.tsdf.frames == 4
     finally:
         h2.close()
+
+
+def _call_trigger(h, name):
+    cli = h.driver.create_client(Trigger, name)
+    assert h.spin_until(cli.service_is_ready)
+    fut = cli.call_async(Trigger.Request())
+    assert h.spin_until(fut.done)
+    return fut.result()
+
+
+def test_slam_fusion_reset_starts_the_next_scan_with_an_empty_map(rclpy_context, tmp_path):
+    """~/reset (between the scans of one graph): TSDF, objects, pose and trajectory emptied,
+    the checkpoint removed; a frame of the last scan still in flight (an older stamp) is
+    refused, a new one fused into the new map; the next save goes to scan_2/."""
+    run = tmp_path / "run"
+    params = [Parameter("tsdf.block_count", value=2000),
+              Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
+              Parameter("output_dir", value=str(run)),
+              Parameter("checkpoint_period_s", value=0.0)]  # fmt: skip
+    h = Harness(rclpy_context, SlamFusionNode(context=rclpy_context, parameter_overrides=params))
+    node = h.node
+    try:
+        depth_pub, odom_pub = _camera_up(h)
+        for k in range(1, 3):
+            T = base_pose(-1.0 + 0.2 * k, -1.0, 0.4)
+            odom_pub.publish(_odom(k * SEC, T))
+            depth, _ = _depth_msg(k * SEC, T)
+            assert h.spin_until(lambda k=k: node.frames == k,
+                                resend=lambda d=depth: depth_pub.publish(d))  # fmt: skip
+        assert node.checkpoint() and (run / "checkpoint" / "slam_fusion.npz").is_file()
+        resp = _call_trigger(h, "/slam_fusion/reset")
+        assert resp.success and "scan 2" in resp.message, resp.message
+        assert (node.frames, node.tsdf.blocks_used, len(node.objects)) == (0, 0, 0)
+        assert node.estimator.T_map_base is None and node.trajectory == []
+        assert not any((run / "checkpoint").iterdir()), "a respawn must not restore the old map"
+        stale, _ = _depth_msg(int(1.5 * SEC), base_pose(-0.5, -1.0, 0.4))
+        depth_pub.publish(stale)
+        h.spin_until(lambda: False, timeout_s=0.5)
+        assert node.frames == 0 and node.rejects.counts["depth_stamp_not_newer"] >= 1
+        T = base_pose(-1.0, -1.0, 0.4)  # the new scan, from the start pose again
+        odom_pub.publish(_odom(4 * SEC, T))
+        depth, _ = _depth_msg(4 * SEC, T)
+        assert h.spin_until(lambda: node.frames == 1, resend=lambda: depth_pub.publish(depth))
+        assert node.trajectory[0][0] == 4 * SEC and node.tsdf.blocks_used > 0
+        save = _call_trigger(h, "/scanbot/save")
+        assert save.success and (run / "scan_2" / "mesh_instances.ply").is_file(), save.message
+        assert not (run / "mesh_instances.ply").exists()
+    finally:
+        h.close()
+
+
+def test_quality_map_reset_starts_the_next_scan_with_no_map(rclpy_context, tmp_path):
+    run = tmp_path / "run"
+    params = [Parameter("map.map_size_m", value=9.0), Parameter("output_dir", value=str(run)),
+              Parameter("checkpoint_period_s", value=0.0)]  # fmt: skip
+    h = Harness(rclpy_context, QualityMapNode(context=rclpy_context, parameter_overrides=params))
+    node = h.node
+    try:
+        pose_pub = h.pub(Odometry, "/scanbot/pose", qos.COMMAND)
+        cloud_pub = h.pub(PointCloud2, "/scanbot/frame_cloud", qos.SENSOR)
+
+        def fuse(k, x):
+            pose = cv.transform_to_odometry(base_pose(x, 0.0, 0.0), "map", "base_link", k * SEC)
+            cloud = _cloud(k * SEC, [[1.5, 0.1 * k, 0.5], [1.0, -0.5, 0.0]], np.array([3, 0]))
+            want = node.frames + 1
+            assert h.spin_until(lambda: node.frames == want,
+                                resend=lambda: (pose_pub.publish(pose), cloud_pub.publish(cloud)))  # fmt: skip
+
+        fuse(1, 0.5)
+        fuse(2, 1.0)
+        assert node.checkpoint()
+        resp = _call_trigger(h, "/quality_map/reset")
+        assert resp.success and "scan 2" in resp.message
+        assert node.map is None and node.frames == 0
+        assert not (run / "checkpoint" / "quality_map.npz").exists()
+        stale = _cloud(int(1.5 * SEC), [[1.5, 0.0, 0.5]], np.array([3]))
+        cloud_pub.publish(stale)
+        h.spin_until(lambda: False, timeout_s=0.5)
+        assert node.frames == 0 and node.rejects.counts["cloud_stamp_not_newer"] >= 1
+        fuse(4, 0.0)
+        assert node.map.origin_xy_m is not None and node.frames == 1
+        save = _call_trigger(h, "/scanbot/quality_map/save")
+        assert save.success and (run / "scan_2" / "quality_map.png").is_file(), save.message
+    finally:
+        h.close()

@@ -4,7 +4,9 @@ ground truth, /cmd_vel, a reset service and /diagnostics, around :class:`SimWorl
 The node is the clock source: it steps the world at ``robot.sim_rate_hz`` of sim time, paced by
 a steady wall-clock timer at ``real_time_factor``, publishes /clock every step, and stamps every
 message with that sim time (what a ``use_sim_time`` node clock reads). Parameter changes are
-validated at once and take effect on the next ``/sim/reset``.
+validated at once and take effect on the next ``/sim/reset``, which rebuilds the world (the
+robot back at the start) while sim time goes on from where it was (1 s later): the rest of the
+graph refuses stamps that go backwards, so a clock restarting at 0 would stall every node.
 
 Lockstep (``lockstep_topic`` set): after each camera frame the node holds sim time — no
 steps, no /clock — until a message stamped at or after the frame arrives on that topic (the
@@ -52,6 +54,8 @@ MAX_CATCHUP_STEPS = 5
 MAX_LAG_S = 0.5
 #: Lockstep: how long (wall s) to wait for the perception chain to come up before the first step.
 LOCKSTEP_STARTUP_S = 120.0
+#: sim time between the last stamp before a /sim/reset and the new world's first (1 s)
+RESET_GAP_NS = 1_000_000_000
 
 
 def message_type(name: str):
@@ -112,6 +116,11 @@ class SimBridgeNode(Node):
         self.lockstep_wait_s = 0.0  # wall time spent holding for the chain
         self._lock_sub = None
         self._lock_key = ("", "")
+        #: sim time of this world's t = 0 (ns): a reset starts the new world RESET_GAP_NS after
+        #: the last published stamp, so /clock and every stamp stay monotonic across resets
+        self.epoch_ns = 0
+        self.last_ns = -1
+        self.resets = 0
         self._start(c)
         self._make_timer()
 
@@ -309,7 +318,8 @@ class SimBridgeNode(Node):
             v, om = 0.0, 0.0
         step = w.step(v, om)
         self.collisions_recent += int(step.collided)
-        ns = round(step.time_s * 1e9)
+        ns = self.epoch_ns + round(step.time_s * 1e9)
+        self.last_ns = ns
         self.pub_clock.publish(ClockMsg(clock=conv.ns_to_time(ns)))
         c = self.cfg
         r = c.world.robot.sim_rate_hz
@@ -388,7 +398,10 @@ class SimBridgeNode(Node):
         try:
             cfg = self._read_config()
             self.world.close()
+            if self.last_ns >= 0:  # time goes on: nodes refuse stamps that go backwards
+                self.epoch_ns = self.last_ns + RESET_GAP_NS
             self._start(cfg)
+            self.resets += 1
         except (ValueError, RuntimeError, OSError) as e:
             response.success = False
             response.message = f"reset failed: {e}"

@@ -201,6 +201,43 @@ def test_reset_service_switches_scene(graph):
     assert not bad.successful and "split" in bad.reason
 
 
+def test_a_reset_puts_the_robot_back_while_sim_time_goes_on(graph):
+    """After /sim/reset the robot is at the start again and its odometry restarts at identity,
+    but /clock and every stamp go on from the last one (+1 s): a clock back at 0 would make
+    every node of the graph refuse the new frames as out of order."""
+    sim, probe, ex = graph
+    cli = probe.node.create_client(Trigger, "/sim/reset")
+    assert spin_until(ex, lambda: cli.service_is_ready())
+    assert spin_until(ex, lambda: len(probe.got["depth"]) >= 3 and len(probe.got["odom"]) >= 3)
+    drive = Twist()
+    drive.linear.x = 0.4
+    start = (sim.world.x, sim.world.y)
+    moved = lambda: math.hypot(sim.world.x - start[0], sim.world.y - start[1]) > 0.05  # noqa: E731
+    end = time.monotonic() + 20
+    while time.monotonic() < end and not moved():
+        probe.cmd.publish(drive)
+        spin_until(ex, moved, 0.1)
+    assert moved()
+    before = sim.last_ns
+    for k in probe.got:
+        if k not in ("cats", "tf_static"):
+            probe.got[k].clear()
+    fut = cli.call_async(Trigger.Request())
+    assert spin_until(ex, fut.done) and fut.result().success, fut.result()
+    assert sim.resets == 1 and math.hypot(sim.world.x - start[0], sim.world.y - start[1]) < 1e-6
+    assert spin_until(ex, lambda: len(probe.got["depth"]) >= 2 and len(probe.got["odom"]) >= 2)
+    ns = lambda m: conv.time_to_ns(m.header.stamp)  # noqa: E731
+    clocks = [conv.time_to_ns(m.clock) for m in probe.got["clock"]]
+    new = [c for c in clocks if c > before]
+    assert new and min(new) >= before + 1_000_000_000  # the gap after the last stamp
+    assert all(b > a for a, b in zip(new, new[1:])), "the clock must stay monotonic"
+    for key in ("depth", "odom", "gt"):
+        stamps = [ns(m) for m in probe.got[key] if ns(m) > before]
+        assert stamps and min(stamps) >= before + 1_000_000_000, key
+    odom = [m for m in probe.got["odom"] if ns(m) > before][0].pose.pose.position
+    assert math.hypot(odom.x, odom.y) < 0.05  # the odometry starts again at the start pose
+
+
 def test_stamped_commands_in_the_wrong_frame_are_rejected(rclpy_context):
     sim = make_node(rclpy_context, cmd_vel_stamped=True)
     pub_node = Node("pub", context=rclpy_context)
