@@ -9,7 +9,7 @@ PYTEST_ARGS ?=
 
 SCAN_ARGS ?=
 
-.PHONY: setup build lint test scan bench fuzz reliability degraded clean
+.PHONY: setup build lint test scan bench fuzz reliability degraded soak clean
 
 setup:
 	@scripts/setup.sh
@@ -44,6 +44,11 @@ reliability: build
 # freezes; GT and estimated poses): runs/degraded/table.md, resumable
 degraded: build
 	@source install/setup.bash && python -m scanbot_bringup.cli degraded --out runs/degraded
+
+# the soak: a fresh scan, then 10 scans of 25 m in one running graph (reset between them);
+# memory, threads and open files per node after each: runs/soak/soak.md
+soak: build
+	@source install/setup.bash && python -m scanbot_bringup.cli soak --scans 10 --fresh --out runs/soak
 
 bench: build
 	@source install/setup.bash && python bench/run_all.py

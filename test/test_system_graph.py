@@ -218,6 +218,35 @@ def _pid_of(node: str, run_dir: Path) -> int | None:
     return None
 
 
+def test_two_scans_in_one_graph_with_the_graph_reset_between_them(tmp_path):
+    """`scanbot soak` with 2 short scans: the mission resets every node between them, the
+    second scan starts from an empty map at the start pose and ends like the first (same
+    house, same budget, the same planners), each scan's outputs are kept, and every node
+    process is still the one started (no restart)."""
+    out = tmp_path / "soak"
+    cmd = [sys.executable, "-m", "scanbot_bringup.cli", "soak", "--out", str(out),
+           "--split", SPLIT, "--seed", str(SEED), "--scans", "2", "--max-distance-m", "6",
+           "--timeout-s", "900", "--console", "plain"]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1000)
+    log = proc.stdout[-4000:] + proc.stderr[-3000:]
+    assert proc.returncode == 0, log
+    res = json.loads((out / "soak.json").read_text())
+    one, two = res["scans"]
+    for r in (one, two):
+        assert r["termination"] == "budget_spent" and 5.5 <= r["distance_m"] <= 8.0, r
+    assert abs(one["mc"] - two["mc"]) <= 0.1 and abs(one["sc"] - two["sc"]) <= 0.1, (one, two)
+    assert len(res["samples"]) == 2 and all(res["samples"][1][n] for n in res["samples"][0])
+    for name in ("/navigator/reset", "/sim/reset", "/slam_fusion/reset", "/quality_map/reset",
+                 "/global_policy/reset", "/local_policy/reset"):  # fmt: skip
+        assert f"[mission] {name}:" in proc.stdout, name
+    assert "respawned" not in proc.stdout
+    run = out / "soak"
+    assert (run / "mesh_instances.ply").is_file() and (
+        run / "scan_2" / "mesh_instances.ply"
+    ).is_file()
+    assert (run / "quality_map.png").is_file() and (run / "scan_2" / "quality_map.png").is_file()
+
+
 @pytest.mark.skipif(
     os.environ.get("SCANBOT_RELIABILITY") != "1",
     reason="a second full graph scan (~6 min): `make reliability` runs it",

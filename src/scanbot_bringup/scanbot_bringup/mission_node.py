@@ -76,18 +76,23 @@ class MissionNode(Node):
         self.local_cli = self.create_client(Trigger, c.local_select_service)
 
     def new_scan(self) -> None:
-        """A fresh mission (and pose, map, distance, results) for the next scan."""
+        """A fresh mission for the next scan; published before the graph is reset, so in the
+        bag everything after the state with the new ``scan`` number belongs to that scan."""
         self.mission = Mission(self.mission_cfg)
         self.scan += 1
+        self.reissued = 0
+        self.forget_inputs()
+
+    def forget_inputs(self) -> None:
+        """Pose, map, distance and results start again (after the graph's reset): poses and
+        grids stamped up to now belong to the previous scan (the simulator's clock jumps ahead
+        on a reset, so the new scan's are later)."""
         self.scan_start_s = 0.0 if self.scan == 1 else self.now_s()
-        #: poses and grids stamped at or before this belong to the previous scan (still in
-        #: flight when the graph was reset: the simulator's clock jumps ahead on a reset)
         self.min_stamp_ns = -1 if self.scan == 1 else self.get_clock().now().nanoseconds
         self.pose = None
         self.explored_m2 = 0.0
         self.distance_m = 0.0
         self.results: list[dict] = []
-        self.reissued = 0
 
     # ------------------------------------------------------------------ inputs
     def _on_pose(self, msg: Odometry) -> None:
@@ -282,10 +287,11 @@ class MissionRunner:
             code = self.run_scan()
             if code != 0 or n.scan >= n.cfg.scans or not rclpy.ok(context=n.context):
                 return code
-            if not self.reset_graph():
-                return 1
             n.new_scan()
             n.publish_state()
+            if not self.reset_graph():
+                return 1
+            n.forget_inputs()
 
     def reset_graph(self) -> bool:
         """Call ``reset_services`` in order; False (logged) when one is missing or fails."""

@@ -30,8 +30,16 @@ import numpy as np
 EVAL_POSE_MODE = {"external": "gt", "odometry_icp": "slam", "odometry_model": "slam_model"}
 
 
-def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
-    """Metrics of a finished graph run from its bag and saved mesh, against the scene's GT."""
+#: a ground-truth step longer than this is the simulator's reset putting the robot back at the
+#: start between two scans of one graph (a 0.5 m/s base at 25 Hz moves 2 cm), not travel
+TELEPORT_M = 1.0
+
+
+def run_metrics(run_dir: Path, split: str, seed: int, scan: int | None = None) -> dict:
+    """Metrics of a finished graph run from its bag and saved mesh, against the scene's GT.
+
+    ``scan``: only that scan of a multi-scan run (``scanbot soak``): the messages recorded
+    after the mission's state with that ``scan`` number and before the next one's."""
     import open3d as o3d
     from rclpy.serialization import deserialize_message
 
@@ -52,7 +60,16 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import String
 
+    current = 1  # the scan the messages belong to (the mission's state says when it changes)
     for topic, _, _, raw in read_bag(run_dir / "bag"):
+        if topic == "/scanbot/mission":
+            state = json.loads(deserialize_message(bytes(raw), String).data)
+            current = int(state.get("scan", 1))
+            if scan is None or current == scan:
+                mission = state
+            continue
+        if scan is not None and current != scan:
+            continue
         if topic == "/scanbot/occupancy":
             grid = raw
         elif topic == "/scanbot/map_cloud":
@@ -65,8 +82,6 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
         elif topic == "/scanbot/pose":
             est_poses.append(matrix_to_se2(cv.odometry_to_transform(
                 deserialize_message(bytes(raw), Odometry)).T))  # fmt: skip
-        elif topic == "/scanbot/mission":
-            mission = json.loads(deserialize_message(bytes(raw), String).data)
         elif topic in ("/scanbot/roi_goal", "/scanbot/nbv_goal"):
             pos = deserialize_message(bytes(raw), PoseStamped).pose.position
             goals["roi" if topic.endswith("roi_goal") else "nbv"].append([pos.x, pos.y])
@@ -76,7 +91,8 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
         out["mc"] = metrics.map_completeness(occ, gt.free_space_grid(scene))
     # SC as in the in-process runner: the TSDF surface points (the last /scanbot/map_cloud);
     # the saved mesh's vertices when the bag has no map cloud
-    mesh_path = run_dir / "mesh_instances.ply"
+    mesh_path = run_dir / ("mesh_instances.ply" if (scan or 1) == 1 else
+                           f"scan_{scan}/mesh_instances.ply")  # fmt: skip
     recon = None
     if cloud is not None:
         recon, _ = cv.cloud_to_points(deserialize_message(bytes(cloud), PointCloud2))
@@ -90,8 +106,10 @@ def run_metrics(run_dir: Path, split: str, seed: int) -> dict:
             s.points, s.weights_m2, recon).items()}  # fmt: skip
     tg = np.asarray(gt_poses)
     if len(tg) > 1:
-        dist = float(np.sum(np.hypot(np.diff(tg[:, 0]), np.diff(tg[:, 1]))))
-        rot = float(np.sum(np.abs([wrap_angle(a) for a in np.diff(tg[:, 2])])))
+        step = np.hypot(np.diff(tg[:, 0]), np.diff(tg[:, 1]))
+        moved = step <= TELEPORT_M
+        dist = float(np.sum(step[moved]))
+        rot = float(np.sum(np.abs([wrap_angle(a) for a in np.diff(tg[:, 2])[moved]])))
         out.update(distance_m=dist, rotation_rad=rot, time_s=metrics.travel_time_s(dist, rot))
     if mission is not None:
         out["mission"] = mission
@@ -144,11 +162,10 @@ def _map_args(split: str, seed: int) -> dict[str, str]:
     return {"map_size_m": f"{cfg.map_size_m:.1f}", "map_global_pool": str(cfg.global_pool)}
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="scanbot scan", description=__doc__.splitlines()[0])
+def add_scan_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of a graph scan (``scanbot scan`` and ``scanbot soak`` share them)."""
     p.add_argument("--split", default="small")
     p.add_argument("--seed", type=int, default=100_000)
-    p.add_argument("--out", default="", help="run directory (default runs/<time>)")
     p.add_argument("--pose-mode", default="external",
                    choices=["external", "odometry_icp", "odometry_model"],
                    help="external = ground-truth pose; odometry_icp = KISS-ICP on odometry; "
@@ -183,12 +200,10 @@ def main(argv=None) -> int:
         default="auto",
         help="auto: one live status line on a terminal, plain lines otherwise",
     )
-    a = p.parse_args(argv)
-    from scanbot_bringup.graph import find_pkg_share, load_graph
-    from scanbot_bringup.launcher import Launcher
-    from scanbot_bringup.report import plot_trajectory
-    from scanbot_common.dds import allocate_domain_id
 
+
+def resolve_models(a, p: argparse.ArgumentParser) -> tuple[str, str]:
+    """The absolute model directories the learned policies of ``a`` need ("" = not used)."""
     model = ""
     if a.global_policy == "learned":
         from scanbot_global_planner.core.learned import find_model_dir
@@ -205,11 +220,14 @@ def main(argv=None) -> int:
             local_model = str(local_model_dir(a.local_model).resolve())
         except FileNotFoundError as exc:
             p.error(f"--local-model: {exc}")
-    run_dir = Path(a.out or f"runs/{time.strftime('%Y%m%d_%H%M%S')}").resolve()
-    if (run_dir / "bag").exists():
-        p.error(f"{run_dir} already holds a run; choose another --out")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    graph = load_graph(
+    return model, local_model
+
+
+def build_graph(a, run_dir: Path, model: str, local_model: str, scans: int = 1):
+    """sim.launch.yaml with the arguments of the scan ``a`` (and ``scans`` in one graph)."""
+    from scanbot_bringup.graph import find_pkg_share, load_graph
+
+    return load_graph(
         find_pkg_share("scanbot_bringup") / "launch" / "sim.launch.yaml",
         {"split": a.split, "seed": str(a.seed), "run_dir": str(run_dir),
          "pose_mode": a.pose_mode, "real_time_factor": str(a.real_time_factor),
@@ -218,8 +236,25 @@ def main(argv=None) -> int:
          **_map_args(a.split, a.seed),
          "global_policy": a.global_policy, "model_path": model,
          "local_policy": a.local_policy, "local_model_path": local_model,
-         "max_distance_m": str(a.max_distance_m)},
+         "max_distance_m": str(a.max_distance_m), "scans": str(scans)},
     )  # fmt: skip
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="scanbot scan", description=__doc__.splitlines()[0])
+    add_scan_arguments(p)
+    p.add_argument("--out", default="", help="run directory (default runs/<time>)")
+    a = p.parse_args(argv)
+    from scanbot_bringup.launcher import Launcher
+    from scanbot_bringup.report import plot_trajectory
+    from scanbot_common.dds import allocate_domain_id
+
+    model, local_model = resolve_models(a, p)
+    run_dir = Path(a.out or f"runs/{time.strftime('%Y%m%d_%H%M%S')}").resolve()
+    if (run_dir / "bag").exists():
+        p.error(f"{run_dir} already holds a run; choose another --out")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    graph = build_graph(a, run_dir, model, local_model)
     print(f"scan: {a.split} house, seed {a.seed}, run directory {run_dir}", flush=True)
     from scanbot_bringup.console import make_console
 

@@ -226,4 +226,4 @@ def test_a_failed_reset_ends_the_run_before_the_next_scan(rclpy_context):
     node = _mission(rclpy_context, scans=3, reset_services=["/test/reset_nav", "/test/reset_map"])
     assert _run(node, graph) == 1
     assert graph.resets == ["/test/reset_nav", "/test/reset_map"] and graph.calls == 1
-    assert graph.saved == 1 and node.scan == 1
+    assert graph.saved == 1 and node.mission.stats.rois == 0  # scan 2 never started
