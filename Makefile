@@ -9,7 +9,7 @@ PYTEST_ARGS ?=
 
 SCAN_ARGS ?=
 
-.PHONY: setup build lint test scan bench fuzz reliability degraded soak clean
+.PHONY: setup build lint test scan bench fuzz reliability degraded soak killtable clean
 
 setup:
 	@scripts/setup.sh
@@ -49,6 +49,11 @@ degraded: build
 # memory, threads and open files per node after each: runs/soak/soak.md
 soak: build
 	@source install/setup.bash && python -m scanbot_bringup.cli soak --scans 10 --fresh --out runs/soak
+
+# kill -9 of each respawned node in turn at 15 m of a 60 m scan, against an undisturbed scan:
+# runs/killtable/killtable.md (resumable: finished rows are kept)
+killtable: build
+	@source install/setup.bash && python -m scanbot_bringup.cli killtable --out runs/killtable
 
 bench: build
 	@source install/setup.bash && python bench/run_all.py

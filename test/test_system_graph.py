@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from scanbot_bringup.graph import find_pkg_share, load_graph
+from scanbot_bringup.killtable import pid_of
 from scanbot_bringup.launcher import Launcher
 
 #: The scanned house and the mission budget (as `make scan`'s defaults).
@@ -204,20 +205,6 @@ def test_a_dead_node_is_reported_and_the_graph_shuts_down(ros_domain, tmp_path):
         assert p.popen.poll() is not None, f"{p.spec.name} still running"
 
 
-def _pid_of(node: str, run_dir: Path) -> int | None:
-    """The pid of ``node`` of the graph writing into ``run_dir`` (its command line names both)."""
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
-            continue
-        try:
-            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
-        except OSError:
-            continue
-        if f"__node:={node}" in cmd and str(run_dir) in cmd:
-            return int(pid)
-    return None
-
-
 def test_two_scans_in_one_graph_with_the_graph_reset_between_them(tmp_path):
     """`scanbot soak` with 2 short scans: the mission resets every node between them, the
     second scan starts from an empty map at the start pose and ends like the first (same
@@ -266,7 +253,7 @@ def test_slam_fusion_killed_mid_scan_is_respawned_and_the_scan_completes(graph_s
         lines.append(line)
         # well into the scan (a checkpoint every 10 s of wall time has been written by then)
         if not killed and "distance 15." in line and "[progress]" in line:
-            pid = _pid_of("slam_fusion", run)
+            pid = pid_of("slam_fusion", run)
             assert pid is not None, "slam_fusion not found"
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)

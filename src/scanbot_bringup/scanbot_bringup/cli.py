@@ -8,6 +8,7 @@ scanbot train global tables|run ...   view tables / DAgger training of the learn
 scanbot degraded [--seeds ...]        the degraded-sensing table (docs/reliability.md)
 scanbot soak [--scans 10 --fresh]     consecutive scans in one graph: resources and metrics
                        per scan (docs/reliability.md)
+scanbot killtable [--nodes ...]       kill -9 of each node in turn mid-scan (docs/reliability.md)
 scanbot train local run|evaluate ...  DAgger training of the learned local policy, and its
                        Fig. 17 / 18 evaluation on held-out rooms (docs/local_policy.md)
 """
@@ -128,7 +129,7 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     commands = {"evaluate": None, "scan": None, "replay": None, "launch": _launch,
                 "compare": _compare, "train": _train, "degraded": None,
-                "soak": None}  # fmt: skip
+                "soak": None, "killtable": None}  # fmt: skip
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in commands:
         print(__doc__.strip(), file=sys.stderr)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
@@ -145,6 +146,10 @@ def main(argv=None) -> int:
         from scanbot_bringup.degraded import main as degraded_main
 
         return degraded_main(rest)
+    if cmd == "killtable":
+        from scanbot_bringup.killtable import main as killtable_main
+
+        return killtable_main(rest)
     if cmd == "soak":
         from scanbot_bringup.soak import main as soak_main
 
