@@ -41,6 +41,10 @@ launch:
 - arg: {name: slip_factor, default: "0.3"}
 - arg: {name: freeze_rate_hz, default: "0.0"}
 - arg: {name: freeze_duration_s, default: "5.0"}
+# a clock fault: at sim time clock_jump_at_s the simulator's clock jumps by clock_jump_s
+# (negative: back); 0 = never (`scanbot scan --clock-jump-at-s 60 --clock-jump-s -30`)
+- arg: {name: clock_jump_at_s, default: "0.0"}
+- arg: {name: clock_jump_s, default: "0.0"}
 - arg: {name: camera_min_range_m, default: "0.1"}
 - arg: {name: camera_max_range_m, default: "10.0"}
 # SLAM poses: the map-frame start pose of the robot (the odometry origin), "[x, y, yaw]"
@@ -80,6 +84,8 @@ launch:
     - {name: noise.slip_factor, value: $(var slip_factor)}
     - {name: noise.freeze_rate_hz, value: $(var freeze_rate_hz)}
     - {name: noise.freeze_duration_s, value: $(var freeze_duration_s)}
+    - {name: clock_jump_at_s, value: $(var clock_jump_at_s)}
+    - {name: clock_jump_s, value: $(var clock_jump_s)}
     - {name: camera.min_range_m, value: $(var camera_min_range_m)}
     - {name: camera.max_range_m, value: $(var camera_max_range_m)}
 - node:

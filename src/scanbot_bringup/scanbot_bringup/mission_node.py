@@ -40,7 +40,7 @@ from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.select_protocol import is_not_ready
 from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix, wrap_angle
-from scanbot_common.node_utils import declare_config
+from scanbot_common.node_utils import JumpAwareTime, declare_config
 
 #: The entries of /scanbot/progress, in order (its layout's dimension label lists them too).
 PROGRESS_FIELDS = ("distance_m", "explored_m2", "rois", "nbvs", "failed_goals", "time_s")
@@ -60,6 +60,7 @@ class MissionNode(Node):
         super().__init__("mission", **kwargs)
         self.cfg = declare_config(self, MissionNodeConfig)
         self.mission_cfg = declare_config(self, MissionConfig, "mission.")
+        self.time = JumpAwareTime(self, on_jump=self._on_clock_jump)
         c = self.cfg
         self.rejected = 0
         self.scan = 0
@@ -130,7 +131,12 @@ class MissionNode(Node):
 
     # ------------------------------------------------------------------ helpers
     def now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        """Node time for timeouts and the scan's time: a jump of the clock is not elapsed."""
+        return self.time.now_s()
+
+    def _on_clock_jump(self, delta_ns: int) -> None:
+        if delta_ns < 0:  # stamps from before the jump are later than the new ones
+            self.min_stamp_ns = -1
 
     def scan_time_s(self) -> float:
         """Node-clock time since this scan began (since the clock's 0 for the first)."""

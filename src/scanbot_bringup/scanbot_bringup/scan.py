@@ -190,6 +190,10 @@ def add_scan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--local-model", default="", metavar="DIR",
                    help="the learned local policy's model directory (default: "
                         "models/local_policy)")  # fmt: skip
+    p.add_argument("--clock-jump-at-s", type=float, default=0.0,
+                   help="a clock fault: at this sim time the clock jumps (0 = never)")  # fmt: skip
+    p.add_argument("--clock-jump-s", type=float, default=0.0,
+                   help="by this much (negative: back in time)")  # fmt: skip
     p.add_argument("--real-time-factor", type=float, default=1.0)
     p.add_argument("--max-distance-m", type=float, default=60.0)
     p.add_argument("--timeout-s", type=float, default=3600.0, help="wall-clock limit")
@@ -236,7 +240,8 @@ def build_graph(a, run_dir: Path, model: str, local_model: str, scans: int = 1):
          **_map_args(a.split, a.seed),
          "global_policy": a.global_policy, "model_path": model,
          "local_policy": a.local_policy, "local_model_path": local_model,
-         "max_distance_m": str(a.max_distance_m), "scans": str(scans)},
+         "max_distance_m": str(a.max_distance_m), "scans": str(scans),
+         "clock_jump_at_s": str(a.clock_jump_at_s), "clock_jump_s": str(a.clock_jump_s)},
     )  # fmt: skip
 
 

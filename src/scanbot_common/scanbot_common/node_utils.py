@@ -154,3 +154,51 @@ def scan_output_dir(base, scan: int):
     from pathlib import Path
 
     return Path(base) if scan <= 1 else Path(base) / f"scan_{scan}"
+
+
+class JumpAwareTime:
+    """The node's ROS time for measuring durations, with the clock's jumps taken out.
+
+    A /clock that jumps — a simulator skipping ahead or going back, a bag replayed from
+    another point, a wall clock stepped by NTP — must neither fire a timeout (a goal aborted
+    because the pose seems 30 s old) nor hold one back (a wait that never ends because time
+    went back). ``now_s()`` is the clock's now minus every jump of more than ``threshold_s``
+    (rclpy jump callbacks, the mechanism tf2 clears its buffer on); message stamps still come
+    from ``node.get_clock()``. ``on_jump(delta_ns)`` runs after each jump (a node with
+    time-ordered buffers clears them on a backward one, as tf2 does)."""
+
+    def __init__(self, node: Node, threshold_s: float = 2.0,
+                 on_jump: Callable[[int], None] | None = None):  # fmt: skip
+        from rclpy.clock import JumpThreshold
+        from rclpy.duration import Duration
+
+        if not threshold_s > 0:
+            raise ValueError(f"threshold_s: must be > 0, got {threshold_s}")
+        self.node = node
+        self.jumped_ns = 0
+        self.jumps = 0
+        self._on_jump = on_jump
+        self._handle = node.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=Duration(seconds=threshold_s),
+                          min_backward=Duration(seconds=-threshold_s), on_clock_change=False),
+            post_callback=self._jumped,
+        )  # fmt: skip
+
+    def _jumped(self, jump) -> None:
+        delta = int(jump.delta.nanoseconds)
+        if self.node.get_clock().now().nanoseconds - delta <= 0:
+            return  # the first /clock after the start (the clock was 0): no jump
+        self.jumped_ns += delta
+        self.jumps += 1
+        self.node.get_logger().warning(
+            f"the clock jumped {'back' if delta < 0 else 'ahead'} by {abs(delta) * 1e-9:.1f} s: "
+            "the jump is not counted as elapsed time"
+        )
+        if self._on_jump is not None:
+            self._on_jump(delta)
+
+    def now_ns(self) -> int:
+        return self.node.get_clock().now().nanoseconds - self.jumped_ns
+
+    def now_s(self) -> float:
+        return self.now_ns() * 1e-9

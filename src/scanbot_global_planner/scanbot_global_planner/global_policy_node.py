@@ -29,7 +29,12 @@ from scanbot_common.core.select_protocol import (
     GLOBAL_POSE_STALE,
 )
 from scanbot_common.core.transforms import matrix_to_se2
-from scanbot_common.node_utils import add_reset_service, declare_config, run_node
+from scanbot_common.node_utils import (
+    JumpAwareTime,
+    add_reset_service,
+    declare_config,
+    run_node,
+)
 from scanbot_global_planner.config import GlobalPolicyNodeConfig
 from scanbot_global_planner.core.decision_record import save_decision
 from scanbot_global_planner.core.frontier import FrontierConfig, FrontierPolicy
@@ -71,6 +76,7 @@ class GlobalPolicyNode(Node):
             self.policy = RandomRoiPolicy(declare_config(self, RandomRoiConfig, "random."))
         self.policy.reset(self.cfg.seed)
         c = self.cfg
+        self.time = JumpAwareTime(self)
         self.grid = None
         self.quality = None
         self.channel_names: tuple[str, ...] = ()
@@ -107,7 +113,8 @@ class GlobalPolicyNode(Node):
         return f"policy '{self.cfg.policy}' reset"
 
     def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        """Node time for the pose's age: a jump of the clock is not elapsed time."""
+        return self.time.now_s()
 
     def _on_occupancy(self, msg: OccupancyGrid) -> None:
         try:

@@ -29,7 +29,12 @@ from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.select_protocol import LOCAL_NOT_READY, LOCAL_POSE_STALE
 from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix
-from scanbot_common.node_utils import add_reset_service, declare_config, run_node
+from scanbot_common.node_utils import (
+    JumpAwareTime,
+    add_reset_service,
+    declare_config,
+    run_node,
+)
 from scanbot_local_planner.config import LocalPolicyNodeConfig
 from scanbot_local_planner.core.greedy_nbv import GreedyNbvConfig, GreedyNbvPolicy
 from scanbot_local_planner.core.interface import (
@@ -63,6 +68,7 @@ class LocalPolicyNode(Node):
         else:
             self.policy = greedy
         c = self.cfg
+        self.time = JumpAwareTime(self)
         self.grid = None
         self.objects = ObjectMapView(np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0))
         self.pose = None
@@ -93,7 +99,8 @@ class LocalPolicyNode(Node):
         return f"policy '{self.cfg.policy}' reset"
 
     def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        """Node time for the pose's age: a jump of the clock is not elapsed time."""
+        return self.time.now_s()
 
     def _reject(self, what: str, exc: Exception) -> None:
         self.rejected += 1

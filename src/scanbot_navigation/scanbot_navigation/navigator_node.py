@@ -34,7 +34,12 @@ from scanbot_common.conversions import (
     transform_to_pose_stamped,
 )
 from scanbot_common.core.transforms import check_finite, matrix_to_se2, se2_to_matrix
-from scanbot_common.node_utils import RejectCounter, add_reset_service, run_node
+from scanbot_common.node_utils import (
+    JumpAwareTime,
+    RejectCounter,
+    add_reset_service,
+    run_node,
+)
 from scanbot_common.qos import TF, qos_from_name
 from scanbot_navigation.config import NavigatorConfig
 from scanbot_navigation.core.navigator import Navigator, NavResult
@@ -61,6 +66,7 @@ class NavigatorNode(Node):
             {name: self.get_parameter(name).value for name in defaults}
         )
         self.nav = Navigator(self.cfg)
+        self.time = JumpAwareTime(self)
         nc = self.cfg.node
         self.create_subscription(
             OccupancyGrid, nc.occupancy_topic, self._on_occupancy, qos_from_name(nc.occupancy_qos)
@@ -109,7 +115,8 @@ class NavigatorNode(Node):
 
     # ---------------------------------------------------------------- helpers
     def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        """Node time for ages and timeouts: a jump of the clock is not elapsed time."""
+        return self.time.now_s()
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         try:
@@ -281,12 +288,11 @@ class NavigatorNode(Node):
         self.cmd_pub.publish(cmd)
         self._stopped = False
         if out.path_xy is not None:
-            self._publish_path(out.path_xy, now)
+            self._publish_path(out.path_xy, self.get_clock().now().nanoseconds)
         for res in out.results:
             self._publish_result(res)
 
-    def _publish_path(self, path_xy, now_s: float) -> None:
-        stamp_ns = int(now_s * 1e9)
+    def _publish_path(self, path_xy, stamp_ns: int) -> None:
         frame = self.cfg.node.map_frame
         msg = Path(header=make_header(frame, stamp_ns))
         msg.poses = [
@@ -316,6 +322,7 @@ class NavigatorNode(Node):
         st["last_rejection"] = self.rejects.last_reason
         st.update({f"rejected.{k}": v for k, v in sorted(self.rejects.counts.items())})
         st["pose_updates"] = self.pose_updates
+        st["clock_jumps"] = self.time.jumps
         if self.cfg.node.pose_source == "odometry_tf":
             age = self._now_s() - self._map_odom_time_s
             st["map_odom_age_s"] = round(age, 3) if math.isfinite(age) else "never"
@@ -327,7 +334,7 @@ class NavigatorNode(Node):
             KeyValue(key=k, value=json.dumps(v) if not isinstance(v, str) else v)
             for k, v in st.items()
         ]
-        msg = DiagnosticArray(header=make_header("", int(self._now_s() * 1e9)))
+        msg = DiagnosticArray(header=make_header("", self.get_clock().now().nanoseconds))
         msg.status = [status]
         self.diag_pub.publish(msg)
 

@@ -252,3 +252,48 @@ def test_reset_drops_the_goal_and_the_map_and_stops_the_base(rclpy_context):
         assert spin_until(lambda: node.nav.goal is not None)
     finally:
         h.close()
+
+
+def test_a_clock_that_jumps_ahead_neither_aborts_the_goal_nor_stops_the_robot(rclpy_context):
+    """/clock 30 s ahead (more than pose_lost_abort_s, 10 s) while driving on fresh poses:
+    before, the pose looked 30 s old at the next control step and the goal was aborted
+    ("no pose for 10.0 s"); the jump is not elapsed time, so the goal goes on."""
+    from rosgraph_msgs.msg import Clock
+
+    from scanbot_common.conversions import ns_to_time
+
+    def sim_time_node(context, parameter_overrides):
+        return NavigatorNode(context=context, parameter_overrides=[
+            *parameter_overrides, Parameter("use_sim_time", value=True)])  # fmt: skip
+
+    h = Harness(rclpy_context, node_cls=sim_time_node)
+    node, results, cmds, spin_until = h.node, h.results, h.cmds, h.spin_until
+    clock = h.probe.create_publisher(Clock, "/clock", 10)
+    t = [10.0]
+
+    def advance(dt, steps, poses=True):
+        for _ in range(steps):
+            t[0] += dt
+            clock.publish(Clock(clock=ns_to_time(round(t[0] * 1e9))))
+            if poses:
+                h.pose_pub.publish(transform_to_odometry(
+                    se2_to_matrix(0.5, 0.5, 0.0), "map", "base_link", round(t[0] * 1e9)))  # fmt: skip
+            spin_until(lambda: False, 0.05)
+
+    try:
+        assert spin_until(lambda: h.nbv_pub.get_subscription_count() > 0)
+        advance(0.05, 5)
+        h.map_pub.publish(grid_to_occupancy(GridMap(np.zeros((60, 80), np.int8), 0.05)))
+        assert spin_until(lambda: node.nav.costmap is not None)
+        h.nbv_pub.publish(goal_msg(3.0, 2.0))
+        advance(0.05, 20)
+        assert node.nav.goal is not None and any(c.linear.x or c.angular.z for c in cmds)
+        t[0] += 30.0  # the jump; the next pose comes a few control steps later (SLAM: 10 Hz)
+        advance(0.05, 4, poses=False)
+        advance(0.05, 20)
+        assert node.time.jumps == 1
+        assert node.nav.goal is not None, [r["reason"] for r in results]
+        assert not any("no pose" in r["reason"] for r in results)
+        assert any(c.linear.x or c.angular.z for c in cmds[-5:])
+    finally:
+        h.close()

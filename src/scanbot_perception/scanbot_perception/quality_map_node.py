@@ -25,6 +25,7 @@ from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.safe_files import output_file
 from scanbot_common.node_utils import (
+    JumpAwareTime,
     RejectCounter,
     add_reset_service,
     declare_config,
@@ -55,6 +56,7 @@ class QualityMapNode(Node):
         self.last_cloud_ns: int | None = None
         self.scan = 1  # scans of this run so far (each ~/reset starts the next)
         self._new_map()
+        self.time = JumpAwareTime(self, on_jump=self._on_clock_jump)
         cfg = self.cfg
         self.create_subscription(PointCloud2, cfg.frame_cloud_topic, self._on_cloud, qos.SENSOR)
         self.create_subscription(Odometry, cfg.pose_topic, self._on_pose, qos.COMMAND)
@@ -78,6 +80,15 @@ class QualityMapNode(Node):
         self.frames = 0
         self._published_ns: dict[str, int] = {}  # stamp of each map's last publication
         self._checkpointed_updates = -1
+
+    def _on_clock_jump(self, delta_ns: int) -> None:
+        """A clock that jumped back: clear the time-ordered buffers (the new stamps are older
+        than theirs and would be refused from now on); the map stays."""
+        if delta_ns < 0:
+            self.poses = StampedBuffer()
+            self.pending.clear()
+            self.last_cloud_ns = None
+            self._published_ns = {}
 
     def reset_scan(self) -> str:
         """``~/reset``: the next scan of this run starts with no map. The last cloud stamp is

@@ -29,6 +29,7 @@ from scanbot_common.core.cloud_codec import FLOAT32, UINT32, fields_to_dtype
 from scanbot_common.core.safe_files import output_file
 from scanbot_common.core.transforms import invert, se2_to_matrix
 from scanbot_common.node_utils import (
+    JumpAwareTime,
     RejectCounter,
     add_reset_service,
     declare_config,
@@ -99,6 +100,7 @@ class SlamFusionNode(Node):
         self.scan = 1  # scans of this run so far (each ~/reset starts the next)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)  # a paused /clock must not hold it
         self._new_map()
+        self.time = JumpAwareTime(self, on_jump=self._on_clock_jump)
         self.create_timer(0.05, self._flush_stale, clock=self._steady)
 
         self.create_subscription(Image, cfg.depth_topic, self._on_depth, qos.SENSOR)
@@ -154,6 +156,22 @@ class SlamFusionNode(Node):
         self.trajectory: list[tuple[int, np.ndarray]] = []
         self._published_frames = -1
         self._checkpointed_frames = -1
+
+    def _clear_time_order(self) -> None:
+        """Forget the buffered odometry and frames and the last frame's stamp."""
+        self.odom = StampedBuffer()
+        self.raw_odom = StampedBuffer()
+        self._tf_pending = None
+        self.instances.clear()
+        self._pending = None
+        self.last_depth_ns = None
+
+    def _on_clock_jump(self, delta_ns: int) -> None:
+        """A clock that jumped back: the new stamps are older than the buffered ones, which
+        would refuse every frame from now on as out of order — clear the time-ordered buffers
+        (as tf2 does on a jump back); the map stays."""
+        if delta_ns < 0:
+            self._clear_time_order()
 
     def reset_scan(self) -> str:
         """``~/reset``: start the next scan of this run with an empty map. The last depth stamp

@@ -739,3 +739,54 @@ def test_quality_map_reset_starts_the_next_scan_with_no_map(rclpy_context, tmp_p
         assert save.success and (run / "scan_2" / "quality_map.png").is_file(), save.message
     finally:
         h.close()
+
+
+def test_after_the_clock_jumps_back_slam_fusion_and_the_quality_map_fuse_the_new_frames(
+    rclpy_context, tmp_path
+):
+    """A /clock that jumps back (a simulator or bag going back): every new stamp is older than
+    the buffered ones. Both nodes clear their time-ordered buffers on the jump (as tf2 does)
+    and keep fusing into the same map; before, every later frame was refused as out of order."""
+    from rosgraph_msgs.msg import Clock
+
+    sim_time = Parameter("use_sim_time", value=True)
+    slam_node = SlamFusionNode(context=rclpy_context, parameter_overrides=[
+        Parameter("tsdf.block_count", value=2000), Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
+        Parameter("output_dir", value=str(tmp_path / "run")),
+        Parameter("checkpoint_period_s", value=0.0), sim_time])  # fmt: skip
+    h = Harness(rclpy_context, slam_node)
+    qm = QualityMapNode(context=rclpy_context, parameter_overrides=[
+        Parameter("map.map_size_m", value=9.0), Parameter("output_dir", value=str(tmp_path / "q")),
+        Parameter("checkpoint_period_s", value=0.0), sim_time])  # fmt: skip
+    h.ex.add_node(qm)
+    clock = h.pub(Clock, "/clock", 10)
+    try:
+        depth_pub, odom_pub = _camera_up(h)
+
+        def at(ns):
+            clock.publish(Clock(clock=cv.ns_to_time(ns)))
+            assert h.spin_until(lambda: slam_node.get_clock().now().nanoseconds == ns
+                                and qm.get_clock().now().nanoseconds == ns)  # fmt: skip
+
+        def frame(ns, x):
+            at(ns)
+            T = base_pose(x, -1.0, 0.4)
+            depth, _ = _depth_msg(ns, T)
+            want = slam_node.frames + 1
+            assert h.spin_until(lambda: slam_node.frames == want and qm.frames == want,
+                                resend=lambda: (odom_pub.publish(_odom(ns, T)),
+                                                depth_pub.publish(depth)))  # fmt: skip
+
+        frame(20 * SEC, -1.0)
+        frame(21 * SEC, -0.8)
+        blocks = slam_node.tsdf.blocks_used
+        at(5 * SEC)  # 16 s back
+        assert slam_node.time.jumps == 1 and qm.time.jumps == 1
+        frame(6 * SEC, -0.6)
+        frame(7 * SEC, -0.4)
+        assert slam_node.frames == 4 and qm.frames == 4
+        assert slam_node.tsdf.blocks_used >= blocks, "the map before the jump is kept"
+        assert slam_node.rejects.counts["depth_stamp_not_newer"] == 0
+    finally:
+        h.close()
+        qm.destroy_node()

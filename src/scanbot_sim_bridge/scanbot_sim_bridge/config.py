@@ -378,6 +378,11 @@ class SimBridgeConfig:
     #: wall seconds to wait for the lockstep acknowledgement of one frame before going on
     #: (logged; a frame the chain dropped must not stall the simulation)
     lockstep_timeout_s: float = 2.0
+    #: a clock fault for robustness runs: once sim time reaches clock_jump_at_s (> 0), /clock
+    #: and every stamp jump by clock_jump_s (< 0: back in time) — once per world (a reset
+    #: re-arms it). 0 = never.
+    clock_jump_at_s: float = 0.0
+    clock_jump_s: float = 0.0
     world: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self):
@@ -402,6 +407,17 @@ class SimBridgeConfig:
             "lockstep_timeout_s",
         ):
             _pos(n, getattr(self, n))
+        _check(
+            isinstance(self.clock_jump_at_s, int | float) and 0.0 <= self.clock_jump_at_s < 1e6,
+            f"clock_jump_at_s: must be in [0, 1e6) s, got {self.clock_jump_at_s}",
+        )
+        _check(
+            isinstance(self.clock_jump_s, int | float)
+            and abs(self.clock_jump_s) < 1e6
+            and (self.clock_jump_s >= 0.0 or -self.clock_jump_s < self.clock_jump_at_s),
+            f"clock_jump_s: must be in (-clock_jump_at_s, 1e6) s (time cannot go below 0), "
+            f"got {self.clock_jump_s}",
+        )
         _check(
             isinstance(self.lockstep_type, str) and self.lockstep_type.count("/") == 2,
             f"lockstep_type: must be 'package/msg/Type', got {self.lockstep_type!r}",

@@ -155,6 +155,7 @@ class SimBridgeNode(Node):
         self._lock_since_ns = self._lock_resent_ns = self._steady.now().nanoseconds
         self._lock_frame_msgs: tuple = ()
         self._odom_msgs: tuple = ()  # the latest odometry and ground-truth messages
+        self._clock_jumped = False
         scene = load_scene(cfg)
         self.cfg = cfg
         self.world = SimWorld(scene, cfg.world)
@@ -187,7 +188,9 @@ class SimBridgeNode(Node):
         )
 
     def _on_lockstep(self, msg) -> None:
-        self._lock_acked_ns = max(self._lock_acked_ns, conv.time_to_ns(msg.header.stamp))
+        stamp = conv.time_to_ns(msg.header.stamp)
+        if stamp <= self.last_ns:  # later than our own clock: from before a jump back
+            self._lock_acked_ns = max(self._lock_acked_ns, stamp)
 
     def _lockstep_holding(self) -> bool:
         """True while sim time must stay put (lockstep: the chain is not up or has not yet
@@ -318,10 +321,15 @@ class SimBridgeNode(Node):
             v, om = 0.0, 0.0
         step = w.step(v, om)
         self.collisions_recent += int(step.collided)
+        c = self.cfg
+        if not self._clock_jumped and c.clock_jump_at_s > 0 and step.time_s >= c.clock_jump_at_s:
+            self._clock_jumped = True  # the clock fault (clock_jump_*): once per world
+            self.epoch_ns += round(c.clock_jump_s * 1e9)
+            self._lock_acked_ns = -1  # acknowledgements before the jump say nothing now
+            self.get_logger().warning(f"clock fault: sim time jumps by {c.clock_jump_s:+.1f} s")
         ns = self.epoch_ns + round(step.time_s * 1e9)
         self.last_ns = ns
         self.pub_clock.publish(ClockMsg(clock=conv.ns_to_time(ns)))
-        c = self.cfg
         r = c.world.robot.sim_rate_hz
         if publish_due(w.steps, c.odom_rate_hz, r):
             self._odom_msgs = (

@@ -345,3 +345,29 @@ def test_lockstep_type_is_validated(rclpy_context):
         make_node(rclpy_context, lockstep_topic="/x", lockstep_type="nav_msgs/msg/Nope")
     with pytest.raises(ValueError, match="lockstep_type"):
         make_node(rclpy_context, lockstep_topic="/x", lockstep_type="OccupancyGrid")
+
+
+def test_the_clock_fault_jumps_the_clock_once(rclpy_context):
+    """clock_jump_at_s / clock_jump_s: at 0.5 s of sim time /clock and the stamps jump back by
+    0.3 s, once; an impossible jump (below time 0) is refused with the parameter's name."""
+    sim = make_node(rclpy_context, clock_jump_at_s=0.5, clock_jump_s=-0.3)
+    probe = Probe(rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(sim)
+    ex.add_node(probe.node)
+    try:
+        assert spin_until(ex, lambda: sim.world.time_s > 1.2)
+        clocks = [conv.time_to_ns(m.clock) for m in probe.got["clock"]]
+        steps = np.diff(clocks)
+        back = np.flatnonzero(steps < 0)
+        assert len(back) == 1, steps
+        assert abs(steps[back[0]] + 0.3e9 - sim.world.dt_s * 1e9) < 1e6
+        assert (steps[steps > 0] < 0.05e9).all()
+    finally:
+        ex.shutdown()
+        probe.node.destroy_node()
+        sim.destroy_node()
+    with pytest.raises(ValueError, match="clock_jump_s"):
+        from scanbot_sim_bridge.config import SimBridgeConfig
+
+        SimBridgeConfig(clock_jump_at_s=5.0, clock_jump_s=-6.0)
