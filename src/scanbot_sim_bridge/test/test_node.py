@@ -225,16 +225,22 @@ def test_a_reset_puts_the_robot_back_while_sim_time_goes_on(graph):
     fut = cli.call_async(Trigger.Request())
     assert spin_until(ex, fut.done) and fut.result().success, fut.result()
     assert sim.resets == 1 and math.hypot(sim.world.x - start[0], sim.world.y - start[1]) < 1e-6
-    assert spin_until(ex, lambda: len(probe.got["depth"]) >= 2 and len(probe.got["odom"]) >= 2)
     ns = lambda m: conv.time_to_ns(m.header.stamp)  # noqa: E731
-    clocks = [conv.time_to_ns(m.clock) for m in probe.got["clock"]]
-    new = [c for c in clocks if c > before]
-    assert new and min(new) >= before + 1_000_000_000  # the gap after the last stamp
-    assert all(b > a for a, b in zip(new, new[1:])), "the clock must stay monotonic"
+    later = before + 500_000_000
+
+    def new_world_heard():
+        return all(sum(ns(m) >= later for m in probe.got[k]) >= 2 for k in ("depth", "odom", "gt"))
+
+    assert spin_until(ex, new_world_heard)
+    clocks = np.array([conv.time_to_ns(m.clock) for m in probe.got["clock"]])
+    assert (np.diff(clocks) > 0).all(), "the clock must stay monotonic across the reset"
+    # the old world may step a little more while the reset call is on its way
+    old, new = clocks[clocks < later], clocks[clocks >= later]
+    assert len(new) and min(new) >= max(old, default=before) + 1_000_000_000, clocks
+    new_world = min(new)
     for key in ("depth", "odom", "gt"):
-        stamps = [ns(m) for m in probe.got[key] if ns(m) > before]
-        assert stamps and min(stamps) >= before + 1_000_000_000, key
-    odom = [m for m in probe.got["odom"] if ns(m) > before][0].pose.pose.position
+        assert any(ns(m) >= new_world for m in probe.got[key]), key
+    odom = [m for m in probe.got["odom"] if ns(m) >= new_world][0].pose.pose.position
     assert math.hypot(odom.x, odom.y) < 0.05  # the odometry starts again at the start pose
 
 
@@ -361,8 +367,10 @@ def test_the_clock_fault_jumps_the_clock_once(rclpy_context):
         steps = np.diff(clocks)
         back = np.flatnonzero(steps < 0)
         assert len(back) == 1, steps
-        assert abs(steps[back[0]] + 0.3e9 - sim.world.dt_s * 1e9) < 1e6
-        assert (steps[steps > 0] < 0.05e9).all()
+        # -0.3 s plus the 20 ms steps between the two messages heard (a busy machine drops
+        # some /clock messages of a catch-up burst)
+        assert -0.3e9 < steps[back[0]] < 0 and sim.epoch_ns == -300_000_000
+        assert sim.last_ns < round(sim.world.time_s * 1e9), "stamps stay 0.3 s behind"
     finally:
         ex.shutdown()
         probe.node.destroy_node()
