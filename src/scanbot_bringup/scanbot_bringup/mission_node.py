@@ -228,6 +228,12 @@ class MissionRunner:
         infos = n.get_publishers_info_by_topic(n.cfg.navigation_result_topic)
         return {bytes(i.endpoint_gid) for i in infos}
 
+    def goal_readers(self, source: str) -> set[bytes]:
+        """GIDs of the subscriptions to the goal topic of ``source`` (roi / nbv)."""
+        n = self.node
+        topic = n.cfg.roi_goal_topic if source == "roi" else n.cfg.nbv_goal_topic
+        return {bytes(i.endpoint_gid) for i in n.get_subscriptions_info_by_topic(topic)}
+
     def reissue(self, source: str, goal) -> None:
         """Publish ``goal`` (x, y, yaw; NaN yaw = any heading) again on its ``source`` topic."""
         n = self.node
@@ -251,6 +257,8 @@ class MissionRunner:
         start = n.now_s()
         seen = since
         known = self.navigators()
+        readers = self.goal_readers(source)
+        restarted = False  # a new navigator instance appeared; its goal reader not yet seen
         while n.now_s() - start < n.cfg.goal_timeout_s and rclpy.ok(context=n.context):
             for r in n.results[seen:]:
                 if r.get("source") == source:
@@ -260,8 +268,15 @@ class MissionRunner:
             if goal is not None and n.cfg.reissue_goal_on_restart:
                 now = self.navigators()
                 if now - known and known:  # a new instance beside (or after) the known one
-                    self.reissue(source, goal)
+                    restarted = True
                 known |= now
+                # send the goal once the new instance's goal subscription is discovered too
+                # (in either order): a goal published before that match is lost (volatile QoS)
+                if restarted:
+                    now_readers = self.goal_readers(source)
+                    if now_readers - readers:
+                        self.reissue(source, goal)
+                        restarted, readers = False, now_readers
             self._report_progress()
             if n.mission.finished:
                 return False, "mission finished", None
