@@ -18,6 +18,9 @@ launch:
 # odometry_model (frame-to-model tracking against the TSDF, Kalman-fused with the odometry:
 # docs/perception.md; lower ATE than KISS-ICP on every drive measured) | odometry_icp (KISS-ICP)
 - arg: {name: pose_mode, default: odometry_model}
+# the map-frame pose of the odometry origin "[x, y, yaw]" (a known start pose; [0, 0, 0]: the
+# map frame is where the robot started)
+- arg: {name: odom_origin, default: "[0.0, 0.0, 0.0]"}
 - node:
     pkg: scanbot_perception
     exec: slam_fusion
@@ -25,6 +28,7 @@ launch:
     param:
     - {from: "$(find-pkg-share scanbot_perception)/config/slam_fusion.yaml"}
     - {name: pose.mode, value: $(var pose_mode)}
+    - {name: odom_origin_xyyaw, value: $(var odom_origin)}
     - {name: depth_decimation, value: $(var depth_decimation)}
     - {name: output_dir, value: $(var run_dir)}
     - {name: depth_topic, value: $(var depth_topic)}

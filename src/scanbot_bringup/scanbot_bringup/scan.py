@@ -164,6 +164,10 @@ def _map_args(split: str, seed: int) -> dict[str, str]:
 
 def add_scan_arguments(p: argparse.ArgumentParser) -> None:
     """The options of a graph scan (``scanbot scan`` and ``scanbot soak`` share them)."""
+    p.add_argument("--graph", default="sim", choices=["sim", "robot"],
+                   help="sim: sim.launch.yaml; robot: robot.launch.yaml as a Fetch runs it, "
+                        "fed by the simulator under the Fetch's topic names at 640 x 480 "
+                        "(estimated poses only; the default planners)")  # fmt: skip
     p.add_argument("--split", default="small")
     p.add_argument("--seed", type=int, default=100_000)
     p.add_argument("--pose-mode", default="external",
@@ -227,10 +231,51 @@ def resolve_models(a, p: argparse.ArgumentParser) -> tuple[str, str]:
     return model, local_model
 
 
+#: what the robot graph's recorder adds when the simulator stands in for the Fetch: the ground
+#: truth and the object map the evaluation reads (a robot has neither in its bag)
+ROBOT_GRAPH_EVAL_TOPICS = ("/sim/ground_truth/odom:nav_msgs/msg/Odometry",
+                           "/scanbot/object_map:sensor_msgs/msg/PointCloud2@30.0")  # fmt: skip
+
+
+def robot_graph(a, run_dir: Path):
+    """robot.launch.yaml — the graph a Fetch runs, its topic names, 640 × 480 head camera,
+    control on odometry + map→odom — fed by fetch_sim.launch.yaml (the simulator under the
+    Fetch's names and resolution), the odometry anchored at the scene's start pose."""
+    from dataclasses import replace
+
+    from scanbot_bringup.graph import Graph, find_pkg_share, load_graph
+
+    share = find_pkg_share("scanbot_bringup") / "launch"
+    robot = load_graph(share / "robot.launch.yaml", {
+        "run_dir": str(run_dir), "pose_mode": a.pose_mode,
+        "max_distance_m": str(a.max_distance_m), **_slam_args(a.split, a.seed)})  # fmt: skip
+    sim = load_graph(share / "fetch_sim.launch.yaml", {
+        "split": a.split, "seed": str(a.seed), "real_time_factor": str(a.real_time_factor)})  # fmt: skip
+    sensor = _sensor_args(a.split, a.seed, a.sensor, a.pose_mode)  # the evaluation's sensor
+    camera = {
+        "camera_min_range_m": "camera.min_range_m",
+        "camera_max_range_m": "camera.max_range_m",
+    }
+    sim_nodes = tuple(replace(n, params=(*n.params, *((camera.get(k, f"noise.{k}"), v)
+                                                       for k, v in sensor.items())))
+                      for n in sim.nodes)  # fmt: skip
+    nodes = []
+    for n in robot.nodes:
+        if n.name == "recorder":
+            params = tuple((k, [*v, *ROBOT_GRAPH_EVAL_TOPICS] if k == "topics" else v)
+                           for k, v in n.params)  # fmt: skip
+            n = replace(n, params=params)
+        nodes.append(n)
+    return Graph((*sim_nodes, *nodes), {**sim.args, **robot.args}, "robot + fetch_sim")
+
+
 def build_graph(a, run_dir: Path, model: str, local_model: str, scans: int = 1):
-    """sim.launch.yaml with the arguments of the scan ``a`` (and ``scans`` in one graph)."""
+    """sim.launch.yaml with the arguments of the scan ``a`` (and ``scans`` in one graph);
+    with ``a.graph == "robot"`` the robot graph fed by the simulator (:func:`robot_graph`)."""
     from scanbot_bringup.graph import find_pkg_share, load_graph
 
+    if getattr(a, "graph", "sim") == "robot":
+        return robot_graph(a, run_dir)
     return load_graph(
         find_pkg_share("scanbot_bringup") / "launch" / "sim.launch.yaml",
         {"split": a.split, "seed": str(a.seed), "run_dir": str(run_dir),
@@ -255,6 +300,12 @@ def main(argv=None) -> int:
     from scanbot_common.dds import allocate_domain_id
 
     model, local_model = resolve_models(a, p)
+    if a.graph == "robot" and (a.pose_mode == "external" or model or local_model
+                               or a.clock_jump_at_s):  # fmt: skip
+        p.error(
+            "--graph robot: the robot graph has no ground-truth pose, learned-policy or "
+            "clock-fault options: use --pose-mode odometry_model or odometry_icp"
+        )
     run_dir = Path(a.out or f"runs/{time.strftime('%Y%m%d_%H%M%S')}").resolve()
     if (run_dir / "bag").exists():
         p.error(f"{run_dir} already holds a run; choose another --out")

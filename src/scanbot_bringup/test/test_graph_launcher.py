@@ -172,9 +172,11 @@ def test_shipped_graph_files_parse_and_resolve():
     from scanbot_bringup.graph import find_executable, find_pkg_share
 
     share = find_pkg_share("scanbot_bringup")
-    for name in ("sim.launch.yaml", "robot.launch.yaml"):
-        g = load_graph(share / "launch" / name, {"run_dir": "/tmp/x"})
-        assert sum(n.on_exit_shutdown for n in g.nodes) == 1
+    for name in ("sim.launch.yaml", "robot.launch.yaml", "fetch_sim.launch.yaml"):
+        g = load_graph(
+            share / "launch" / name, {"run_dir": "/tmp/x"} if "fetch" not in name else {}
+        )
+        assert sum(n.on_exit_shutdown for n in g.nodes) == (0 if "fetch" in name else 1)
         for n in g.nodes:
             exe = find_executable(n.pkg, n.exec)
             node_command(n, exe)  # every params file exists
@@ -292,3 +294,31 @@ def test_every_sensor_argument_of_a_scan_is_an_argument_of_the_sim_graph():
             for k, v in args.items():
                 if not k.startswith("camera_"):
                     assert params[f"noise.{k}"] == v, k
+
+
+def test_the_robot_graph_fed_by_the_simulator_under_the_fetchs_names(tmp_path):
+    """scan --graph robot: robot.launch.yaml's nodes as they are, plus the simulator publishing
+    the head camera at 640 x 480 under /head_camera/depth_registered/*, with the evaluation's
+    sensor model, and the recorder also keeping the ground truth for the metrics."""
+    import argparse
+
+    from scanbot_bringup.scan import ROBOT_GRAPH_EVAL_TOPICS, add_scan_arguments, build_graph
+
+    p = argparse.ArgumentParser()
+    add_scan_arguments(p)
+    a = p.parse_args(["--graph", "robot", "--pose-mode", "odometry_model"])
+    g = build_graph(a, tmp_path, "", "")
+    by = {n.name: n for n in g.nodes}
+    sim, slam, rec = by["sim_bridge"], by["slam_fusion"], by["recorder"]
+    params = dict(sim.params)
+    assert (params["camera.width_px"], params["camera.height_px"]) == ("640", "480")
+    assert dict(sim.remaps)["/camera/depth/image_raw"] == "/head_camera/depth_registered/image_raw"
+    assert float(params["noise.depth_sigma_base_m"]) > 0  # the realistic sensor
+    slam_p = dict(slam.params)
+    assert slam_p["depth_topic"] == "/head_camera/depth_registered/image_raw"
+    assert slam_p["depth_decimation"] == "5" and slam_p["pose.mode"] == "odometry_model"
+    assert slam_p["odom_origin_xyyaw"] != "[0.0, 0.0, 0.0]", "anchored at the scene's start"
+    assert dict(by["navigator"].params)["node.pose_source"] == "odometry_tf"
+    topics = dict(rec.params)["topics"]
+    assert all(t in topics for t in ROBOT_GRAPH_EVAL_TOPICS)
+    assert "/head_camera/depth_registered/image_raw:sensor_msgs/msg/Image" in topics
