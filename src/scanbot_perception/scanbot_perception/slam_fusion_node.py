@@ -156,6 +156,8 @@ class SlamFusionNode(Node):
         self.trajectory: list[tuple[int, np.ndarray]] = []
         self._published_frames = -1
         self._checkpointed_frames = -1
+        #: the last fused frame's (stamp, pose message, frame cloud message)
+        self._last_outputs: tuple | None = None
 
     def _clear_time_order(self) -> None:
         """Forget the buffered odometry and frames and the last frame's stamp."""
@@ -344,7 +346,10 @@ class SlamFusionNode(Node):
             return
         newest = max(self.last_depth_ns or -1, self._pending[0] if self._pending else -1)
         if newest >= 0 and stamp <= newest:
-            self.rejects("depth_stamp_not_newer", f"{stamp} ns ≤ last {newest} ns")
+            if self._republish_last(stamp):
+                self.rejects("depth_frame_repeated", f"{stamp} ns: its outputs published again")
+            else:
+                self.rejects("depth_stamp_not_newer", f"{stamp} ns ≤ last {newest} ns")
             return
         intr = self.intrinsics
         if depth.shape != (intr.height, intr.width):
@@ -417,13 +422,25 @@ class SlamFusionNode(Node):
         self.degraded += int(est.degraded)
         self.last_reason = est.reason
         self.trajectory.append((stamp, est.T_map_base))
-        self.pose_pub.publish(
-            cv.transform_to_odometry(
-                est.T_map_base, self.cfg.map_frame, self.cfg.base_frame, stamp
-            )
-        )
-        self.cloud_pub.publish(cv.points_to_cloud(pts, self.cfg.map_frame, stamp, inst))
+        pose = cv.transform_to_odometry(est.T_map_base, self.cfg.map_frame, self.cfg.base_frame,
+                                        stamp)  # fmt: skip
+        cloud = cv.points_to_cloud(pts, self.cfg.map_frame, stamp, inst)
+        self._last_outputs = (stamp, pose, cloud)
+        self.pose_pub.publish(pose)
+        self.cloud_pub.publish(cloud)
         self._publish_map_odom(stamp, est.T_map_base)
+
+    def _republish_last(self, stamp: int) -> bool:
+        """The frame of ``stamp`` again (a lockstep simulator re-sends a frame whose
+        acknowledgement never came, e.g. when the quality map's subscription was not yet
+        matched as the first frame's cloud went out): publish that frame's pose and cloud again,
+        without fusing anything. True when ``stamp`` is the last fused frame's."""
+        last = self._last_outputs
+        if last is None or last[0] != stamp:
+            return False
+        self.pose_pub.publish(last[1])
+        self.cloud_pub.publish(last[2])
+        return True
 
     def _publish_map_odom(self, stamp: int, T_map_base: np.ndarray) -> None:
         """REP-105: map→odom = T_map_base · T_odom_base⁻¹ with the odometry of this stamp. When

@@ -203,14 +203,22 @@ def test_slam_fusion_skips_bad_input_and_keeps_its_map(slam):
     bad.append(
         ("empty_frame", cv.numpy_to_image(np.zeros((60, 80), np.uint16), "16UC1", "cam", 2 * SEC))
     )
-    # repeated and older stamps
-    bad.append(("depth_stamp_not_newer", _depth_msg(1 * SEC)[0]))
+    # the last fused frame again (a lockstep simulator re-sending a frame whose
+    # acknowledgement never came): not fused again, but its pose and cloud go out again —
+    # before, the re-sent first frame was refused and a graph whose quality map missed that
+    # frame's cloud waited for an acknowledgement that never came (killtable run, 2026-12-17)
+    poses = len(slam.got["/scanbot/pose"])
+    bad.append(("depth_frame_repeated", _depth_msg(1 * SEC)[0]))
+    # an older stamp
     bad.append(("depth_stamp_not_newer", _depth_msg(SEC // 2)[0]))
     # no odometry near the stamp
     bad.append(("no_pose", _depth_msg(50 * SEC)[0]))
     for reason, msg in bad:
         expect(reason, lambda msg=msg: depth_pub.publish(msg))
         assert _map_state(node) == state, f"{reason}: the map changed"
+    assert slam.spin_until(lambda: len(slam.got["/scanbot/pose"]) > poses)
+    again = slam.got["/scanbot/pose"][-1]
+    assert cv.time_to_ns(again.header.stamp) == 1 * SEC, "the repeated frame's own pose"
 
     # bad odometry: NaN pose, non-unit quaternion, repeated and older stamps
     o = _odom(3 * SEC, T0)
