@@ -9,6 +9,7 @@ so RViz and Foxglove place every frame of the bag.
 Parameters: ``bag_path`` (directory to create), ``topics`` (``"name:pkg/msg/Type"`` strings,
 optionally ``"name:pkg/msg/Type@period_s"``: at most one message per period of node-clock time,
 the newest held back one always written at close, so a map's final state is in the bag),
+Log times are the node clock minus its jumps (``JumpAwareTime``), monotonic when /clock jumps.
 ``segment_s`` (durability granularity: a SIGKILL loses at most this much) and ``compression``
 (``zstd`` MCAP chunk compression, the default, or ``none``). Started with
 ``restore_checkpoint`` (the launcher adds it on a respawn) it records into the next free
@@ -29,6 +30,7 @@ from rclpy.node import Node
 
 from scanbot_bringup.core.bag import TYPESTORE, BagRecorder, make_qos
 from scanbot_common import qos
+from scanbot_common.node_utils import JumpAwareTime
 
 DEFAULT_TOPICS = [
     "/tf:tf2_msgs/msg/TFMessage",
@@ -137,6 +139,7 @@ class RecorderNode(Node):
         self.bag = BagRecorder(path, segment_s=float(p["segment_s"]),
                                compression=str(p["compression"]))  # fmt: skip
         self.counts: dict[str, int] = {}
+        self.time = JumpAwareTime(self)
         self.periods_ns: dict[str, int] = {}
         self._last_ns: dict[str, int] = {}  # throttled topics: stamp of the last written message
         self._held: dict[str, tuple[int, bytes]] = {}  # ... and the newest one held back
@@ -153,7 +156,10 @@ class RecorderNode(Node):
         self.get_logger().info(f"recording {len(p['topics'])} topics into {path}")
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        """The log time of a message: the node clock minus its jumps, so the bag's time stays
+        monotonic (and a throttle period stays a period) when /clock jumps; each message
+        keeps its own header stamp."""
+        return self.time.now_ns()
 
     def _on_raw(self, topic: str, raw: bytes) -> None:
         stamp = self._now_ns()

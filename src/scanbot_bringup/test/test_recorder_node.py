@@ -158,3 +158,44 @@ def test_a_respawned_recorder_goes_on_in_the_next_bag(rclpy_context, tmp_path):
     with pytest.raises(FileExistsError):
         RecorderNode(context=rclpy_context, parameter_overrides=[
             Parameter("bag_path", value=str(bag)), Parameter("topics", value=topics)])  # fmt: skip
+
+
+def test_the_bags_log_time_stays_monotonic_when_the_clock_jumps_back(rclpy_context, tmp_path):
+    """/clock 30 s back mid-recording: the log times go on from where they were (the jump is
+    not elapsed time), the messages keep their own stamps; before, the bag's time went back
+    and a reader in time order interleaved the two halves of the run."""
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+
+    pub_node = rclpy.create_node("pub", context=rclpy_context)
+    rec = RecorderNode(context=rclpy_context, parameter_overrides=[
+        Parameter("bag_path", value=str(tmp_path / "bag")),
+        Parameter("topics", value=["/odom:nav_msgs/msg/Odometry"]),
+        Parameter("use_sim_time", value=True)])  # fmt: skip
+    clock = pub_node.create_publisher(Clock, "/clock", 10)
+    odom_pub = pub_node.create_publisher(Odometry, "/odom", qos.COMMAND)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(rec)
+    ex.add_node(pub_node)
+    deadline = time.monotonic() + 10
+    while odom_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.05)
+    stamps = [40 + 0.1 * i for i in range(10)] + [10 + 0.1 * i for i in range(10)]
+    for t in stamps:
+        ns = round(t * 1e9)
+        clock.publish(Clock(clock=cv.ns_to_time(ns)))
+        end = time.monotonic() + 2
+        while rec.get_clock().now().nanoseconds != ns and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        odom_pub.publish(cv.transform_to_odometry(se2_to_matrix(t, 0.0, 0.0), "odom",
+                                                  "base_link", ns))  # fmt: skip
+        for _ in range(3):
+            ex.spin_once(timeout_sec=0.01)
+    _spin_then_close(ex, rec, pub_node, lambda: rec.counts.get("/odom", 0) >= 20)
+    with Reader(tmp_path / "bag") as r:
+        rows = [(ts, TYPESTORE.deserialize_cdr(raw, c.msgtype).header.stamp.sec)
+                for c, ts, raw in r.messages()]  # fmt: skip
+    assert len(rows) == 20
+    log = [ts for ts, _ in rows]
+    assert log == sorted(log) and log[-1] - log[0] < 3e9, "no jump in the bag's time"
+    assert [sec for _, sec in rows][10:] == [10] * 10, "the messages keep their own stamps"
