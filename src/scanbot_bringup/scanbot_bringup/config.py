@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
+
+_SERVICE_NAME = re.compile(r"/[A-Za-z_][A-Za-z0-9_/]*")
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,11 @@ class MissionNodeConfig:
     def __post_init__(self):
         if self.scans < 1:
             raise ValueError(f"scans: must be ≥ 1, got {self.scans}")
+        for field_name in ("save_services", "reset_services"):
+            for name in getattr(self, field_name):
+                if not _SERVICE_NAME.fullmatch(name) or "//" in name or name.endswith("/"):
+                    raise ValueError(f"{field_name}: {name!r} is not an absolute ROS service "
+                                     "name (/a/b: letters, digits, _ and /)")  # fmt: skip
         if self.look_around_steps < 0:
             raise ValueError("look_around_steps: must be ≥ 0")
         for n in ("startup_timeout_s", "goal_timeout_s", "progress_period_s", "input_wait_s"):

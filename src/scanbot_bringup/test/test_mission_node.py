@@ -227,3 +227,19 @@ def test_a_failed_reset_ends_the_run_before_the_next_scan(rclpy_context):
     assert _run(node, graph) == 1
     assert graph.resets == ["/test/reset_nav", "/test/reset_map"] and graph.calls == 1
     assert graph.saved == 1 and node.mission.stats.rois == 0  # scan 2 never started
+
+
+def test_service_names_are_checked_when_the_node_starts():
+    """A bad reset service name would have raised in create_client after the first scan."""
+    import pytest
+
+    from scanbot_bringup.config import MissionNodeConfig
+
+    for bad in ("navigator/reset", "/a//b", "/a/", "/9x", "/a b"):
+        with pytest.raises(ValueError, match="reset_services"):
+            MissionNodeConfig(reset_services=(bad,))
+    with pytest.raises(ValueError, match="save_services"):
+        MissionNodeConfig(save_services=("",))
+    with pytest.raises(ValueError, match="scans"):
+        MissionNodeConfig(scans=0)
+    assert MissionNodeConfig(scans=3).reset_services[0] == "/navigator/reset"
