@@ -269,3 +269,27 @@ def test_offered_qos_is_written_in_rosbag2_form_and_kept_by_consolidation(tmp_pa
     assert by_topic["/odom"][0].reliability == QosReliability.BEST_EFFORT
     with pytest.raises(ValueError, match="unknown policy"):
         make_qos("sometimes", "volatile", 1)
+
+
+def test_metadata_appended_incrementally_equals_the_whole_document(tmp_path):
+    """metadata.yaml is rewritten at every segment with its per-segment lists appended as
+    pre-rendered YAML (a whole-document dump grew to 223 ms per segment after 40 min): the
+    result parses to exactly what a whole dump of the same entries gives."""
+    bag = tmp_path / "bag"
+    text = TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/String"](data="a"),
+                                   "std_msgs/msg/String")  # fmt: skip
+    _three_segments(bag, "/chatter", lambda rec, i: rec.write(
+        "/chatter", 1_000_000_000 + i * 100_000_000, text))  # fmt: skip
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    files = meta["files"]
+    assert [f["path"] for f in files] == meta["relative_file_paths"] == [
+        f"bag_{k}.mcap" for k in range(len(files))]  # fmt: skip
+    assert (
+        len(files) == 3 and sum(f["message_count"] for f in files) == meta["message_count"] == 60
+    )
+    starts = [f["starting_time"]["nanoseconds_since_epoch"] for f in files]
+    ends = [s + f["duration"]["nanoseconds"] for s, f in zip(starts, files, strict=True)]
+    assert meta["starting_time"]["nanoseconds_since_epoch"] == min(starts)
+    assert meta["duration"]["nanoseconds"] == max(ends) - min(starts)
+    assert {t["topic_metadata"]["name"]: t["message_count"]
+            for t in meta["topics_with_message_count"]} == {"/odom": 30, "/chatter": 30}  # fmt: skip

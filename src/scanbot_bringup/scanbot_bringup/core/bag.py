@@ -71,6 +71,11 @@ def _yaml_dump(data) -> str:
     return yaml.dump(data, Dumper=dumper, sort_keys=False, default_flow_style=False)
 
 
+def _indent(text: str, n: int) -> str:
+    pad = " " * n
+    return "".join(pad + line if line.strip() else line for line in text.splitlines(True))
+
+
 class BagRecorder:
     """Write CDR messages into a segmented rosbag2 bag at ``path`` (must not exist).
 
@@ -101,6 +106,14 @@ class BagRecorder:
         self._seg_index = 0
         self._seg_started = 0.0
         self._files: list[dict] = []  # the metadata's "files" entries of the closed segments
+        # ... and their YAML, rendered once each: rewriting metadata.yaml at every segment from
+        # the whole list cost O(segments) — 12 ms per 1 s segment at the start, 223 ms after
+        # 40 min (bench/bench_bag_metadata.py) — so only the small rest is dumped each time
+        self._files_yaml: list[str] = []
+        self._paths_yaml: list[str] = []
+        self._start_ns: int | None = None
+        self._end_ns = 0
+        self._messages = 0
         self._counts: dict[str, int] = {}  # messages per topic in closed segments
         self.closed = False
 
@@ -175,22 +188,27 @@ class BagRecorder:
         seg.finish()
         dst_name = f"{self.name}_{self._seg_index}.mcap"
         os.replace(seg.path, self.path / dst_name)
-        self._files.append({
+        entry = {
             "path": dst_name,
             "starting_time": {"nanoseconds_since_epoch": seg.start_ns},
             "duration": {"nanoseconds": seg.end_ns - seg.start_ns},
             "message_count": seg.count,
-        })  # fmt: skip
+        }  # fmt: skip
+        self._files.append(entry)
+        self._files_yaml.append(_indent(_yaml_dump([entry]), 2))
+        self._paths_yaml.append(_indent(_yaml_dump([dst_name]), 2))
+        self._start_ns = seg.start_ns if self._start_ns is None else min(self._start_ns,
+                                                                          seg.start_ns)  # fmt: skip
+        self._end_ns = max(self._end_ns, seg.end_ns)
+        self._messages += seg.count
         for topic, n in seg.counts.items():
             self._counts[topic] += n
         self._seg_index += 1
         self._write_metadata()
 
     def _write_metadata(self) -> None:
-        start = min((f["starting_time"]["nanoseconds_since_epoch"] for f in self._files),
-                    default=0)  # fmt: skip
-        end = max((f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"]
-                   for f in self._files), default=0)  # fmt: skip
+        start = self._start_ns if self._start_ns is not None else 0
+        end = self._end_ns if self._files else 0
         topics = [
             {"topic_metadata": {"name": t, "type": m, "serialization_format": "cdr",
                                 "offered_qos_profiles": dump_qos_v9(self._qos[t]),
@@ -203,18 +221,22 @@ class BagRecorder:
             "storage_identifier": "mcap",
             "duration": {"nanoseconds": end - start},
             "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": sum(f["message_count"] for f in self._files),
+            "message_count": self._messages,
             "topics_with_message_count": topics,
             "compression_format": "",
             "compression_mode": "",
-            "relative_file_paths": [f["path"] for f in self._files],
-            "files": self._files,
             "custom_data": {"recorder": "scanbot_bringup.core.bag",
                             "mcap_chunk_compression": self.compression},
             "ros_distro": "jazzy",
         }  # fmt: skip
+        # the two per-segment lists are appended as pre-rendered YAML (same document as
+        # dumping them in place; tested against that)
+        text = _yaml_dump({"rosbag2_bagfile_information": info})
+        for key, items in (("relative_file_paths", self._paths_yaml),
+                           ("files", self._files_yaml)):  # fmt: skip
+            text += f"  {key}:" + (" []\n" if not items else "\n" + "".join(items))
         tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(_yaml_dump({"rosbag2_bagfile_information": info}))
+        tmp.write_text(text)
         os.replace(tmp, self.path / "metadata.yaml")
 
 
