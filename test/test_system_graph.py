@@ -253,7 +253,7 @@ def test_slam_fusion_killed_mid_scan_is_respawned_and_the_scan_completes(graph_s
         lines.append(line)
         # well into the scan (a checkpoint every 10 s of wall time has been written by then)
         if not killed and "distance 15." in line and "[progress]" in line:
-            pid = pid_of("slam_fusion", run)
+            pid = pid_of("slam_fusion", proc.pid)
             assert pid is not None, "slam_fusion not found"
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)

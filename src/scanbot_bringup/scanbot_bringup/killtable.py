@@ -39,17 +39,18 @@ RESTORED_MARK = {
 }
 
 
-def pid_of(node: str, run_dir: Path) -> int | None:
-    """The pid of ``node`` of the graph writing into ``run_dir`` (its command line names both)."""
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
-            continue
+def pid_of(node: str, root_pid: int) -> int | None:
+    """The pid of ``node`` among the descendants of ``root_pid`` (the ``scanbot scan``
+    process whose launcher started the graph): the process whose command line names it."""
+    from scanbot_bringup.soak import process_tree
+
+    for pid in process_tree(root_pid)[1:]:  # not the root itself
         try:
             cmd = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
         except OSError:
             continue
-        if f"__node:={node}" in cmd and str(run_dir) in cmd:
-            return int(pid)
+        if f"__node:={node}" in cmd:
+            return pid
     return None
 
 
@@ -72,7 +73,7 @@ def run_case(run_dir: Path, a, node: str | None) -> dict:
             continue
         p = parse_progress(line)
         if p is not None and "[mission]" in line and (p["distance_m"] or 0.0) >= a.at_m:
-            pid = pid_of(node, run_dir)
+            pid = pid_of(node, proc.pid)
             if pid is not None:
                 os.kill(pid, signal.SIGKILL)
                 killed_at = p["distance_m"]
@@ -143,8 +144,9 @@ def main(argv=None) -> int:
     rows = json.loads(done_path.read_text())["rows"] if done_path.is_file() else []
     for node in [None, *nodes]:
         name = node or "undisturbed"
-        if any(r["node"] == (node or "(none)") and r.get("termination") for r in rows):
-            continue  # finished before
+        if any(r["node"] == (node or "(none)") and r.get("termination")
+               and (node is None or r.get("killed_at_m") is not None) for r in rows):  # fmt: skip
+            continue  # finished before (and, for a node, killed)
         rows = [r for r in rows if r["node"] != (node or "(none)")]
         run_dir = out / name
         if run_dir.exists():  # an interrupted attempt: start that row again

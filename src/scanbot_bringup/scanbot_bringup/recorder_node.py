@@ -100,14 +100,23 @@ def continuation_path(bag_path) -> str:
     return str(base.with_name(f"{base.name}.{n}"))
 
 
-def topic_qos(name: str):
+#: message types recorded best-effort on any topic not listed above: sensor streams, which
+#: drivers publish best-effort (SensorDataQoS) or reliable — a best-effort subscription
+#: matches both (a reliable one refused the Fetch head camera's best-effort stream)
+SENSOR_TYPES = {"sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo",
+                "sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/PointCloud2",
+                "sensor_msgs/msg/LaserScan"}  # fmt: skip
+
+
+def topic_qos(name: str, msgtype: str = ""):
     """The profile a topic's publishers offer (and the recorder subscribes with)."""
     if name == "/tf":
         return qos.TF
     if name == "/tf_static":
         return qos.TF_STATIC
-    return (qos.LATCHED if name in LATCHED_TOPICS
-            else qos.SENSOR if name in SENSOR_TOPICS else qos.COMMAND)  # fmt: skip
+    if name in LATCHED_TOPICS:
+        return qos.LATCHED
+    return qos.SENSOR if name in SENSOR_TOPICS or msgtype in SENSOR_TYPES else qos.COMMAND
 
 
 def bag_qos(profile):
@@ -147,7 +156,7 @@ class RecorderNode(Node):
             name, msgtype, period = parse_topic(spec)
             if period > 0:
                 self.periods_ns[name] = round(period * 1e9)
-            profile = topic_qos(name)
+            profile = topic_qos(name, msgtype)
             self.bag.add_topic(name, msgtype, bag_qos(profile))
             self.create_subscription(
                 message_class(msgtype), name, lambda raw, n=name: self._on_raw(n, raw),

@@ -1,26 +1,35 @@
 """The kill -9 table's parts: finding a node's process, the table, the argument checks."""
 
+import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
 from scanbot_bringup.killtable import main, pid_of, table
 
 
-def test_pid_of_finds_the_node_of_this_run_only(tmp_path):
+def test_pid_of_finds_the_node_among_the_descendants_of_the_scan_only(tmp_path):
+    """The node of this scan's graph (a grandchild here, as launcher → node), not a process of
+    the same node name elsewhere; the navigator's command line names no run directory, so
+    only the process tree tells them apart (before, its row was never killed)."""
     code = "import time; time.sleep(30)"
-    mine = subprocess.Popen([sys.executable, "-c", code, "--ros-args", "-r", "__node:=navigator",
-                             "-p", f"out:={tmp_path}/run"])  # fmt: skip
-    other = subprocess.Popen([sys.executable, "-c", code, "--ros-args", "-r",
-                              "__node:=navigator", "-p", f"out:={tmp_path}/other"])  # fmt: skip
+    node = [sys.executable, "-c", code, "--ros-args", "-r", "__node:=navigator"]
+    parent = subprocess.Popen([sys.executable, "-c",
+                               f"import subprocess, time; subprocess.Popen({node!r}); time.sleep(30)"])  # fmt: skip
+    other = subprocess.Popen(node)
     try:
-        time.sleep(0.3)
-        assert pid_of("navigator", tmp_path / "run") == mine.pid
-        assert pid_of("quality_map", tmp_path / "run") is None
+        time.sleep(0.5)
+        pid = pid_of("navigator", parent.pid)
+        assert pid is not None and pid not in (parent.pid, other.pid)
+        assert "__node:=navigator" in Path(f"/proc/{pid}/cmdline").read_text(errors="replace")
+        assert pid_of("quality_map", parent.pid) is None
     finally:
-        for p in (mine, other):
+        if pid is not None:
+            os.kill(pid, 9)
+        for p in (parent, other):
             p.kill()
             p.wait()
 

@@ -200,7 +200,8 @@ class SimBridgeNode(Node):
             return False
         now = self._steady.now().nanoseconds
         if self._lock_frame_ns is None:  # before the first step: wait for the chain
-            up = self.count_subscribers("/camera/depth/image_raw") > 0 and (
+            # the depth topic as remapped (the Fetch's /head_camera/... in fetch_sim)
+            up = self.count_subscribers(self.pub_depth.topic_name) > 0 and (
                 self.count_publishers(c.lockstep_topic) > 0
             )
             waited = (now - self._lock_since_ns) * 1e-9
