@@ -12,6 +12,9 @@ launch:
 - arg: {name: width_px, default: "640"}
 - arg: {name: height_px, default: "480"}
 - arg: {name: hfov_deg, default: "58.0"}
+# the head tilted down (a level 58 deg camera at 1.25 m sees the floor only beyond 3 m): the
+# robot graph's slam_fusion gets the matching mount (scan --graph robot computes it)
+- arg: {name: tilt_deg, default: "25.0"}
 - arg: {name: lockstep_topic, default: /scanbot/occupancy}
 - arg: {name: depth_topic, default: /head_camera/depth_registered/image_raw}
 - arg: {name: camera_info_topic, default: /head_camera/depth_registered/camera_info}
@@ -29,6 +32,7 @@ launch:
     - {name: camera.width_px, value: $(var width_px)}
     - {name: camera.height_px, value: $(var height_px)}
     - {name: camera.hfov_deg, value: $(var hfov_deg)}
+    - {name: camera.tilt_deg, value: $(var tilt_deg)}
     - {name: noise.seed, value: $(var seed)}
     remap:
     - {from: /camera/depth/image_raw, to: $(var depth_topic)}

@@ -21,6 +21,11 @@ launch:
 # the map-frame pose of the odometry origin "[x, y, yaw]" (a known start pose; [0, 0, 0]: the
 # map frame is where the robot started)
 - arg: {name: odom_origin, default: "[0.0, 0.0, 0.0]"}
+# the depth camera's optical frame in base_link: "[x, y, z]" and roll, pitch, yaw (fixed
+# axes x-y-z) — the default is level at 1.25 m; a Fetch head tilted down by t degrees has roll
+# -(90 + t) deg (e.g. 25 deg: [-2.0071, 0.0, -1.5708])
+- arg: {name: camera_xyz, default: "[0.0, 0.0, 1.25]"}
+- arg: {name: camera_rpy, default: "[-1.570796, 0.0, -1.570796]"}
 - node:
     pkg: scanbot_perception
     exec: slam_fusion
@@ -29,6 +34,8 @@ launch:
     - {from: "$(find-pkg-share scanbot_perception)/config/slam_fusion.yaml"}
     - {name: pose.mode, value: $(var pose_mode)}
     - {name: odom_origin_xyyaw, value: $(var odom_origin)}
+    - {name: camera_xyz_m, value: $(var camera_xyz)}
+    - {name: camera_rpy_rad, value: $(var camera_rpy)}
     - {name: depth_decimation, value: $(var depth_decimation)}
     - {name: output_dir, value: $(var run_dir)}
     - {name: depth_topic, value: $(var depth_topic)}

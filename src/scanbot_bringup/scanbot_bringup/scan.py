@@ -237,6 +237,20 @@ ROBOT_GRAPH_EVAL_TOPICS = ("/sim/ground_truth/odom:nav_msgs/msg/Odometry",
                            "/scanbot/object_map:sensor_msgs/msg/PointCloud2@30.0")  # fmt: skip
 
 
+def _camera_mount_args(sim_graph) -> dict[str, str]:
+    """robot.launch.yaml's camera_xyz / camera_rpy for the camera fetch_sim.launch.yaml
+    simulates (its tilt and height), as a robot's URDF would give them."""
+    from scipy.spatial.transform import Rotation
+
+    from scanbot_sim_bridge.config import CameraConfig
+
+    g = sim_graph.args
+    T = CameraConfig(hfov_deg=float(g["hfov_deg"]), tilt_deg=float(g["tilt_deg"])).T_base_camera()
+    rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz")  # slam_fusion's mount convention
+    return {"camera_xyz": "[" + ", ".join(f"{v:.6f}" for v in T[:3, 3]) + "]",
+            "camera_rpy": "[" + ", ".join(f"{v:.6f}" for v in rpy) + "]"}  # fmt: skip
+
+
 def robot_graph(a, run_dir: Path):
     """robot.launch.yaml — the graph a Fetch runs, its topic names, 640 × 480 head camera,
     control on odometry + map→odom — fed by fetch_sim.launch.yaml (the simulator under the
@@ -246,11 +260,12 @@ def robot_graph(a, run_dir: Path):
     from scanbot_bringup.graph import Graph, find_pkg_share, load_graph
 
     share = find_pkg_share("scanbot_bringup") / "launch"
-    robot = load_graph(share / "robot.launch.yaml", {
-        "run_dir": str(run_dir), "pose_mode": a.pose_mode,
-        "max_distance_m": str(a.max_distance_m), **_slam_args(a.split, a.seed)})  # fmt: skip
     sim = load_graph(share / "fetch_sim.launch.yaml", {
         "split": a.split, "seed": str(a.seed), "real_time_factor": str(a.real_time_factor)})  # fmt: skip
+    robot = load_graph(share / "robot.launch.yaml", {
+        "run_dir": str(run_dir), "pose_mode": a.pose_mode,
+        "max_distance_m": str(a.max_distance_m), **_slam_args(a.split, a.seed),
+        **_camera_mount_args(sim)})  # fmt: skip
     sensor = _sensor_args(a.split, a.seed, a.sensor, a.pose_mode)  # the evaluation's sensor
     camera = {
         "camera_min_range_m": "camera.min_range_m",

@@ -318,6 +318,19 @@ def test_the_robot_graph_fed_by_the_simulator_under_the_fetchs_names(tmp_path):
     assert slam_p["depth_topic"] == "/head_camera/depth_registered/image_raw"
     assert slam_p["depth_decimation"] == "5" and slam_p["pose.mode"] == "odometry_model"
     assert slam_p["odom_origin_xyyaw"] != "[0.0, 0.0, 0.0]", "anchored at the scene's start"
+    # the perception's camera mount is the simulated head's, tilted 25 deg down
+    import json
+
+    import numpy as np
+
+    from scanbot_perception.core.cloud import mount_transform
+    from scanbot_sim_bridge.config import CameraConfig
+
+    assert params["camera.tilt_deg"] == "25.0"
+    mount = mount_transform(tuple(json.loads(slam_p["camera_xyz_m"])),
+                            tuple(json.loads(slam_p["camera_rpy_rad"])))  # fmt: skip
+    want = CameraConfig(hfov_deg=58.0, tilt_deg=25.0).T_base_camera()
+    np.testing.assert_allclose(mount, want, atol=1e-5)
     assert dict(by["navigator"].params)["node.pose_source"] == "odometry_tf"
     topics = dict(rec.params)["topics"]
     assert all(t in topics for t in ROBOT_GRAPH_EVAL_TOPICS)
