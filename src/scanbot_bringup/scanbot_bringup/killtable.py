@@ -54,6 +54,20 @@ def pid_of(node: str, root_pid: int) -> int | None:
     return None
 
 
+def parse_log(log: str, node: str) -> dict:
+    """From a scan's output: whether ``node`` was respawned, whether it resumed its state
+    (:data:`RESTORED_MARK`), and how many goals the mission re-sent to a new navigator."""
+    out = {"respawned": f"[launcher] respawned {node}" in log}
+    after = log.split(f"[launcher] respawned {node}", 1)[-1] if out["respawned"] else ""
+    if node in RESTORED_MARK:
+        who, mark = RESTORED_MARK[node]
+        out["restored"] = any(mark in ln for ln in after.splitlines()
+                              if ln.startswith(f"[{who}]"))  # fmt: skip
+    out["goals_reissued"] = sum(1 for ln in log.splitlines()
+                                if ln.startswith("[mission]") and "published again" in ln)  # fmt: skip
+    return out
+
+
 def scan_command(run_dir: Path, a) -> list[str]:
     return [sys.executable, "-m", "scanbot_bringup.cli", "scan", "--out", str(run_dir),
             "--split", a.split, "--seed", str(a.seed), "--max-distance-m", str(a.max_distance_m),
@@ -83,13 +97,7 @@ def run_case(run_dir: Path, a, node: str | None) -> dict:
     row = {"node": node or "(none)", "exit_code": proc.returncode, "killed_at_m": killed_at,
            "wall_s": round(time.monotonic() - t0)}  # fmt: skip
     if node is not None:
-        row["respawned"] = f"[launcher] respawned {node}" in log
-        after = log.split(f"[launcher] respawned {node}", 1)[-1] if row["respawned"] else ""
-        if node in RESTORED_MARK:
-            who, mark = RESTORED_MARK[node]
-            row["restored"] = any(mark in ln for ln in after.splitlines()
-                                  if ln.startswith(f"[{who}]"))  # fmt: skip
-        row["goals_reissued"] = log.count("published again")
+        row.update(parse_log(log, node))
     metrics = run_dir / "metrics.json"
     if metrics.is_file():
         m = json.loads(metrics.read_text())

@@ -56,3 +56,23 @@ def test_bad_arguments_are_refused(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["--out", str(tmp_path), "--at-m", "70"])
     assert "--at-m" in capsys.readouterr().err
+
+
+def test_the_log_says_what_the_restart_did():
+    log = "\n".join([
+        "[slam_fusion] [WARN] skipped input (depth_frame_repeated, 1 so far): its outputs published again",
+        "[launcher] navigator died with exit code -9; restarting it in 1.0 s (1/3)",
+        "[launcher] respawned navigator (pid 7, restart 1/3)",
+        "[mission] [WARN] a new navigator instance appeared: roi goal (1.00, 2.00) published again",
+    ])  # fmt: skip
+    from scanbot_bringup.killtable import parse_log
+
+    assert parse_log(log, "navigator") == {
+        "respawned": True,
+        "restored": True,
+        "goals_reissued": 1,
+    }
+    assert parse_log(log, "local_policy") == {"respawned": False, "goals_reissued": 1}
+    assert parse_log(log.split("\n")[0], "quality_map")["goals_reissued"] == 0, (
+        "not a mission line"
+    )
