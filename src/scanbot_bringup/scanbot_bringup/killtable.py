@@ -96,11 +96,19 @@ def run_case(run_dir: Path, a, node: str | None) -> dict:
     (run_dir / "killtable.log").write_text(log)
     row = {"node": node or "(none)", "exit_code": proc.returncode, "killed_at_m": killed_at,
            "wall_s": round(time.monotonic() - t0)}  # fmt: skip
-    if node is not None:
-        row.update(parse_log(log, node))
-    metrics = run_dir / "metrics.json"
-    if metrics.is_file():
-        m = json.loads(metrics.read_text())
+    return score(row, run_dir, a)
+
+
+def score(row: dict, run_dir: Path, a) -> dict:
+    """The row's metrics from its run directory (every bag of the run: a respawned recorder
+    goes on in bag.2), and its log's restart facts."""
+    from scanbot_bringup.scan import run_bags, run_metrics
+
+    log = run_dir / "killtable.log"
+    if row["node"] != "(none)" and log.is_file():
+        row.update(parse_log(log.read_text(), row["node"]))
+    if run_bags(run_dir):
+        m = run_metrics(run_dir, a.split, a.seed)
         row.update(sc=(m.get("sc") or {}).get("0.05"), mc=m.get("mc"), oc=m.get("oc"),
                    distance_m=m.get("distance_m"),
                    termination=(m.get("mission") or {}).get("termination"))  # fmt: skip
@@ -139,6 +147,8 @@ def main(argv=None) -> int:
     p.add_argument("--at-m", type=float, default=15.0, help="kill once the mission drove this")
     p.add_argument("--nodes", default=",".join(RESPAWNED))
     p.add_argument("--timeout-s", type=float, default=2400.0, help="per scan (wall clock)")
+    p.add_argument("--rescore", action="store_true",
+                   help="recompute every row's metrics from its run directory, run nothing")  # fmt: skip
     a = p.parse_args(argv)
     nodes = [n for n in a.nodes.split(",") if n]
     bad = [n for n in nodes if n not in RESPAWNED]
@@ -150,6 +160,11 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     done_path = out / "killtable.json"
     rows = json.loads(done_path.read_text())["rows"] if done_path.is_file() else []
+    if a.rescore:
+        rows = [score(r, out / ("undisturbed" if r["node"] == "(none)" else r["node"]), a)
+                for r in rows]  # fmt: skip
+        done_path.write_text(json.dumps({"args": vars(a), "rows": rows}, indent=1) + "\n")
+        nodes = []  # run nothing
     for node in [None, *nodes]:
         name = node or "undisturbed"
         if any(r["node"] == (node or "(none)") and r.get("termination")
@@ -166,7 +181,7 @@ def main(argv=None) -> int:
         print(f"killtable: {name}: {row}", flush=True)
         rows.append(row)
         done_path.write_text(json.dumps({"args": vars(a), "rows": rows}, indent=1) + "\n")
-    order = {n: i for i, n in enumerate(["(none)", *nodes])}
+    order = {n: i for i, n in enumerate(["(none)", *RESPAWNED])}
     rows.sort(key=lambda r: order.get(r["node"], 99))
     text = table(rows)
     (out / "killtable.md").write_text(text)

@@ -30,6 +30,14 @@ import numpy as np
 EVAL_POSE_MODE = {"external": "gt", "odometry_icp": "slam", "odometry_model": "slam_model"}
 
 
+def run_bags(run_dir: Path) -> list[Path]:
+    """The bags of a run in recording order: ``bag``, then those of respawned recorders
+    (``bag.2``, ``bag.3``, …), which go on where the killed one stopped."""
+    extra = sorted((p for p in Path(run_dir).glob("bag.*") if p.suffix[1:].isdigit()),
+                   key=lambda p: int(p.suffix[1:]))  # fmt: skip
+    return [p for p in [Path(run_dir) / "bag", *extra] if p.is_dir()]
+
+
 #: a ground-truth step longer than this is the simulator's reset putting the robot back at the
 #: start between two scans of one graph (a 0.5 m/s base at 25 Hz moves 2 cm), not travel
 TELEPORT_M = 1.0
@@ -61,7 +69,7 @@ def run_metrics(run_dir: Path, split: str, seed: int, scan: int | None = None) -
     from std_msgs.msg import String
 
     current = 1  # the scan the messages belong to (the mission's state says when it changes)
-    for topic, _, _, raw in read_bag(run_dir / "bag"):
+    for topic, _, _, raw in (m for bag in run_bags(run_dir) for m in read_bag(bag)):
         if topic == "/scanbot/mission":
             state = json.loads(deserialize_message(bytes(raw), String).data)
             current = int(state.get("scan", 1))
@@ -345,7 +353,8 @@ def main(argv=None) -> int:
 
     # the recorder wrote crash-safe 1 s segments; one file is what Foxglove and mcap open
     print("scan: merging the bag's segments into one MCAP file", flush=True)
-    consolidate_bag(run_dir / "bag")
+    for bag in run_bags(run_dir):
+        consolidate_bag(bag)
     m = run_metrics(run_dir, a.split, a.seed)
     tg, te = m.pop("_trajectories")
     ep = {"episode": run_dir.name, "scene": {"split": a.split, "seed": a.seed},

@@ -164,7 +164,10 @@ def run_graph(a, run_dir: Path, scans: int, sampler_console) -> bool:
         print(f"soak: {run_dir.name} FAILED: {res.reason} (logs: {run_dir / 'logs'})",
               file=sys.stderr)  # fmt: skip
         return False
-    consolidate_bag(run_dir / "bag")
+    from scanbot_bringup.scan import run_bags
+
+    for bag in run_bags(run_dir):
+        consolidate_bag(bag)
     return True
 
 

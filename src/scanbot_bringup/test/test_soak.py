@@ -125,3 +125,27 @@ def test_run_metrics_splits_a_multi_scan_bag_by_the_missions_scan_number(tmp_pat
     assert abs(whole["distance_m"] - 5.0) < 1e-6, "the reset's jump back is not travel"
     assert one["mission"]["termination"] == "budget_spent"
     assert two["mission"]["termination"] == "no_reachable_goal"
+
+
+def test_run_metrics_reads_the_bags_of_respawned_recorders_too(tmp_path):
+    """A recorder killed mid-scan is respawned into bag.2 (then bag.3): the run's metrics
+    cover all of them in order — before, only bag/, i.e. the scan up to the kill."""
+    from scanbot_bringup.scan import run_bags
+
+    def record(bag, first, last, x0, x1, state=None):
+        with BagRecorder(bag, segment_s=1.0, clock=lambda: 0.0) as rec:
+            rec.add_topic("/scanbot/mission", "std_msgs/msg/String")
+            rec.add_topic("/sim/ground_truth/odom", "nav_msgs/msg/Odometry")
+            for i, x in zip(range(first, last), np.linspace(x0, x1, last - first), strict=True):
+                msg = cv.transform_to_odometry(se2_to_matrix(x, 0.0, 0.0), "map", "base_link",
+                                               i * 10_000_000)  # fmt: skip
+                rec.write("/sim/ground_truth/odom", i * 10_000_000, serialize_message(msg))
+            if state:
+                rec.write("/scanbot/mission", last * 10_000_000, _state(1, state))
+
+    record(tmp_path / "bag", 0, 101, 0.0, 1.0)
+    record(tmp_path / "bag.2", 101, 202, 1.01, 2.0)
+    record(tmp_path / "bag.10", 202, 303, 2.01, 3.0, "budget_spent")
+    assert [p.name for p in run_bags(tmp_path)] == ["bag", "bag.2", "bag.10"]
+    m = run_metrics(tmp_path, "small", 100000)
+    assert abs(m["distance_m"] - 3.0) < 1e-6 and m["mission"]["termination"] == "budget_spent"
