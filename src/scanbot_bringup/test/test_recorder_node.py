@@ -199,3 +199,19 @@ def test_the_bags_log_time_stays_monotonic_when_the_clock_jumps_back(rclpy_conte
     log = [ts for ts, _ in rows]
     assert log == sorted(log) and log[-1] - log[0] < 3e9, "no jump in the bag's time"
     assert [sec for _, sec in rows][10:] == [10] * 10, "the messages keep their own stamps"
+
+
+def test_sensor_streams_of_any_name_are_recorded_best_effort():
+    """A best-effort subscription matches best-effort and reliable publishers: the Fetch head
+    camera's stream (best-effort, its own topic name) was refused by a reliable one."""
+    from rclpy.qos import ReliabilityPolicy
+
+    from scanbot_bringup.recorder_node import topic_qos
+
+    for name, msgtype in (("/head_camera/depth_registered/image_raw", "sensor_msgs/msg/Image"),
+                          ("/head_camera/depth_registered/camera_info",
+                           "sensor_msgs/msg/CameraInfo"),
+                          ("/scanbot/frame_cloud", "sensor_msgs/msg/PointCloud2")):  # fmt: skip
+        assert topic_qos(name, msgtype).reliability == ReliabilityPolicy.BEST_EFFORT, name
+    assert topic_qos("/odom", "nav_msgs/msg/Odometry") == qos.COMMAND
+    assert topic_qos("/scanbot/map_cloud", "sensor_msgs/msg/PointCloud2") == qos.LATCHED

@@ -379,3 +379,29 @@ def test_the_clock_fault_jumps_the_clock_once(rclpy_context):
         from scanbot_sim_bridge.config import SimBridgeConfig
 
         SimBridgeConfig(clock_jump_at_s=5.0, clock_jump_s=-6.0)
+
+
+def test_lockstep_starts_when_the_remapped_depth_topic_has_a_subscriber(rclpy_context):
+    """fetch_sim remaps the depth topic to the Fetch's name: the lockstep start-up must count
+    subscribers on that name (it counted /camera/depth/image_raw and waited its 120 s)."""
+    from nav_msgs.msg import OccupancyGrid
+
+    values = {**PARAMS, "lockstep_topic": "/scanbot/occupancy"}
+    sim = SimBridgeNode(context=rclpy_context,
+                        parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
+                        cli_args=["--ros-args", "-r",
+                                  "/camera/depth/image_raw:=/head_camera/depth_registered/image_raw"])  # fmt: skip
+    node = Node("fetch_probe", context=rclpy_context)
+    got = []
+    node.create_subscription(Image, "/head_camera/depth_registered/image_raw", got.append, SENSOR)
+    node.create_publisher(OccupancyGrid, "/scanbot/occupancy", LATCHED)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(sim)
+    ex.add_node(node)
+    try:
+        assert sim.pub_depth.topic_name == "/head_camera/depth_registered/image_raw"
+        assert spin_until(ex, lambda: len(got) >= 1, wall_limit_s=20.0), "never started"
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        sim.destroy_node()
