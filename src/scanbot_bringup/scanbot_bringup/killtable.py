@@ -99,16 +99,21 @@ def run_case(run_dir: Path, a, node: str | None) -> dict:
     return score(row, run_dir, a)
 
 
-def score(row: dict, run_dir: Path, a) -> dict:
-    """The row's metrics from its run directory (every bag of the run: a respawned recorder
-    goes on in bag.2), and its log's restart facts."""
+def score(row: dict, run_dir: Path, a, recompute: bool = False) -> dict:
+    """The row's metrics — the scan's metrics.json, or with ``recompute`` run_metrics over
+    every bag of the run again (a respawned recorder goes on in bag.2) — and its log's
+    restart facts."""
     from scanbot_bringup.scan import run_bags, run_metrics
 
     log = run_dir / "killtable.log"
     if row["node"] != "(none)" and log.is_file():
         row.update(parse_log(log.read_text(), row["node"]))
-    if run_bags(run_dir):
+    m = None
+    if recompute and run_bags(run_dir):
         m = run_metrics(run_dir, a.split, a.seed)
+    elif (run_dir / "metrics.json").is_file():
+        m = json.loads((run_dir / "metrics.json").read_text())
+    if m is not None:
         row.update(sc=(m.get("sc") or {}).get("0.05"), mc=m.get("mc"), oc=m.get("oc"),
                    distance_m=m.get("distance_m"),
                    termination=(m.get("mission") or {}).get("termination"))  # fmt: skip
@@ -161,8 +166,8 @@ def main(argv=None) -> int:
     done_path = out / "killtable.json"
     rows = json.loads(done_path.read_text())["rows"] if done_path.is_file() else []
     if a.rescore:
-        rows = [score(r, out / ("undisturbed" if r["node"] == "(none)" else r["node"]), a)
-                for r in rows]  # fmt: skip
+        rows = [score(r, out / ("undisturbed" if r["node"] == "(none)" else r["node"]), a,
+                      recompute=True) for r in rows]  # fmt: skip
         done_path.write_text(json.dumps({"args": vars(a), "rows": rows}, indent=1) + "\n")
         nodes = []  # run nothing
     for node in [None, *nodes]:

@@ -65,6 +65,7 @@ class MissionNode(Node):
         self.rejected = 0
         self.scan = 0
         self.new_scan()
+        self.forget_inputs()
         self.create_subscription(Odometry, c.pose_topic, self._on_pose, qos.COMMAND)
         self.create_subscription(OccupancyGrid, c.occupancy_topic, self._on_grid, qos.LATCHED)
         self.create_subscription(String, c.navigation_result_topic, self._on_result, qos.COMMAND)
@@ -82,7 +83,6 @@ class MissionNode(Node):
         self.mission = Mission(self.mission_cfg)
         self.scan += 1
         self.reissued = 0
-        self.forget_inputs()
 
     def forget_inputs(self) -> None:
         """Pose, map, distance and results start again (after the graph's reset): poses and

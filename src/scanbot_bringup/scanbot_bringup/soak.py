@@ -126,12 +126,13 @@ def table(rows: list[dict], fresh: dict | None, samples: list[dict]) -> str:
         out += "| node | RSS MB (scan 2 → last) | growth | threads | open files |\n"
         out += "|---|---|---|---|---|\n"
         a, b = samples[1], samples[-1]
+        rss = growth(samples, "rss_mb")
         for node in sorted(a):
             ua, ub = a[node], b.get(node, {})
             if not ua or not ub:
                 out += f"| {node} | (process gone) | | | |\n"
                 continue
-            g = (ub["rss_mb"] - ua["rss_mb"]) / ua["rss_mb"] if ua["rss_mb"] else float("nan")
+            g = rss.get(node, float("nan"))
             out += (f"| {node} | {ua['rss_mb']:.0f} → {ub['rss_mb']:.0f} | {g:+.1%} | "
                     f"{ua['threads']} → {ub['threads']} | {ua['fds']} → {ub['fds']} |\n")  # fmt: skip
     return out

@@ -142,13 +142,7 @@ class SlamFusionNode(Node):
                                            self.object_cfg, self.cloud_cfg)  # fmt: skip
         self.estimator = self.pipeline.estimator
         self.tsdf, self.objects = self.pipeline.tsdf, self.pipeline.objects
-        self.odom = StampedBuffer()
-        #: the raw odometry (odom→base_link) for map→odom on /tf
-        self.raw_odom = StampedBuffer()
-        self._tf_pending: tuple[int, np.ndarray] | None = None  # a pose waiting for its odometry
-        self.instances: deque[tuple[int, np.ndarray]] = deque(maxlen=10)
-        #: a depth frame waiting for its odometry / instance image: (stamp_ns, depth)
-        self._pending: tuple[int, np.ndarray] | None = None
+        self._clear_buffers()
         self._pending_since_ns = 0
         self.frames = 0
         self.degraded = 0
@@ -159,13 +153,19 @@ class SlamFusionNode(Node):
         #: the last fused frame's (stamp, pose message, frame cloud message)
         self._last_outputs: tuple | None = None
 
-    def _clear_time_order(self) -> None:
-        """Forget the buffered odometry and frames and the last frame's stamp."""
+    def _clear_buffers(self) -> None:
+        """Forget the buffered odometry, instance images and held frame."""
         self.odom = StampedBuffer()
+        #: the raw odometry (odom→base_link) for map→odom on /tf
         self.raw_odom = StampedBuffer()
-        self._tf_pending = None
-        self.instances.clear()
-        self._pending = None
+        self._tf_pending: tuple[int, np.ndarray] | None = None  # a pose waiting for its odometry
+        self.instances: deque[tuple[int, np.ndarray]] = deque(maxlen=10)
+        #: a depth frame waiting for its odometry / instance image: (stamp_ns, depth)
+        self._pending: tuple[int, np.ndarray] | None = None
+
+    def _clear_time_order(self) -> None:
+        """The buffers and the last frame's stamp."""
+        self._clear_buffers()
         self.last_depth_ns = None
 
     def _on_clock_jump(self, delta_ns: int) -> None:
