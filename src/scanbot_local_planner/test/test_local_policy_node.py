@@ -98,6 +98,13 @@ def test_select_returns_a_view_of_the_unseen_side(rclpy_context):
     assert 1.9 < box.pose.position.x < 2.7 and box.scale.y > 0.4 and box.scale.z > 0.6
     # ~/reset (the next scan of one graph): the taken view, map, objects, pose and ROI go
     assert node.policy.taken
+    # the ROI / pose loop above may still have messages in flight: retire its publishers
+    # and drain them, or one taken after the reset refills the ROI (CI of session 6)
+    peer.destroy_publisher(roi_pub)
+    peer.destroy_publisher(pose_pub)
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
     reset = _call(ex, peer.create_client(Trigger, "/local_policy/reset"))
     assert reset.success and node.policy.taken == [] and node.roi is None
     assert node.grid is None and node.pose is None and node.objects.size == 0
