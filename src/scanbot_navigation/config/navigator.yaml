@@ -42,6 +42,8 @@ navigator:
       pose_timeout_s: 1.0
       pose_lost_abort_s: 10.0
       map_wait_s: 5.0
+      narrow_passage_retry: true    # no path: the goal once more with the narrow margin
+      narrow_safety_margin_m: 0.0
     node:
       map_frame: "map"
       control_rate_hz: 10.0

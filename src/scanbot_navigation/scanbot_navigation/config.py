@@ -178,8 +178,16 @@ class RecoveryConfig:
     #: the grid, then rejected (0 = reject at once): at startup the mission's first goal can
     #: overtake the first grid, which every node receives at a slightly different moment.
     map_wait_s: float = 5.0
+    #: Narrow-passage retry: when no path exists with the costmap's ``safety_margin_m``, plan
+    #: the same goal once more with this smaller margin (hard inflation = robot radius +
+    #: this) before reporting it unreachable; the normal margin comes back with the next goal.
+    #: A passage of furniture 0.75 m wide leaves a 5 cm channel at 0.05 m, and a map a few
+    #: cm off (depth noise, pose error) closes it. ``narrow_passage_retry: false`` turns it off.
+    narrow_passage_retry: bool = True
+    narrow_safety_margin_m: float = 0.0
 
     def __post_init__(self):
+        _finite_pos("narrow_safety_margin_m", self.narrow_safety_margin_m, allow_zero=True)
         _finite_pos("stuck_window_s", self.stuck_window_s)
         _finite_pos("stuck_distance_m", self.stuck_distance_m)
         _finite_pos("stuck_yaw_rad", self.stuck_yaw_rad)

@@ -14,8 +14,8 @@ RES = 0.05
 ROBOT_RADIUS_M = 0.15  # the body; the costmap inflates by 0.2 m
 
 
-def collides(occ: np.ndarray, x: float, y: float) -> bool:
-    r = int(math.ceil(ROBOT_RADIUS_M / RES))
+def collides(occ: np.ndarray, x: float, y: float, radius_m: float = ROBOT_RADIUS_M) -> bool:
+    r = int(math.ceil(radius_m / RES))
     cr, cc = int(y / RES), int(x / RES)
     win = occ[max(0, cr - r) : cr + r + 1, max(0, cc - r) : cc + r + 1]
     rr, cs = np.nonzero(win)
@@ -24,10 +24,10 @@ def collides(occ: np.ndarray, x: float, y: float) -> bool:
     py = (rr + max(0, cr - r)) * RES
     dx = np.maximum(np.maximum(px - x, 0), x - (px + RES))
     dy = np.maximum(np.maximum(py - y, 0), y - (py + RES))
-    return bool((np.hypot(dx, dy) < ROBOT_RADIUS_M).any())
+    return bool((np.hypot(dx, dy) < radius_m).any())
 
 
-def drive(nav, occ, x, y, yaw, t_max=200.0, dt=0.1, on_step=None):
+def drive(nav, occ, x, y, yaw, t_max=200.0, dt=0.1, on_step=None, radius_m=ROBOT_RADIUS_M):
     """Step the navigator and a unicycle that stops at obstacles; returns (result, collisions)."""
     t, collisions, collided = 0.0, 0, False
     while t < t_max:
@@ -38,7 +38,7 @@ def drive(nav, occ, x, y, yaw, t_max=200.0, dt=0.1, on_step=None):
             return out.results[-1], collisions
         v, w = out.command.linear_mps, out.command.angular_radps
         nx, ny = x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt
-        collided = collides(occ, nx, ny)
+        collided = collides(occ, nx, ny, radius_m)
         if collided:
             collisions += 1
         else:
@@ -204,3 +204,48 @@ def test_goal_validation_and_preemption():
     assert second.preempted.goal_id == first.goal_id
     with pytest.raises(ValueError, match="frame_id"):
         nav.set_map(GridMap(np.zeros((40, 40), np.int8), RES, frame_id="odom"))
+
+
+def test_a_passage_closed_by_the_safety_margin_is_retried_with_the_narrow_margin():
+    """A 0.70 m gap: with radius 0.3 + margin 0.05 no cell of it is free (no path); the retry
+    plans the goal once more with margin 0 and drives through without touching the walls;
+    the next goal is planned with the normal margin again. With the retry off: unreachable
+    at once, as before."""
+    occ = np.zeros((80, 120), np.int8)  # 4 m × 6 m, a wall at x = 3 m with a 0.70 m gap
+    occ[:, 60:62] = 100
+    occ[26:40, 60:62] = 0  # rows 26–39: y 1.30–2.00 m
+    body = occ >= 50  # the unicycle collides with a 0.3 m body, the costmap's radius
+    cfg = NavigatorConfig()  # radius 0.3 + margin 0.05
+    nav = Navigator(cfg)
+    nav.set_map(GridMap(occ, RES))
+    assert nav.set_goal(4.5, 1.65, None, "map", "roi", 0.0).accepted
+    res, collisions = drive(nav, body, 1.0, 1.65, 0.0, radius_m=0.3)
+    assert res.status == "succeeded" and res.narrow_passage and collisions == 0, res
+    assert not nav.narrow and nav.costmap.cfg.safety_margin_m == 0.05
+    assert nav.set_goal(1.0, 1.65, None, "map", "roi", 0.0).accepted
+    res, collisions = drive(nav, body, 4.5, 1.65, math.pi, radius_m=0.3)
+    assert res.status == "succeeded" and res.narrow_passage  # again needed, again granted
+    assert collisions == 0
+
+    off = NavigatorConfig(recovery=RecoveryConfig(narrow_passage_retry=False))
+    nav = Navigator(off)
+    nav.set_map(GridMap(occ, RES))
+    nav.set_goal(4.5, 1.65, None, "map", "roi", 0.0)
+    res, _ = drive(nav, body, 1.0, 1.65, 0.0)
+    assert res.status == "unreachable" and not res.narrow_passage
+
+
+def test_a_goal_unreachable_even_with_the_narrow_margin_is_reported_once():
+    occ = np.zeros((80, 120), np.int8)
+    occ[:, 60:62] = 100  # no gap at all
+    nav = Navigator()
+    nav.set_map(GridMap(occ, RES))
+    nav.set_goal(4.5, 1.65, None, "map", "roi", 0.0)
+    res, _ = drive(nav, occ >= 50, 1.0, 1.65, 0.0)
+    assert res.status == "unreachable" and res.narrow_passage and res.replans == 1
+    assert not nav.narrow  # the next goal starts with the normal margin
+
+
+def test_narrow_margin_is_validated():
+    with pytest.raises(ValueError, match="narrow_safety_margin_m"):
+        RecoveryConfig(narrow_safety_margin_m=-0.1)

@@ -31,5 +31,8 @@ quality_map:
       trajectory_step_rad: 0.3490658503988659
       obstacle_count_threshold: 10.0
       occupied_min_count: 2
+      clear_floor_max_height_m: 0.1   # occupancy clearing: a floor return with no band point frees ...
+      clear_min_frames: 3             # ... a cell cleared in >= 3 frames (0: never clear) ...
+      clear_ratio: 2.0                # ... and in > 2x as many frames as it was hit
       crop_pool: 3
       global_pool: 9

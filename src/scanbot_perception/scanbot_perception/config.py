@@ -279,6 +279,17 @@ class QualityMapConfig:
     obstacle_count_threshold: float = 10.0
     #: Occupancy grid: a cell with at least this many band points (in any frame) is occupied.
     occupied_min_count: int = 2
+    #: Occupancy clearing (not the obstacle channel, which stays max-accumulated for the
+    #: policies): a frame *clears* a cell when it sees the floor there (a return below
+    #: ``clear_floor_max_height_m``) and no point of the obstacle band; a frame *hits* it with
+    #: ≥ ``occupied_min_count`` band points. An obstacle cell is freed once it was cleared in
+    #: ≥ ``clear_min_frames`` frames and in more than ``clear_ratio`` × as many frames as it was
+    #: hit: a wall thickened by a few misaligned or noisy frames opens again when later frames
+    #: see the floor in front of it, while a table (its top seen whenever the floor under it is)
+    #: stays. ``clear_min_frames`` = 0 turns clearing off (every cell ever hit stays occupied).
+    clear_floor_max_height_m: float = 0.1
+    clear_min_frames: int = 3
+    clear_ratio: float = 2.0
     #: Policy observation: egocentric crop of the map max-pooled by ``crop_pool`` and the whole
     #: map max-pooled by ``global_pool``; both must give ``map_cells / global_pool`` cells.
     crop_pool: int = 3
@@ -290,6 +301,13 @@ class QualityMapConfig:
         _non_negative(self, "trajectory_step_m")
         _positive(self, "obstacle_count_threshold", "occupied_min_count")
         _positive(self, "crop_pool", "global_pool")
+        _non_negative(self, "clear_min_frames", "clear_ratio")
+        if not (math.isfinite(self.clear_floor_max_height_m)
+                and self.clear_floor_max_height_m <= self.min_height_m):  # fmt: skip
+            raise ValueError(
+                "QualityMapConfig.clear_floor_max_height_m: must be finite and at most "
+                f"min_height_m (the obstacle band), got {self.clear_floor_max_height_m!r}"
+            )
         _non_negative(self, "min_depth_m", "min_height_m", "quality_levels")
         if self.max_height_m <= self.min_height_m:
             raise ValueError("QualityMapConfig.max_height_m: must be larger than min_height_m")

@@ -1,6 +1,7 @@
 """The 2D quality map against hand-computed cases, and incremental update == batch rebuild."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -378,3 +379,58 @@ def test_state_round_trip_gives_the_same_map_and_observations():
     other = QualityMapConfig(map_size_m=9.0, crop_pool=3, global_pool=9, max_height_m=1.4)
     with pytest.raises(ValueError, match="another QualityMapConfig"):
         QualityMap.from_state(other, m.state())
+
+
+def _frame(m, pts, agent=(0.0, 0.0)):
+    m.update(np.asarray(pts, float), None, agent)
+
+
+def test_occupancy_clearing_frees_a_cell_that_later_frames_see_as_floor():
+    """A cell hit once (a misaligned or noisy frame), then seen as floor with no band point in
+    3 frames: free again; the obstacle channel (the policies' input) keeps its count."""
+    m = QualityMap(SMALL)
+    r, c = 60, 70  # (0.5, 0.0)
+    _frame(m, [[0.52, 0.02, 0.5], [0.53, 0.03, 0.6]])
+    assert m.occupancy().data[r, c] == 100
+    for k in range(3):
+        _frame(m, [[0.52, 0.02, 0.01 * k]])
+        assert m.occupancy().data[r, c] == (100 if k < 2 else 0), k
+    assert m.layers[qmap.OBSTACLE, r, c] == 2 and m.cleared()[r, c]
+    assert (m.hit_frames[r, c], m.clear_frames[r, c]) == (1, 3)
+
+
+def test_occupancy_clearing_keeps_a_table_and_a_wall_seen_more_often():
+    """Floor and band points in the same cell of one frame (a table top over the floor seen
+    under it) never clear it; a wall hit in 4 frames needs more than 8 clearing frames."""
+    m = QualityMap(SMALL)
+    table, wall = (60, 70), (60, 90)  # (0.5, 0.0), (1.5, 0.0)
+    for _ in range(10):
+        _frame(m, [[0.52, 0.02, 0.75], [0.53, 0.03, 0.74], [0.52, 0.04, 0.0]])
+    for _ in range(4):
+        _frame(m, [[1.52, 0.02, 0.5], [1.53, 0.03, 0.6]])
+    for _ in range(8):
+        _frame(m, [[1.52, 0.02, 0.0]])
+    occ = m.occupancy().data
+    assert occ[table] == 100 and m.clear_frames[table] == 0
+    assert occ[wall] == 100 and m.clear_frames[wall] == 8
+    _frame(m, [[1.52, 0.02, 0.0]])
+    assert m.occupancy().data[wall] == 0
+
+
+def test_occupancy_clearing_off_and_in_the_checkpoint():
+    off = QualityMap(replace(SMALL, clear_min_frames=0))
+    on = QualityMap(SMALL)
+    for m in (off, on):
+        _frame(m, [[0.52, 0.02, 0.5], [0.53, 0.03, 0.6]])
+        for _ in range(5):
+            _frame(m, [[0.52, 0.02, 0.0]])
+    assert off.occupancy().data[60, 70] == 100 and off.clear_frames.sum() == 0
+    assert on.occupancy().data[60, 70] == 0
+    back = QualityMap.from_state(SMALL, on.state())
+    np.testing.assert_array_equal(back.occupancy().data, on.occupancy().data)
+    old = {k: v for k, v in on.state().items() if k not in ("hit_frames", "clear_frames")}
+    assert QualityMap.from_state(SMALL, old).occupancy().data[60, 70] == 100  # no evidence
+    with pytest.raises(ValueError, match="clear_floor_max_height_m"):
+        QualityMapConfig(clear_floor_max_height_m=0.3)
+    with pytest.raises(ValueError, match="clear_ratio"):
+        QualityMapConfig(clear_ratio=-1.0)

@@ -9,6 +9,7 @@ goal as ``succeeded``, ``unreachable`` (with the reachable cell nearest the goal
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from dataclasses import asdict, dataclass, field
@@ -44,6 +45,8 @@ class NavResult:
     collisions: int
     duration_s: float
     nearest_reachable_xy: tuple[float, float] | None = None
+    #: planned with the narrow-passage margin (no path with the normal one)
+    narrow_passage: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -86,6 +89,7 @@ class _Goal:
     path_cells: np.ndarray | None = None
     history: deque = field(default_factory=deque)
     phase: str = "plan"
+    narrow: bool = False  # planned with the narrow-passage margin (RecoveryConfig)
 
 
 class Navigator:
@@ -101,6 +105,26 @@ class Navigator:
         self._costs_changed = False
         self.last_result: NavResult | None = None
         self.last_plan_expansions = 0
+        #: the costmap is built with ``recovery.narrow_safety_margin_m`` (one goal's retry)
+        self.narrow = False
+
+    def _costmap_config(self):
+        c = self.cfg.costmap
+        if self.narrow:
+            return dataclasses.replace(c, safety_margin_m=self.cfg.recovery.narrow_safety_margin_m)
+        return c
+
+    def _rebuild(self, grid: GridMap) -> None:
+        self.costmap = Costmap(self._costmap_config(), grid)
+        self.planner = DStarLite(self.costmap.pen, self.cfg.planner.max_expansions_per_cell)
+
+    def _set_narrow(self, narrow: bool) -> None:
+        """Switch the costmap between the normal and the narrow-passage margin (rebuilt from
+        the last grid; cells marked ahead after a collision are dropped with it)."""
+        if narrow != self.narrow:
+            self.narrow = narrow
+            if self.costmap is not None:
+                self._rebuild(self.costmap.grid)
 
     def reconfigure(self, cfg: NavigatorConfig) -> None:
         """New parameters. Costmap or planner changes rebuild both from the last grid."""
@@ -131,8 +155,7 @@ class Navigator:
                 self.planner.update_cells(rows, cols, self.costmap.pen[rows, cols])
                 self._costs_changed = True
             return len(rows)
-        self.costmap = Costmap(self.cfg.costmap, grid)
-        self.planner = DStarLite(self.costmap.pen, self.cfg.planner.max_expansions_per_cell)
+        self._rebuild(grid)
         if self.goal is not None:
             self.goal.planned = False
             self.goal.replans += 1
@@ -232,6 +255,14 @@ class Navigator:
             if self._costs_changed and g.path_cells is not None and res.expansions > 0:
                 g.replans += 1
             self._costs_changed = False
+            rcfg = self.cfg.recovery
+            if (res.status == UNREACHABLE and not g.narrow and rcfg.narrow_passage_retry
+                    and rcfg.narrow_safety_margin_m < self.cfg.costmap.safety_margin_m):  # fmt: skip
+                # once per goal: the same goal with the narrow-passage margin (next cycle)
+                g.narrow, g.planned, g.path_cells = True, False, None
+                g.replans += 1
+                self._set_narrow(True)
+                return StepOutput(stop)
             if res.status == UNREACHABLE:
                 near = None
                 if res.nearest is not None:
@@ -338,6 +369,7 @@ class Navigator:
     def _finish(self, status, reason, t_s, final_xy=None, nearest=None) -> NavResult:
         g = self.goal
         self.goal = None
+        self._set_narrow(False)
         self.follower.set_path(np.zeros((0, 2)))
         r = NavResult(
             goal_id=g.goal_id, source=g.source, status=status, reason=reason,
@@ -345,7 +377,7 @@ class Navigator:
             turns_left=g.turns.left, turns_right=g.turns.right, replans=g.replans,
             stuck_events=g.stuck_events, collisions=g.collisions,
             duration_s=round(t_s - g.t0, 4),
-            nearest_reachable_xy=nearest,
+            nearest_reachable_xy=nearest, narrow_passage=g.narrow,
         )  # fmt: skip
         self.last_result = r
         return r

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numba as nb
 import numpy as np
@@ -98,6 +98,9 @@ class FrameStats:
     labelled: int
 
 
+_NO_CELLS = np.zeros(0, np.int64)
+
+
 @dataclass(frozen=True)
 class FrameUpdate:
     """One frame's contribution to a :class:`QualityMap` (see :meth:`QualityMap.contributions`).
@@ -114,6 +117,12 @@ class FrameUpdate:
     stats: FrameStats
     agent_pose: tuple[float, float, float | None] = (0.0, 0.0, None)
     """The scanner's (x, y, yaw or None) in the map frame: advances the trajectory clock."""
+    hit_cells: np.ndarray = field(default_factory=lambda: _NO_CELLS)
+    """(H,) int64 unique row·n + col: cells with ≥ ``occupied_min_count`` band points."""
+    clear_cells: np.ndarray = field(default_factory=lambda: _NO_CELLS)
+    """(F,) int64 unique row·n + col: cells where the frame saw the floor and no band point
+    (see ``QualityMapConfig.clear_min_frames``). Both empty for a contribution that carries
+    no clearing evidence (the training environment's view tables): occupancy as without."""
 
 
 class QualityMap:
@@ -133,6 +142,10 @@ class QualityMap:
         n, c = self.n, self.num_channels - 1  # the trajectory is kept as last-visit clocks
         self.layers = np.zeros((c, n, n), dtype=np.float32)
         self.last_visit = np.full((n, n), NEVER, dtype=np.float64)
+        #: occupancy evidence per cell, in frames: hit (band points) and cleared (floor seen,
+        #: no band point); see :meth:`occupancy`
+        self.hit_frames = np.zeros((n, n), dtype=np.int32)
+        self.clear_frames = np.zeros((n, n), dtype=np.int32)
         self.pools = {
             k: (np.zeros((c, n // k, n // k), np.float32), np.full((n // k, n // k), NEVER))
             for k in sorted({cfg.crop_pool, cfg.global_pool})
@@ -233,10 +246,18 @@ class QualityMap:
         # obstacle: number of points per cell in this frame in the obstacle band (up to the
         # robot's height), max over frames
         ob = (z > cfg.min_height_m) & (z < cfg.obstacle_max_height_m)
+        cells = _NO_CELLS
+        hit = _NO_CELLS
         if ob.any():
             cells, counts = np.unique(row[ob] * n + col[ob], return_counts=True)
             flat_parts.append(OBSTACLE * n * n + cells)
             value_parts.append(counts.astype(np.float32))
+            hit = cells[counts >= cfg.occupied_min_count]
+        clear = _NO_CELLS
+        if cfg.clear_min_frames > 0:
+            fl = z < cfg.clear_floor_max_height_m
+            if fl.any():  # the floor seen, and no band point in the same cell of this frame
+                clear = np.setdiff1d(np.unique(row[fl] * n + col[fl]), cells, assume_unique=True)
         band = (z > cfg.min_height_m) & (z < cfg.max_height_m)
         row, col, inst = row[band], col[band], inst[band]
         sem = self._semantic_channel(inst)
@@ -263,7 +284,8 @@ class QualityMap:
         stats = FrameStats(len(pts), int(inside.sum()), int(band.sum()), int(lab.sum()))
         pose = (float(agent_xy_m[0]), float(agent_xy_m[1]),
                 None if agent_yaw_rad is None else float(agent_yaw_rad))  # fmt: skip
-        return FrameUpdate((ar, ac) if a_in[0] else None, (ar, ac), flat, value, stats, pose)
+        return FrameUpdate((ar, ac) if a_in[0] else None, (ar, ac), flat, value, stats, pose,
+                           hit, clear)  # fmt: skip
 
     def advance_clock(self, pose: tuple[float, float, float | None]) -> float:
         """Advance the trajectory clock to the scanner pose (x, y, yaw or None): by the
@@ -294,6 +316,9 @@ class QualityMap:
             for k, (_, lv) in self.pools.items():
                 lv[ar // k, ac // k] = clock
         self.max_flat(up.flat, up.value)
+        # unique cells: a plain fancy-index increment counts each once
+        self.hit_frames.reshape(-1)[up.hit_cells] += 1
+        self.clear_frames.reshape(-1)[up.clear_cells] += 1
         return up.stats
 
     def max_flat(self, flat: np.ndarray, value: np.ndarray) -> None:
@@ -335,6 +360,8 @@ class QualityMap:
         return {
             "layers": self.layers,
             "last_visit": self.last_visit,
+            "hit_frames": self.hit_frames,
+            "clear_frames": self.clear_frames,
             "origin_xy_m": np.asarray(self.origin_xy_m, np.float64),
             "updates": np.int64(self.updates),
             "clock": np.float64(self.clock),
@@ -362,6 +389,13 @@ class QualityMap:
         m.origin_xy_m = (float(origin[0]), float(origin[1]))
         m.layers[:] = layers
         m.last_visit[:] = last_visit
+        for name in ("hit_frames", "clear_frames"):  # absent from states saved before clearing
+            if name in state:
+                arr = np.asarray(state[name])
+                if arr.shape != (m.n, m.n):
+                    raise ValueError(f"quality map state: {name} {arr.shape} does not fit "
+                                     f"the map ({m.n}, {m.n})")  # fmt: skip
+                getattr(m, name)[:] = arr
         n, c = m.n, m.layers.shape[0]
         for k, (pool, lv) in m.pools.items():
             q = n // k
@@ -452,13 +486,26 @@ class QualityMap:
             [self.pooled(cfg.global_pool), self._normalised(crop_layers, crop_lv)], axis=0
         )
 
+    def cleared(self) -> np.ndarray:
+        """(H, W) bool: cells whose obstacle evidence later frames outweighed — cleared (floor
+        seen, no band point) in ≥ ``clear_min_frames`` frames and in more than ``clear_ratio``
+        × the frames that hit them. All False when clearing is off."""
+        cfg = self.cfg
+        if cfg.clear_min_frames <= 0:
+            return np.zeros((self.n, self.n), bool)
+        c = self.clear_frames
+        return (c >= cfg.clear_min_frames) & (c > cfg.clear_ratio * self.hit_frames)
+
     def occupancy(self) -> GridMap:
         """Occupancy grid: occupied where a frame had ≥ occupied_min_count points in the
-        obstacle band (min_height_m .. obstacle_max_height_m), free where explored, unknown
-        elsewhere."""
+        obstacle band (min_height_m .. obstacle_max_height_m) unless later frames
+        :meth:`cleared` it, free where explored, unknown elsewhere."""
         data = np.full((self.n, self.n), UNKNOWN, dtype=np.int8)
         data[self.layers[EXPLORATION] > 0] = FREE
-        data[self.layers[OBSTACLE] >= self.cfg.occupied_min_count] = OCCUPIED
+        occupied = self.layers[OBSTACLE] >= self.cfg.occupied_min_count
+        if self.cfg.clear_min_frames > 0:
+            occupied &= ~self.cleared()
+        data[occupied] = OCCUPIED
         return GridMap(data, self.cfg.cell_size_m, self.origin_xy_m)
 
 
