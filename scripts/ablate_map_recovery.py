@@ -6,7 +6,7 @@ given up at once), ``clear`` (occupancy clearing only), ``narrow`` (the retry on
 (the defaults). One JSON line per episode in ``--out``/episodes.jsonl (resumable: episodes
 already there are skipped), then a table of the paired differences in ``--out``/table.md.
 
-    python bench/ablate_map_recovery.py --seeds 90000-90007 --poses gt,slam_model \
+    python scripts/ablate_map_recovery.py --seeds 90000-90007 --poses gt,slam_model \
         --arms old,both,narrow --out docs/results/recovery
 """
 
@@ -56,12 +56,12 @@ def run_one(split: str, seed: int, pose: str, arm: str, budget_m: float) -> dict
     }  # fmt: skip
 
 
-def summary(rows: list[dict], base: str = "old") -> str:
+def summary(rows: list[dict], base: str = "old", budget_m: float = 60.0) -> str:
     by = {(r["pose"], r["seed"], r["arm"]): r for r in rows}
     poses = sorted({r["pose"] for r in rows})
     arms = [a for a in ARMS if a != base and any(r["arm"] == a for r in rows)]
     out = ["| pose | arm | houses | SC@5 base → arm | Δ SC@5 mean [min, max] | AUC SC Δ mean | "
-           "distance m base → arm | ended < 50 % of budget (base / arm) | collisions base / arm "
+           "distance m base → arm | ended < ½ budget (base / arm) | collisions base / arm "
            "| narrow retries (reached) |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for pose in poses:
         for arm in arms:
@@ -75,9 +75,8 @@ def summary(rows: list[dict], base: str = "old") -> str:
             dauc = np.mean([p[1]["auc_sc"] - p[0]["auc_sc"] for p in pairs])
             db = np.mean([p[0]["distance_m"] for p in pairs])
             da = np.mean([p[1]["distance_m"] for p in pairs])
-            budget = 60.0
-            short_b = sum(p[0]["distance_m"] < 0.5 * budget for p in pairs)
-            short_a = sum(p[1]["distance_m"] < 0.5 * budget for p in pairs)
+            short_b = sum(p[0]["distance_m"] < 0.5 * budget_m for p in pairs)
+            short_a = sum(p[1]["distance_m"] < 0.5 * budget_m for p in pairs)
             cb = sum(p[0]["collisions"] for p in pairs)
             ca = sum(p[1]["collisions"] for p in pairs)
             nr = sum(p[1]["narrow_goals"] for p in pairs)
@@ -121,8 +120,9 @@ def main(argv=None) -> int:
                 with path.open("a") as f:
                     f.write(json.dumps(r) + "\n")
                 print(json.dumps(r), flush=True)
-    (out / "table.md").write_text(summary(rows))
-    print(summary(rows))
+    text = summary(rows, budget_m=a.budget_m)
+    (out / "table.md").write_text(text)
+    print(text)
     return 0
 
 
