@@ -307,7 +307,8 @@ class NavigatorNode(Node):
         d = res.to_dict()
         self.get_logger().info(
             f"goal {res.goal_id} {res.status}: {res.reason} ({res.distance_m:.2f} m, "
-            f"turns L{res.turns_left}/R{res.turns_right}, {res.replans} replans)"
+            f"turns L{res.turns_left}/R{res.turns_right}, {res.replans} replans"
+            + (", narrow-passage retry)" if res.narrow_passage else ")")
         )
         self._last_level = (
             DiagnosticStatus.OK if res.status == "succeeded" else DiagnosticStatus.WARN
