@@ -82,6 +82,11 @@ def test_a_step_follows_the_geodesic_and_the_rewards_sum_to_the_area(table):
     total += out.reward
     total += env.finish()
     assert total == pytest.approx(-(1.0 - env.auc()), abs=1e-9)
+    # the distance to an SC level: 0 for the start's, the first curve point at or above it
+    assert env.distance_to(sc0) == 0.0 and env.distance_to(1.01) is None
+    d_mid = env.distance_to((sc0 + env.sc) / 2)
+    assert 0 < d_mid <= env.distance_m
+    assert min(d for d, s in env.curve if s >= (sc0 + env.sc) / 2) == d_mid
 
 
 def test_unreachable_goals_fail_without_moving(table):

@@ -42,6 +42,35 @@ def test_teacher_values_are_the_gain_rate_and_its_target_a_distribution(env):
     assert teacher_target(v, TeacherConfig(temperature=0.01)).max() >= p.max()
 
 
+def test_two_step_teacher_is_the_best_rate_of_a_goal_and_its_best_follow_up(env):
+    """Lookahead 2 equals brute force: go to k for real, peek every other candidate from
+    there, and take the best rate of the two legs (or of stopping at k)."""
+    obs = env.reset()
+    cands = find_candidates(obs, LearnedConfig().candidates)
+    cfg = TeacherConfig(lambda_m=1.0, lookahead=2)
+    v = teacher_values(env, cands, cfg)
+    one = teacher_values(env, cands, TeacherConfig(lambda_m=1.0))
+    assert np.isneginf(v[~cands.mask]).all()
+    assert (v[np.isfinite(one)] >= one[np.isfinite(one)] - 1e-9).all()
+    checked = 0
+    for k in np.flatnonzero(np.isfinite(v))[:3]:
+        env.reset()
+        g1, l1 = env.peek_gain(cands.xy[k])
+        env.step(cands.xy[k])
+        best = g1 / (l1 + 1.0)
+        for j in np.flatnonzero(cands.mask):
+            if j == k:
+                continue
+            g = env.peek_gain(cands.xy[j])
+            if g is not None:
+                best = max(best, (g1 + g[0]) / (l1 + g[1] + 2.0))
+        assert v[k] == pytest.approx(best - 1e-6 * l1, rel=1e-9, abs=1e-12)
+        checked += 1
+    assert checked >= 2
+    with pytest.raises(ValueError, match="lookahead"):
+        TeacherConfig(lookahead=3)
+
+
 def test_rollout_labels_every_decision_and_imitation_learns_the_labels(env):
     torch.manual_seed(0)
     net = RankNet(NetConfig()).eval()
@@ -105,3 +134,30 @@ def test_training_checkpoints_resumes_and_refuses_another_configuration(
     assert state["iteration"] == 1
     with pytest.raises(SystemExit, match="another configuration"):
         tr.train(TrainConfig(iterations=3, lr=0.5, **base), progress=lambda s: None)
+    # the log carries the threshold distance against frontier on the same validation scenes
+    assert rows[1]["val_dist_rel"] != "" and float(rows[1]["val_dist_rel"]) > -1.0
+
+
+def test_fine_tuning_starts_from_a_model_and_the_two_step_teacher(env, tmp_path, monkeypatch):
+    from scanbot_global_planner.core.learned import load_model
+    from scanbot_global_planner.training import train as tr
+
+    monkeypatch.setattr(tr, "cached_table", lambda split, seed, cache: env.table)
+    base = dict(train="small:0", val="small:90000", episodes_per_iteration=1, max_decisions=2,
+                epochs=1, iterations=1)  # fmt: skip
+    first = tr.train(TrainConfig(out=str(tmp_path / "a"), **base), progress=lambda s: None)
+    start, _, _ = load_model(first)
+    seen = {}
+    real_train_epoch = tr.train_epoch
+
+    def spy(net, *a, **k):  # the weights fine-tuning starts from, before its first update
+        seen.setdefault("init", {n: p.detach().clone() for n, p in net.state_dict().items()})
+        return real_train_epoch(net, *a, **k)
+
+    monkeypatch.setattr(tr, "train_epoch", spy)
+    tr.train(TrainConfig(out=str(tmp_path / "b"), init_model=str(first), teacher_lookahead=2,
+                         **base), progress=lambda s: None)  # fmt: skip
+    for n, p in start.state_dict().items():
+        assert torch.equal(seen["init"][n], p), n
+    with pytest.raises(ValueError, match="teacher_lookahead"):
+        TrainConfig(teacher_lookahead=3)

@@ -58,12 +58,31 @@ def read_model(directory) -> tuple[dict, dict]:
 
 
 def append_row(path: Path, row: dict) -> None:
-    """One row of a training log CSV (the header with the first row)."""
-    new = not path.exists()
-    with path.open("a", newline="") as f:
+    """One row of a training log CSV (the header with the first row). A row with columns the
+    file's header lacks (a run resumed by a newer version) rewrites the file with the union of
+    the columns, older rows empty in the new ones, atomically — no value lands under another
+    column's name."""
+    if path.exists():
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            header = list(reader.fieldnames or [])
+            if [k for k in row if k not in header]:
+                rows = list(reader)
+                fields = header + [k for k in row if k not in header]
+                tmp = path.with_suffix(".tmp")
+                with tmp.open("w", newline="") as g:
+                    w = csv.DictWriter(g, fieldnames=fields, restval="")
+                    w.writeheader()
+                    w.writerows(rows)
+                    w.writerow(row)
+                os.replace(tmp, path)
+                return
+        with path.open("a", newline="") as f:
+            csv.DictWriter(f, fieldnames=header, restval="").writerow(row)
+        return
+    with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(row))
-        if new:
-            w.writeheader()
+        w.writeheader()
         w.writerow(row)
 
 

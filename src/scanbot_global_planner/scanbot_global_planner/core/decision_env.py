@@ -70,6 +70,37 @@ def heading_bin(d_row: int, d_col: int, headings: int) -> int:
     return int(round(math.atan2(d_row, d_col) / (2 * math.pi / headings))) % headings
 
 
+def lattice_motion(
+    table: ViewTable, node: int, heading: int, goal_node: int, dist: np.ndarray, pred: np.ndarray
+) -> tuple[list[tuple[int, int]], list[float], float] | None:
+    """The (node, heading) views of the shortest lattice path from (``node``, ``heading``) to
+    ``goal_node`` (``dist``, ``pred``: the lattice's Dijkstra from ``node``), the distance
+    travelled before each view, and the path length; None when unreachable. The robot turns in
+    place through the intermediate headings where the path bends."""
+    if not np.isfinite(dist[goal_node]):
+        return None
+    path = [goal_node]
+    while path[-1] != node:
+        path.append(int(pred[path[-1]]))
+    path.reverse()
+    H = table.headings
+    views, before = [], []
+    h, d = heading, 0.0
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        dc, dr = np.rint((table.node_xy[b] - table.node_xy[a]) / table.cfg.lattice_m).astype(int)
+        target = heading_bin(int(dr), int(dc), H)
+        turn = (target - h) % H
+        sgn = 1 if turn <= H // 2 else -1
+        while h != target:
+            h = (h + sgn) % H
+            views.append((a, h))
+            before.append(d)
+        d += math.hypot(dr, dc) * table.cfg.lattice_m
+        views.append((b, h))
+        before.append(d)
+    return views, before, float(dist[goal_node])
+
+
 class FastDecisionEnv:
     """One scene's decision-level environment over its :class:`ViewTable`."""
 
@@ -154,29 +185,7 @@ class FastDecisionEnv:
             d, p = dijkstra(self.table.graph, indices=self.node, return_predecessors=True)
             self._paths = (self.node, d, p)
         _, dist, pred = self._paths
-        if not np.isfinite(dist[goal_node]):
-            return None
-        path = [goal_node]
-        while path[-1] != self.node:
-            path.append(int(pred[path[-1]]))
-        path.reverse()
-        H = self.table.headings
-        views, before = [], []
-        h, d = self.heading, 0.0
-        for a, b in zip(path[:-1], path[1:], strict=True):
-            dc, dr = np.rint((self.table.node_xy[b] - self.table.node_xy[a])
-                             / self.table.cfg.lattice_m).astype(int)  # fmt: skip
-            target = heading_bin(int(dr), int(dc), H)
-            turn = (target - h) % H
-            sgn = 1 if turn <= H // 2 else -1
-            while h != target:  # turn in place through the intermediate headings
-                h = (h + sgn) % H
-                views.append((a, h))
-                before.append(d)
-            d += math.hypot(dr, dc) * self.table.cfg.lattice_m
-            views.append((b, h))
-            before.append(d)
-        return views, before, float(dist[goal_node])
+        return lattice_motion(self.table, self.node, self.heading, goal_node, dist, pred)
 
     def snap(self, goal_xy) -> int | None:
         k = self.table.nearest_node(goal_xy)
@@ -282,3 +291,13 @@ class FastDecisionEnv:
             last_d, last_sc = min(d, budget), sc
         area += last_sc * (budget - last_d)
         return area / budget
+
+    def distance_to(self, sc: float) -> float | None:
+        """Distance travelled when the SC proxy first reached ``sc``; None if it never did
+        within the budget."""
+        for d, v in self.curve:
+            if d > self.cfg.max_distance_m:
+                break
+            if v >= sc:
+                return float(d)
+        return None

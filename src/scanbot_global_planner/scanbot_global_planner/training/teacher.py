@@ -7,6 +7,11 @@ metre, with ``lambda_m`` charging every goal a fixed overhead so a far, rich goa
 beaten by a near crumb. Its choice is the best value; its soft target for imitation is a
 softmax of the values scaled by the best one (``temperature``), which also tells the learner
 how much worse the other candidates are.
+
+With ``lookahead = 2`` a candidate's value is the best gain rate of going there and then on to
+one of the other candidates (or stopping there): ``(g_k + g_kj) / (l_k + l_kj + 2·lambda_m)``,
+the second gain counting only what the first leg has not seen — a goal that opens a rich
+follow-up is no longer beaten by a crumb next to the robot.
 """
 
 from __future__ import annotations
@@ -14,24 +19,31 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse.csgraph import dijkstra
 
 from scanbot_global_planner.core.candidates import Candidates
-from scanbot_global_planner.core.decision_env import FastDecisionEnv
+from scanbot_global_planner.core.decision_env import FastDecisionEnv, lattice_motion
 
 
 @dataclass(frozen=True)
 class TeacherConfig:
     lambda_m: float = 1.0
     temperature: float = 0.1
+    lookahead: int = 1
+    """Goals looked ahead: 1 (the gain rate of each candidate) or 2 (and then the best next)."""
 
     def __post_init__(self):
         if not (self.lambda_m >= 0 and self.temperature > 0):
             raise ValueError("TeacherConfig: lambda_m ≥ 0 and temperature > 0")
+        if self.lookahead not in (1, 2):
+            raise ValueError(f"TeacherConfig: lookahead 1 or 2, got {self.lookahead}")
 
 
 def teacher_values(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig) -> np.ndarray:
     """(K,) gain rate (m² of GT surface per metre) of each candidate; −inf for padding and for
     goals the robot cannot reach. Ties (no gain anywhere) go to the shortest path."""
+    if cfg.lookahead == 2:
+        return _two_step_values(env, cands, cfg)
     v = np.full(len(cands.mask), -np.inf)
     for k in np.flatnonzero(cands.mask):
         g = env.peek_gain(cands.xy[k])
@@ -54,3 +66,40 @@ def teacher_target(values: np.ndarray, cfg: TeacherConfig) -> np.ndarray | None:
     p = np.exp(z - z[ok].max())
     p[~ok] = 0.0
     return (p / p.sum()).astype(np.float32)
+
+
+def _samples_of(table, views) -> np.ndarray:
+    idx = [table.view_samples(v, h) for v, h in views]
+    return np.unique(np.concatenate(idx)) if idx else np.zeros(0, np.int64)
+
+
+def _two_step_values(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig) -> np.ndarray:
+    t, lam = env.table, cfg.lambda_m
+    first = {}  # candidate → (node, heading on arrival, new samples, gain, length)
+    for k in np.flatnonzero(cands.mask):
+        node = env.snap(cands.xy[k])
+        m = None if node is None else env.motion(node)
+        if m is None:
+            continue
+        views, _, length = m
+        s = _samples_of(t, views)
+        s = s[~env.seen[s]]
+        first[int(k)] = (node, views[-1][1] if views else env.heading, s,
+                         float(t.sample_w[s].sum()), length)  # fmt: skip
+    v = np.full(len(cands.mask), -np.inf)
+    for k, (node, heading, s, gain, length) in first.items():
+        best = gain / (length + lam)
+        dist, pred = dijkstra(t.graph, indices=node, return_predecessors=True)
+        seen = env.seen.copy()
+        seen[s] = True
+        for j, (node_j, *_rest) in first.items():
+            if j == k:
+                continue
+            m = lattice_motion(t, node, heading, node_j, dist, pred)
+            if m is None:
+                continue
+            s2 = _samples_of(t, m[0])
+            gain2 = float(t.sample_w[s2[~seen[s2]]].sum())
+            best = max(best, (gain + gain2) / (length + m[2] + 2 * lam))
+        v[k] = best - 1e-6 * length
+    return v

@@ -43,6 +43,8 @@ from scanbot_global_planner.core.learned import (
     RankNet,
     batch_inputs,
     decision_input,
+    find_model_dir,
+    load_model,
     save_model,
 )
 from scanbot_global_planner.core.view_table import cached_table
@@ -70,6 +72,11 @@ class TrainConfig:
     beta_decay: float = 0.5
     teacher_lambda_m: float = 1.0
     teacher_temperature: float = 0.1
+    teacher_lookahead: int = 1
+    """Goals the teacher looks ahead: 1 (gain rate) or 2 (and the best follow-up goal)."""
+    init_model: str = ""
+    """Start from this model directory's weights (fine-tuning; its network configuration must
+    match) instead of a random initialisation; '' = random."""
     seed: int = 0
     threads: int = 1
     """torch threads (the rollouts are single-threaded numpy)."""
@@ -81,6 +88,8 @@ class TrainConfig:
                 raise ValueError(f"{name}: must be ≥ 1")
         if not (self.lr > 0 and 0 <= self.beta_decay <= 1):
             raise ValueError("lr > 0 and beta_decay in [0, 1]")
+        if self.teacher_lookahead not in (1, 2):
+            raise ValueError(f"teacher_lookahead: 1 or 2, got {self.teacher_lookahead}")
 
 
 # ---------------------------------------------------------------------- data
@@ -201,7 +210,26 @@ def run_policy(env: FastDecisionEnv, policy) -> dict:
         obs = out.obs
         if out.truncated:
             break
-    return {"auc": env.auc(), "sc": env.sc, "distance_m": env.distance_m}
+    return _episode_stats(env)
+
+
+#: SC-proxy levels whose distance validation reports (the proxy reads 0.05–0.10 below the
+#: TSDF's SC@5, so 0.6 stands for the evaluation's SC ≥ 0.7 threshold; docs/training.md).
+THRESHOLD_SC = 0.6
+
+
+def _episode_stats(env: FastDecisionEnv) -> dict:
+    d = env.distance_to(THRESHOLD_SC)
+    return {"auc": env.auc(), "sc": env.sc, "distance_m": env.distance_m,
+            "distance_to_threshold_m": env.cfg.max_distance_m if d is None else d}  # fmt: skip
+
+
+def relative_distance(runs: list[dict], base: list[dict]) -> float:
+    """Mean per-scene relative change of the distance to :data:`THRESHOLD_SC` (censored at the
+    budget) against ``base`` (frontier) on the same scenes; −0.1 = 10 % shorter."""
+    return float(np.mean([(r["distance_to_threshold_m"] - b["distance_to_threshold_m"])
+                          / max(b["distance_to_threshold_m"], 1e-6)
+                          for r, b in zip(runs, base, strict=True)]))  # fmt: skip
 
 
 def teacher_episode(env: FastDecisionEnv, lcfg: LearnedConfig, tcfg: TeacherConfig) -> dict:
@@ -219,7 +247,7 @@ def teacher_episode(env: FastDecisionEnv, lcfg: LearnedConfig, tcfg: TeacherConf
         obs = out.obs
         if out.truncated:
             break
-    return {"auc": env.auc(), "sc": env.sc, "distance_m": env.distance_m}
+    return _episode_stats(env)
 
 
 # ---------------------------------------------------------------------- learning
@@ -290,9 +318,15 @@ def train(cfg: TrainConfig, progress=print) -> Path:
     train_scenes = parse_scenes(cfg.train, "train")
     val_scenes = parse_scenes(cfg.val, "validation")
     lcfg = LearnedConfig(NetConfig(), CandidateConfig(), deterministic=True)
-    tcfg = TeacherConfig(cfg.teacher_lambda_m, cfg.teacher_temperature)
+    tcfg = TeacherConfig(cfg.teacher_lambda_m, cfg.teacher_temperature, cfg.teacher_lookahead)
     torch.manual_seed(cfg.seed)
     net = RankNet(lcfg.net)
+    if cfg.init_model:
+        init_net, init_cfg, _ = load_model(find_model_dir(cfg.init_model))
+        if init_cfg.net != lcfg.net or init_cfg.candidates != lcfg.candidates:
+            raise SystemExit(f"--init-model {cfg.init_model}: its network or candidate "
+                             "configuration differs from this run's")  # fmt: skip
+        net.load_state_dict(init_net.state_dict())
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     ckpt = out / "checkpoint.pt"
     rng = np.random.default_rng(cfg.seed)
@@ -319,9 +353,10 @@ def train(cfg: TrainConfig, progress=print) -> Path:
 
     log_path = out / "log.csv"
     baseline_path = out / "validation_baselines.json"
-    if baseline_path.exists():
-        base = json.loads(baseline_path.read_text())
-    else:
+    base = json.loads(baseline_path.read_text()) if baseline_path.exists() else None
+    if base is not None and any("distance_to_threshold_m" not in r for r in base["frontier"]):
+        base = None  # written before the threshold distance was recorded: run them again
+    if base is None:
         base = {"frontier": [], "teacher": []}
         for split, seed in val_scenes:
             e = env_of(split, seed, 100)
@@ -330,7 +365,11 @@ def train(cfg: TrainConfig, progress=print) -> Path:
         baseline_path.write_text(json.dumps(base, indent=1))
     fr_auc = float(np.mean([r["auc"] for r in base["frontier"]]))
     te_auc = float(np.mean([r["auc"] for r in base["teacher"]]))
-    progress(f"validation (fast env, AUC of SC): frontier {fr_auc:.4f}, teacher {te_auc:.4f}")
+    te_dist = relative_distance(base["teacher"], base["frontier"])
+    progress(
+        f"validation (fast env, AUC of SC): frontier {fr_auc:.4f}, teacher {te_auc:.4f}; "
+        f"distance to SC {THRESHOLD_SC}: teacher {100 * te_dist:+.1f} % of frontier's"
+    )
     best_auc = -1.0
     if log_path.exists():
         rows = list(csv.DictReader(log_path.open()))
@@ -362,6 +401,8 @@ def train(cfg: TrainConfig, progress=print) -> Path:
             "train_agreement": round(float(np.mean([s["agreement"] for s in stats])), 4),
             "val_auc": round(val_auc, 5), "val_auc_frontier": round(fr_auc, 5),
             "val_auc_teacher": round(te_auc, 5),
+            "val_dist_rel": round(relative_distance(val, base["frontier"]), 4),
+            "val_dist_rel_teacher": round(te_dist, 4),
             "val_sc": round(float(np.mean([r["sc"] for r in val])), 4),
             "rollout_s": round(t_roll, 1), "wall_s": round(wall, 1),
         }  # fmt: skip
