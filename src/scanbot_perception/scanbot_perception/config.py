@@ -122,6 +122,17 @@ class PoseConfig:
     #: A registration whose Mahalanobis distance² from the prediction exceeds this is an
     #: outlier (χ², 3 degrees of freedom: 11.34 = 99 %).
     model_gate_chi2: float = 11.34
+    #: A registration the gate rejects although it fitted the model (fitness ≥
+    #: model_min_fitness) adds this × its innovation² to the covariance: the odometry may have
+    #: slipped, so the next registration that agrees is accepted and corrects the pose (a
+    #: wheel-slip burst otherwise leaves every later registration outside a gate that never
+    #: grows). 0 = off (a rejected registration changes nothing).
+    model_reject_inflation: float = 1.0
+    #: A pose is flagged degraded when the filter's standard deviation exceeds either of these
+    #: (position: the larger principal σ of x, y; heading: σ of yaw) — the health signal of
+    #: /diagnostics and the episode's degraded_frames, whatever the frame's registration did.
+    model_degraded_sigma_m: float = 0.05
+    model_degraded_sigma_rad: float = 0.05
 
     def __post_init__(self):
         if self.mode not in POSE_MODES:
@@ -130,7 +141,8 @@ class PoseConfig:
         _positive(self, "model_pixel_stride", "model_correspondence_m", "model_refresh_frames")
         _positive(self, "model_refresh_m")
         _positive(self, "model_depth_huber_m", "model_sigma_xy_m", "model_sigma_yaw_rad")
-        _positive(self, "model_gate_chi2")
+        _positive(self, "model_gate_chi2", "model_degraded_sigma_m", "model_degraded_sigma_rad")
+        _non_negative(self, "model_reject_inflation")
         _non_negative(self, "odom_sigma_per_m", "odom_yaw_sigma_per_rad", "odom_yaw_sigma_per_m")
         if not -1.0 <= self.model_normal_agreement <= 1.0:
             raise ValueError(

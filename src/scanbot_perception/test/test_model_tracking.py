@@ -95,14 +95,62 @@ def test_update_model_flags_failures_and_keeps_odometry():
     from scanbot_perception.core.model_tracking import Registration
 
     e = est.update_model(T1, lambda pred: Registration(None, 0.0, 0.0, "render: empty"))
-    assert e.degraded and e.reason == TRACKING_FAILED and np.allclose(e.T_map_base, T1)
+    # one failed registration 0.1 m into the drive: odometry kept, the pose still certain
+    assert not e.degraded and e.reason == TRACKING_FAILED and np.allclose(e.T_map_base, T1)
     e = est.update_model(base_pose(0.2, 0, 0),
                          lambda pred: Registration(pred @ MOUNT, 0.1, 0.9))  # fmt: skip
-    assert e.degraded and e.reason == LOW_FITNESS
+    assert not e.degraded and e.reason == LOW_FITNESS
+    # 30 m more on odometry alone (σ grows by the odometry's noise model, 3 % of each
+    # 0.1 m increment): past 5 cm → degraded
+    for k in range(300):
+        e = est.update_model(base_pose(0.3 + 0.1 * k, 0, 0),
+                             lambda pred: Registration(None, 0.0, 0.0, "render: empty"))  # fmt: skip
+    assert e.degraded and e.reason == TRACKING_FAILED
     with pytest.raises(ValueError, match="update_model"):
         est.update(T1)
     with pytest.raises(ValueError, match="mode is 'odometry_icp'"):
         PoseEstimator(PoseConfig(), MOUNT).update_model(T0, lambda p: None)
+
+
+def _slip_drive(cfg):
+    """20 frames of 0.1 m along x; in frames 5–9 the base moves 0.03 m while the wheels
+    report 0.1 m (a slip burst, factor 0.3); registrations report the true pose."""
+    from scanbot_perception.core.model_tracking import Registration
+
+    est = PoseEstimator(cfg, MOUNT)
+    x_true = x_odo = 0.0
+    est.update_model(base_pose(0, 0, 0), lambda pred: None)
+    flags = []
+    for k in range(20):
+        x_odo += 0.1
+        x_true += 0.03 if 5 <= k < 10 else 0.1
+        truth = base_pose(x_true, 0, 0)
+        e = est.update_model(base_pose(x_odo, 0, 0),
+                             lambda pred, t=truth: Registration(t @ MOUNT, 0.9, 0.9))  # fmt: skip
+        flags.append(e.degraded)
+    return abs(e.T_map_base[0, 3] - x_true), flags
+
+
+def test_a_wheel_slip_burst_is_corrected_once_registrations_agree_on_it():
+    err, flags = _slip_drive(PoseConfig(mode="odometry_model"))
+    assert err < 0.02, err
+    assert any(flags[5:12]), "the slip is reported as degraded while the filter catches up"
+    assert not any(flags[:5]) and not flags[-1], flags
+    # the old filter (no inflation on a rejection) keeps every later registration gated out
+    err_old, _ = _slip_drive(PoseConfig(mode="odometry_model", model_reject_inflation=0.0))
+    assert err_old > 0.25, err_old
+
+
+def test_a_single_wild_registration_does_not_move_the_pose():
+    from scanbot_perception.core.model_tracking import Registration
+
+    est = PoseEstimator(PoseConfig(mode="odometry_model"), MOUNT)
+    est.update_model(base_pose(0, 0, 0), lambda pred: None)
+    for k in range(1, 6):
+        T = base_pose(0.1 * k, 0, 0)
+        wild = base_pose(0.1 * k + (0.5 if k == 3 else 0.0), 0.0, 0.0)
+        e = est.update_model(T, lambda pred, w=wild: Registration(w @ MOUNT, 0.9, 0.9))
+        assert abs(e.T_map_base[0, 3] - 0.1 * k) < 0.01, (k, e.T_map_base[0, 3])
 
 
 def test_model_tracking_beats_noisy_odometry_on_a_loop():
@@ -125,6 +173,10 @@ def test_pose_config_checks_the_tracking_parameters():
         PoseConfig(model_min_fitness=1.5)
     with pytest.raises(ValueError, match="model_sigma_xy_m"):
         PoseConfig(model_sigma_xy_m=0.0)
+    with pytest.raises(ValueError, match="model_reject_inflation"):
+        PoseConfig(model_reject_inflation=-1.0)
+    with pytest.raises(ValueError, match="model_degraded_sigma_m"):
+        PoseConfig(model_degraded_sigma_m=0.0)
     with pytest.raises(ValueError, match="mode"):
         PoseConfig(mode="icp")
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -178,7 +179,9 @@ class ViewTable:
     def save(self, path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.npz")
+        # a temporary file of this process's own: two processes building the same table (a
+        # training run and `tables`) each write a whole file and the last rename wins
+        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
         np.savez_compressed(tmp, meta=np.array(json.dumps(self.meta)), **self.a)
         tmp.replace(path)
         return path

@@ -232,13 +232,23 @@ class PlanarFilter:
     def update(self, T_pred: np.ndarray, T_meas: np.ndarray,
                weak_base: np.ndarray | None = None) -> tuple[np.ndarray, float, bool]:  # fmt: skip
         """(pose, Mahalanobis distance², accepted): ``T_pred`` corrected by the registration
-        ``T_meas``, or unchanged when the χ² gate rejects it."""
+        ``T_meas``, or unchanged when the χ² gate rejects it — then the covariance grows by
+        ``model_reject_inflation`` × the innovation² (along the directions the structure
+        constrains), so a second registration that agrees passes the gate."""
         xp, xm = se2_of(T_pred), se2_of(T_meas)
         nu = xm - xp
         nu[2] = transforms.wrap_angle(nu[2])
         S = self.P + self.measurement_covariance(xp[2], weak_base)
         d2 = float(nu @ np.linalg.solve(S, nu))
         if not math.isfinite(d2) or d2 > self.cfg.model_gate_chi2:
+            if math.isfinite(d2) and self.cfg.model_reject_inflation > 0:
+                v = nu.copy()
+                if weak_base is not None:  # what a single wall leaves free is not evidence
+                    rot = transforms.se2_to_matrix(0.0, 0.0, xp[2])[:2, :2]
+                    axis = rot @ np.asarray(weak_base[:2], float)
+                    v[:2] -= (v[:2] @ axis) * axis
+                self.P = self.P + self.cfg.model_reject_inflation * np.outer(v, v)
+                self.P = 0.5 * (self.P + self.P.T)
             return T_pred, d2, False
         K = self.P @ np.linalg.inv(S)
         x = xp + K @ nu
@@ -246,3 +256,13 @@ class PlanarFilter:
         self.P = (np.eye(3) - K) @ self.P
         self.P = 0.5 * (self.P + self.P.T)
         return with_se2(T_pred, x), d2, True
+
+    def sigmas(self) -> tuple[float, float]:
+        """(position σ: the larger principal σ of x, y in metres, yaw σ in radians)."""
+        ev = np.linalg.eigvalsh(self.P[:2, :2])
+        return float(math.sqrt(max(ev[-1], 0.0))), float(math.sqrt(max(self.P[2, 2], 0.0)))
+
+    def uncertain(self) -> bool:
+        """The pose's uncertainty is above ``model_degraded_sigma_m`` / ``_rad``."""
+        s_xy, s_yaw = self.sigmas()
+        return s_xy > self.cfg.model_degraded_sigma_m or s_yaw > self.cfg.model_degraded_sigma_rad

@@ -44,7 +44,10 @@ LOW_FITNESS = "low_fitness"
 
 @dataclass(frozen=True)
 class PoseEstimate:
-    """``T_map_base`` 4×4; ``degraded`` if ICP could not refine (``reason`` says why)."""
+    """``T_map_base`` 4×4; ``degraded``: in modes 'odometry_icp' ICP could not refine
+    (``reason`` says why), in mode 'odometry_model' the pose's uncertainty (the planar
+    filter's σ) is above ``model_degraded_sigma_m`` / ``_rad`` — ``reason`` still says what
+    the frame's registration did."""
 
     T_map_base: np.ndarray
     degraded: bool
@@ -242,17 +245,20 @@ class PoseEstimator:
                 structure_check(pts, nrm, self.cfg) if len(pts) else (TOO_FEW_POINTS, None)
             )
             if reason not in (OK, DEGENERATE):
-                return self._accept(PoseEstimate(pred, True, reason, False))
+                return self._accept(PoseEstimate(pred, self.filter.uncertain(), reason, False))
         reg = register(pred)
         if reg.T_map_camera is None:
-            return self._accept(PoseEstimate(pred, True, TRACKING_FAILED, False))
+            return self._accept(
+                PoseEstimate(pred, self.filter.uncertain(), TRACKING_FAILED, False)
+            )
         if reg.fitness < self.cfg.model_min_fitness:
-            return self._accept(PoseEstimate(pred, True, LOW_FITNESS, False))
+            return self._accept(PoseEstimate(pred, self.filter.uncertain(), LOW_FITNESS, False))
         meas = planar_merge(reg.T_map_camera @ transforms.invert(self.T_base_camera), pred)
         new, _, accepted = self.filter.update(pred, meas, weak)
         if not accepted:
-            return self._accept(PoseEstimate(pred, True, CORRECTION_TOO_LARGE, False))
+            return self._accept(PoseEstimate(pred, self.filter.uncertain(), CORRECTION_TOO_LARGE,
+                                             False))  # fmt: skip
         corr = transforms.invert(pred) @ new
         return self._accept(PoseEstimate(
-            new, weak is not None, DEGENERATE if weak is not None else OK, True,
+            new, self.filter.uncertain(), DEGENERATE if weak is not None else OK, True,
             float(np.linalg.norm(corr[:3, 3])), abs(yaw_of(corr))))  # fmt: skip
