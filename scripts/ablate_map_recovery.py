@@ -13,12 +13,12 @@ already there are skipped), then a table of the paired differences in ``--out``/
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from _ablation import run_cells
 
 ARMS = {
     "old": (False, False),
@@ -106,20 +106,8 @@ def main(argv=None) -> int:
         if arm not in ARMS:
             raise SystemExit(f"--arms: one of {', '.join(ARMS)}, got {arm!r}")
     out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "episodes.jsonl"
-    rows = [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
-    done = {(r["pose"], r["seed"], r["arm"]) for r in rows}
-    for pose in a.poses.split(","):
-        for seed in seeds:
-            for arm in arms:
-                if (pose, seed, arm) in done:
-                    continue
-                r = run_one(a.split, seed, pose, arm, a.budget_m)
-                rows.append(r)
-                with path.open("a") as f:
-                    f.write(json.dumps(r) + "\n")
-                print(json.dumps(r), flush=True)
+    rows = run_cells(out, ("pose", "seed", "arm"), (a.poses.split(","), seeds, arms),
+                     lambda pose, seed, arm: run_one(a.split, seed, pose, arm, a.budget_m))  # fmt: skip
     text = summary(rows, budget_m=a.budget_m)
     (out / "table.md").write_text(text)
     print(text)

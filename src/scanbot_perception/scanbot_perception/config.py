@@ -128,6 +128,10 @@ class PoseConfig:
     #: wheel-slip burst otherwise leaves every later registration outside a gate that never
     #: grows). 0 = off (a rejected registration changes nothing).
     model_reject_inflation: float = 1.0
+    #: A frame whose registration the gate rejected is kept out of the TSDF, the object map
+    #: and the quality map (its pose is known to disagree with the model; fused, it would
+    #: corrupt the model the next registrations align to). False = fuse every frame.
+    model_skip_gated_frames: bool = False
     #: A pose is flagged degraded when the filter's standard deviation exceeds either of these
     #: (position: the larger principal σ of x, y; heading: σ of yaw) — the health signal of
     #: /diagnostics and the episode's degraded_frames, whatever the frame's registration did.

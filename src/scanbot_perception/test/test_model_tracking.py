@@ -215,3 +215,20 @@ def test_the_incremental_model_equals_a_fresh_read():
     a = tracker._model_pts[np.lexsort(tracker._model_pts.T)]
     b = fresh._model_pts[np.lexsort(fresh._model_pts.T)]
     np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+@pytest.mark.parametrize("skip", [True, False])
+def test_a_frame_the_gate_rejects_is_kept_out_of_the_maps(skip):
+    """Odometry claims 0.1 m the base did not drive: the registration (the true pose) is gated
+    out, and the frame — at the wrong, predicted pose — is not fused (unless told to)."""
+    cfg = PoseConfig(mode="odometry_model", model_skip_gated_frames=skip,
+                     model_reject_inflation=0.0, model_refresh_frames=1)  # fmt: skip
+    pipe = PerceptionPipeline(MOUNT, cfg, TSDFConfig(voxel_size_m=0.03, block_count=4000))
+    for a in (0.0, 0.4, 0.8):  # a model from a turn on the spot
+        pipe.process(_depth(base_pose(-1.5, -1.0, a)), INTR, base_pose(-1.5, -1.0, a))
+    frames = pipe.tsdf.frames
+    out = pipe.process(_depth(base_pose(-1.4, -0.95, 0.5)), INTR, base_pose(-1.3, -0.95, 0.5))
+    assert out.estimate.reason == "correction_too_large"
+    assert out.fused is not skip and (len(out.points_map) == 0) is skip
+    assert pipe.tsdf.frames == frames + (0 if skip else 1)
+    assert pipe.frames == 4, "a skipped frame still counts as a processed frame"

@@ -19,7 +19,7 @@ from scanbot_perception.config import CloudConfig, ObjectMapConfig, PoseConfig, 
 from scanbot_perception.core.cloud import depth_normals, depth_to_cloud, transform_points
 from scanbot_perception.core.model_tracking import FrameToModelTracker
 from scanbot_perception.core.object_map import ObjectMap
-from scanbot_perception.core.pose import PoseEstimate, PoseEstimator
+from scanbot_perception.core.pose import CORRECTION_TOO_LARGE, PoseEstimate, PoseEstimator
 from scanbot_perception.core.tsdf import TSDFFusion
 
 
@@ -31,6 +31,9 @@ class FrameOutput:
     """(N, 3) float32: the frame cloud in the map frame (what the quality map takes)."""
     instances: np.ndarray
     """(N,) int64 instance id per point (0 = none)."""
+    fused: bool = True
+    """False when the frame was kept out of every map (its pose disagreed with the model:
+    ``PoseConfig.model_skip_gated_frames``); ``points_map`` is then empty."""
 
 
 class PerceptionPipeline:
@@ -103,6 +106,14 @@ class PerceptionPipeline:
                 T_pose, icp.points, normal_img[icp.pixels[:, 0], icp.pixels[:, 1]]
             )
         T_map_camera = est.T_map_base @ self.T_base_camera
+        self.frames += 1
+        self.degraded_frames += int(est.degraded)
+        if (self.pose_cfg.mode == "odometry_model" and self.pose_cfg.model_skip_gated_frames
+                and est.reason == CORRECTION_TOO_LARGE):  # fmt: skip
+            # the model disagrees with the predicted pose (a slip?): fusing the frame there
+            # would build the error into the model every later registration aligns to
+            return FrameOutput(est, T_map_camera, np.zeros((0, 3), np.float32),
+                               np.zeros(0, np.int64), fused=False)  # fmt: skip
         self.tsdf.integrate(depth_m, intr, T_map_camera)
         self.objects.update(*self.object_points(depth_m, intr, instance_ids, normal_img),
                             T_map_camera)  # fmt: skip
@@ -110,7 +121,5 @@ class PerceptionPipeline:
         fc = depth_to_cloud(
             depth_m, intr, cc.min_depth_m, cc.max_depth_m, instance_ids, cc.pixel_stride
         )
-        self.frames += 1
-        self.degraded_frames += int(est.degraded)
         return FrameOutput(est, T_map_camera, transform_points(T_map_camera, fc.points),
                            fc.instance)  # fmt: skip
