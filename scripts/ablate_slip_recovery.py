@@ -22,6 +22,9 @@ import numpy as np
 from _ablation import run_cells
 
 ARMS = {"old": (0.0, False), "inflate": (1.0, False), "skip": (1.0, True)}
+#: Arms recorded in episodes.jsonl by earlier code (kept; not rerunnable): ``inflate_v1``, the
+#: inflation on every gated registration (before two agreeing ones were required).
+RECORDED_ARMS = ("inflate_v1",)
 
 
 def run_one(split: str, seed: int, arm: str, budget_m: float, condition: str) -> dict:
@@ -59,7 +62,7 @@ def summary(rows: list[dict], base: str = "old") -> str:
            "| distance m old → arm | position RMSE m old → arm | degraded frames old → arm |",
            "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for cond in sorted({r["condition"] for r in rows}):
-        for arm in [a for a in ARMS if a != base]:
+        for arm in [a for a in (*ARMS, *RECORDED_ARMS) if a != base]:
             pairs = [(by[(cond, s, base)], by[(cond, s, arm)]) for (c, s, a) in by
                      if c == cond and a == arm and (cond, s, base) in by]  # fmt: skip
             if not pairs:

@@ -63,6 +63,8 @@ slam_fusion:
       odom_yaw_sigma_per_m: 0.01
       model_gate_chi2: 11.34
       model_reject_inflation: 1.0
+      model_reject_agree_m: 0.05
+      model_reject_agree_rad: 0.05
       model_skip_gated_frames: false
       model_degraded_sigma_m: 0.05
       model_degraded_sigma_rad: 0.05

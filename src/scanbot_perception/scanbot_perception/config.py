@@ -123,11 +123,14 @@ class PoseConfig:
     #: outlier (χ², 3 degrees of freedom: 11.34 = 99 %).
     model_gate_chi2: float = 11.34
     #: A registration the gate rejects although it fitted the model (fitness ≥
-    #: model_min_fitness) adds this × its innovation² to the covariance: the odometry may have
-    #: slipped, so the next registration that agrees is accepted and corrects the pose (a
-    #: wheel-slip burst otherwise leaves every later registration outside a gate that never
-    #: grows). 0 = off (a rejected registration changes nothing).
+    #: model_min_fitness), right after one that was rejected too and agrees with it (within
+    #: model_reject_agree_m / _rad or half its own innovation), adds this × its innovation² to
+    #: the covariance: the odometry has slipped, so the next registration that agrees is
+    #: accepted and corrects the pose (a wheel-slip burst otherwise leaves every later
+    #: registration outside a gate that never grows). 0 = off (rejections change nothing).
     model_reject_inflation: float = 1.0
+    model_reject_agree_m: float = 0.05
+    model_reject_agree_rad: float = 0.05
     #: A frame whose registration the gate rejected is kept out of the TSDF, the object map
     #: and the quality map (its pose is known to disagree with the model; fused, it would
     #: corrupt the model the next registrations align to). False = fuse every frame.
@@ -146,7 +149,9 @@ class PoseConfig:
         _positive(self, "model_refresh_m")
         _positive(self, "model_depth_huber_m", "model_sigma_xy_m", "model_sigma_yaw_rad")
         _positive(self, "model_gate_chi2", "model_degraded_sigma_m", "model_degraded_sigma_rad")
-        _non_negative(self, "model_reject_inflation")
+        _non_negative(
+            self, "model_reject_inflation", "model_reject_agree_m", "model_reject_agree_rad"
+        )
         _non_negative(self, "odom_sigma_per_m", "odom_yaw_sigma_per_rad", "odom_yaw_sigma_per_m")
         if not -1.0 <= self.model_normal_agreement <= 1.0:
             raise ValueError(

@@ -153,6 +153,20 @@ def test_a_single_wild_registration_does_not_move_the_pose():
         assert abs(e.T_map_base[0, 3] - 0.1 * k) < 0.01, (k, e.T_map_base[0, 3])
 
 
+def test_two_wild_registrations_that_disagree_do_not_move_the_pose():
+    from scanbot_perception.core.model_tracking import Registration
+
+    est = PoseEstimator(PoseConfig(mode="odometry_model"), MOUNT)
+    est.update_model(base_pose(0, 0, 0), lambda pred: None)
+    offsets = {3: (0.4, 0.0), 4: (0.0, -0.4), 5: (-0.4, 0.3)}  # one wild story per frame
+    for k in range(1, 9):
+        T = base_pose(0.1 * k, 0, 0)
+        dx, dy = offsets.get(k, (0.0, 0.0))
+        wild = base_pose(0.1 * k + dx, dy, 0.0)
+        e = est.update_model(T, lambda pred, w=wild: Registration(w @ MOUNT, 0.9, 0.9))
+        assert abs(e.T_map_base[0, 3] - 0.1 * k) < 0.01 and abs(e.T_map_base[1, 3]) < 0.01, k
+
+
 def test_model_tracking_beats_noisy_odometry_on_a_loop():
     gt = _loop_trajectory()
     odo = noisy_odometry(gt, turn_scale_sigma=0.0)

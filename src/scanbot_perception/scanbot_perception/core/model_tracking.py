@@ -205,6 +205,8 @@ class PlanarFilter:
     def __init__(self, cfg: PoseConfig):
         self.cfg = cfg
         self.P = np.zeros((3, 3))
+        self.last_rejected: np.ndarray | None = None
+        """The innovation (x, y, yaw) of the last registration if the gate rejected it."""
 
     def predict(self, increment: np.ndarray) -> None:
         """Grow the covariance by one odometry increment (odom→base motion, 4 × 4)."""
@@ -232,16 +234,20 @@ class PlanarFilter:
     def update(self, T_pred: np.ndarray, T_meas: np.ndarray,
                weak_base: np.ndarray | None = None) -> tuple[np.ndarray, float, bool]:  # fmt: skip
         """(pose, Mahalanobis distance², accepted): ``T_pred`` corrected by the registration
-        ``T_meas``, or unchanged when the χ² gate rejects it — then the covariance grows by
-        ``model_reject_inflation`` × the innovation² (along the directions the structure
-        constrains), so a second registration that agrees passes the gate."""
+        ``T_meas``, or unchanged when the χ² gate rejects it. When the registration before was
+        rejected too and the two agree (:meth:`agrees`: the odometry slipped, the model did
+        not move), the covariance grows by ``model_reject_inflation`` × the innovation² (along
+        the directions the structure constrains), so the next registration that agrees passes
+        the gate; one wild registration, or two that disagree, move nothing."""
         xp, xm = se2_of(T_pred), se2_of(T_meas)
         nu = xm - xp
         nu[2] = transforms.wrap_angle(nu[2])
         S = self.P + self.measurement_covariance(xp[2], weak_base)
         d2 = float(nu @ np.linalg.solve(S, nu))
         if not math.isfinite(d2) or d2 > self.cfg.model_gate_chi2:
-            if math.isfinite(d2) and self.cfg.model_reject_inflation > 0:
+            previous, self.last_rejected = self.last_rejected, nu if math.isfinite(d2) else None
+            if (math.isfinite(d2) and self.cfg.model_reject_inflation > 0
+                    and previous is not None and self.agrees(nu, previous)):  # fmt: skip
                 v = nu.copy()
                 if weak_base is not None:  # what a single wall leaves free is not evidence
                     rot = transforms.se2_to_matrix(0.0, 0.0, xp[2])[:2, :2]
@@ -250,12 +256,23 @@ class PlanarFilter:
                 self.P = self.P + self.cfg.model_reject_inflation * np.outer(v, v)
                 self.P = 0.5 * (self.P + self.P.T)
             return T_pred, d2, False
+        self.last_rejected = None
         K = self.P @ np.linalg.inv(S)
         x = xp + K @ nu
         x[2] = transforms.wrap_angle(x[2])
         self.P = (np.eye(3) - K) @ self.P
         self.P = 0.5 * (self.P + self.P.T)
         return with_se2(T_pred, x), d2, True
+
+    def agrees(self, nu: np.ndarray, previous: np.ndarray) -> bool:
+        """Two innovations tell the same story: they differ by at most
+        ``model_reject_agree_m`` / ``_rad`` or half the newer one (a slip grows the innovation
+        frame by frame)."""
+        c = self.cfg
+        dxy = float(np.linalg.norm(nu[:2] - previous[:2]))
+        dyaw = abs(transforms.wrap_angle(float(nu[2] - previous[2])))
+        return (dxy <= max(c.model_reject_agree_m, 0.5 * float(np.linalg.norm(nu[:2])))
+                and dyaw <= max(c.model_reject_agree_rad, 0.5 * abs(float(nu[2]))))  # fmt: skip
 
     def sigmas(self) -> tuple[float, float]:
         """(position σ: the larger principal σ of x, y in metres, yaw σ in radians)."""
