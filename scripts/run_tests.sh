@@ -6,7 +6,11 @@ cd "$(dirname "$0")/.."
 set +u; source "${SCANBOT_VENV:-.venv}/bin/activate"; source install/setup.bash; set -u
 mkdir -p log
 rc=0
-colcon --log-base log test --return-code-on-test-failure \
+# the build skips the workspace's tf2_msgs where a ROS install has one (scripts/colcon_build.sh):
+# then there is nothing of it to test
+skip=()
+[ -d build/tf2_msgs ] || skip=(--packages-skip tf2_msgs)
+colcon --log-base log test "${skip[@]}" --return-code-on-test-failure \
   --pytest-args -q -p no:cacheprovider "$@" \
   --event-handlers console_direct- console_cohesion+ summary+ > log/colcon_test.txt 2>&1 || rc=$?
 # per package: its name and pytest's summary line
