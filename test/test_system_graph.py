@@ -137,10 +137,13 @@ def test_the_bag_holds_the_rep105_tree_published_live(graph_scan):
     m2o, o2b = edges[("/tf", "map", "odom")], edges[("/tf", "odom", "base_link")]
     common = sorted(set(m2o) & set(o2b) & set(poses))
     assert len(common) > 20, (len(m2o), len(o2b), len(poses))
-    # exact (≤ 1e-14) at nearly every stamp; ≤ 1e-3 allows the rare frame whose odometry was
-    # interpolated (measured on a scan: 1 of 1,205 at 1.1e-4 m)
-    errors = [np.abs(m2o[s] @ o2b[s] - poses[s]).max() for s in common]
-    assert max(errors) < 1e-3, max(errors)
+    # exact (≤ 1e-14) at nearly every stamp; the rare frame whose odometry was interpolated
+    # (the sample at its stamp arrived too late) is off by the interpolation's error: 1 of
+    # 1,205 at 1.1e-4 m on an idle machine, 2 of 1,157 at 1.3 and 4.0 cm on a loaded one
+    # (2026-12-20) — a wrong composition would be wrong at every stamp
+    errors = np.array([np.abs(m2o[s] @ o2b[s] - poses[s]).max() for s in common])
+    assert (errors > 1e-9).mean() <= 0.01, np.sort(errors)[-10:]
+    assert errors.max() < 0.1, errors.max()
     assert np.median(errors) < 1e-9, np.median(errors)
 
 
