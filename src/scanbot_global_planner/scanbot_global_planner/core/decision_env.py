@@ -101,6 +101,12 @@ def lattice_motion(
     return views, before, float(dist[goal_node])
 
 
+def path_samples(table: ViewTable, views) -> np.ndarray:
+    """The GT surface samples (sorted, unique) any of the (node, heading) ``views`` sees."""
+    idx = [table.view_samples(v, h) for v, h in views]
+    return np.unique(np.concatenate(idx)) if idx else np.zeros(0, np.int64)
+
+
 class FastDecisionEnv:
     """One scene's decision-level environment over its :class:`ViewTable`."""
 
@@ -202,13 +208,9 @@ class FastDecisionEnv:
         if m is None:
             return None
         views, _, length = m
-        t = self.table
-        idx = [t.view_samples(v, h) for v, h in views]
-        if not idx:
-            return 0.0, length
-        s = np.unique(np.concatenate(idx))
+        s = path_samples(self.table, views)
         s = s[~self.seen[s]]
-        return float(t.sample_w[s].sum()), length
+        return float(self.table.sample_w[s].sum()), length
 
     # ------------------------------------------------------------------ step
 

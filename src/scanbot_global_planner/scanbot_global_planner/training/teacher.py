@@ -22,7 +22,11 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from scanbot_global_planner.core.candidates import Candidates
-from scanbot_global_planner.core.decision_env import FastDecisionEnv, lattice_motion
+from scanbot_global_planner.core.decision_env import (
+    FastDecisionEnv,
+    lattice_motion,
+    path_samples,
+)
 
 
 @dataclass(frozen=True)
@@ -68,11 +72,6 @@ def teacher_target(values: np.ndarray, cfg: TeacherConfig) -> np.ndarray | None:
     return (p / p.sum()).astype(np.float32)
 
 
-def _samples_of(table, views) -> np.ndarray:
-    idx = [table.view_samples(v, h) for v, h in views]
-    return np.unique(np.concatenate(idx)) if idx else np.zeros(0, np.int64)
-
-
 def _two_step_values(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig) -> np.ndarray:
     t, lam = env.table, cfg.lambda_m
     first = {}  # candidate → (node, heading on arrival, new samples, gain, length)
@@ -82,7 +81,7 @@ def _two_step_values(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig
         if m is None:
             continue
         views, _, length = m
-        s = _samples_of(t, views)
+        s = path_samples(t, views)
         s = s[~env.seen[s]]
         first[int(k)] = (node, views[-1][1] if views else env.heading, s,
                          float(t.sample_w[s].sum()), length)  # fmt: skip
@@ -98,7 +97,7 @@ def _two_step_values(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig
             m = lattice_motion(t, node, heading, node_j, dist, pred)
             if m is None:
                 continue
-            s2 = _samples_of(t, m[0])
+            s2 = path_samples(t, m[0])
             gain2 = float(t.sample_w[s2[~seen[s2]]].sum())
             best = max(best, (gain + gain2) / (length + m[2] + 2 * lam))
         v[k] = best - 1e-6 * length
