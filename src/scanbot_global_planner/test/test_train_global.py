@@ -161,3 +161,38 @@ def test_fine_tuning_starts_from_a_model_and_the_two_step_teacher(env, tmp_path,
         assert torch.equal(seen["init"][n], p), n
     with pytest.raises(ValueError, match="teacher_lookahead"):
         TrainConfig(teacher_lookahead=3)
+
+
+def test_tracked_teacher_sees_what_the_robot_passed_and_chooses_as_the_teacher(env):
+    """The real-pipeline teacher, fed the poses of a lattice drive, holds the same seen samples
+    as the fast environment that drove it and picks the teacher's best candidate from there."""
+    import math
+
+    from scanbot_global_planner.training.teacher import TrackedTeacherPolicy
+
+    t = env.table
+    ref = FastDecisionEnv(t)
+    obs = ref.reset()
+    H = t.headings
+    x0, y0 = t.node_xy[t.start_node]
+    poses = [(x0, y0, 2 * math.pi * k / H) for k in range(H)]  # the start look-around
+    cands = find_candidates(obs, LearnedConfig().candidates)
+    goal = cands.xy[int(np.flatnonzero(cands.mask)[-1])]
+    views, _, _ = ref.motion(ref.snap(goal))
+    poses += [(*t.node_xy[n], 2 * math.pi * h / H) for n, h in views]
+    obs = ref.step(goal).obs
+
+    cfg = TeacherConfig(lambda_m=1.0, lookahead=2)
+    tracked = TrackedTeacherPolicy(FastDecisionEnv(t), cfg, LearnedConfig().candidates,
+                                   lambda: poses, lambda o: o)  # fmt: skip
+    assert not tracked.env.seen.any()  # nothing seen before the first pose arrives
+    g = tracked.select(obs)
+    np.testing.assert_array_equal(tracked.env.seen, ref.seen)
+    assert tracked.env.node == ref.node
+    cands = find_candidates(obs, LearnedConfig().candidates)
+    v = teacher_values(ref, cands, cfg)
+    assert g is not None and g.xy_m == tuple(float(c) for c in cands.xy[int(np.argmax(v))])
+    assert g.score == pytest.approx(float(np.max(v)))
+    n_seen = int(ref.seen.sum())
+    tracked.select(obs)  # no new poses: nothing more seen
+    assert int(tracked.env.seen.sum()) == n_seen

@@ -102,3 +102,64 @@ def _two_step_values(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig
             best = max(best, (gain + gain2) / (length + m[2] + 2 * lam))
         v[k] = best - 1e-6 * length
     return v
+
+
+class TrackedTeacherPolicy:
+    """The privileged teacher as a :class:`~..core.interface.GlobalPolicy` for the real
+    pipeline (diagnostics: how much of the teacher's margin survives the transfer).
+
+    It keeps a :class:`FastDecisionEnv` of the scene's view table in step with the robot:
+    before each decision every pose the robot passed since the last one (``trajectory()``, the
+    ground-truth (x, y, yaw) list the runner records per frame) marks the samples of its
+    nearest lattice view as seen, and the lattice robot is placed at the current pose; then it
+    scores the candidates the learner would see (``prepare``: the learned policy's observation
+    preparation) with :func:`teacher_values` and takes the best. Privileged: it reads the GT
+    through the view table, so it is a yardstick, never a deployable method.
+    """
+
+    name = "teacher"
+
+    def __init__(self, env: FastDecisionEnv, cfg: TeacherConfig, candidates, trajectory, prepare):
+        self.env, self.cfg, self.ccfg = env, cfg, candidates
+        self.trajectory, self.prepare = trajectory, prepare
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        self.env.reset()  # the env's own start look-around is replaced by the real poses below
+        self.env.seen[:] = False
+        self.env.seen_w = 0.0
+        self.visited: list[tuple[float, float]] = []
+        self._k = 0
+
+    def _view_of(self, x: float, y: float, yaw: float) -> tuple[int, int]:
+        H = self.env.table.headings
+        h = int(round(yaw / (2 * np.pi / H))) % H
+        return self.env.table.nearest_node((x, y)), h
+
+    def sync(self) -> None:
+        """Mark what the robot saw since the last call and move the lattice robot to it."""
+        poses = self.trajectory()
+        for x, y, yaw in poses[self._k :]:
+            node, h = self._view_of(x, y, yaw)
+            self.env._apply(node, h)
+            self.env.node = node
+        self._k = len(poses)
+
+    def select(self, obs):
+        from scanbot_global_planner.core.candidates import find_candidates
+        from scanbot_global_planner.core.interface import RoiGoal
+
+        self.sync()
+        obs = self.prepare(obs)
+        self.env.node, self.env.heading = self._view_of(*obs.pose_xy_yaw)
+        cands = find_candidates(obs, self.ccfg, self.visited)
+        if cands.count == 0:
+            return None
+        v = teacher_values(self.env, cands, self.cfg)
+        if not np.isfinite(v).any():
+            return None
+        k = int(np.argmax(v))
+        xy = (float(cands.xy[k, 0]), float(cands.xy[k, 1]))
+        self.visited.append(xy)
+        return RoiGoal(xy, self.name, float(v[k]), {"index": k, "candidates": cands.count,
+                                                    "seen_proxy": self.env.sc})  # fmt: skip
