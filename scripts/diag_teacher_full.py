@@ -17,7 +17,6 @@ the episodes already written.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
