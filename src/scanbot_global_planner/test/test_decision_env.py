@@ -53,6 +53,58 @@ def test_table_round_trips_through_its_file(table, tmp_path):
         np.testing.assert_array_equal(back.a[k], v)
 
 
+def test_a_view_sees_the_samples_its_depth_image_shows(table):
+    """'zbuffer' visibility: every sample a view counts lies on a surface the depth image
+    returned (near a full-resolution return), samples near a return of the old
+    'returns' matching are counted too, and nothing behind a surface is."""
+    from scipy.spatial import cKDTree
+
+    from scanbot_global_planner.core.view_table import zbuffer_samples
+    from scanbot_sim_bridge.core import ground_truth as gt
+
+    scene = two_rooms()
+    cam = table_camera().camera
+    intr, T_bc = cam.intrinsics(), cam.T_base_camera()
+    samples = gt.surface_samples(scene, table.cfg.sample_density_per_m2, seed=0)
+    tree = cKDTree(samples.points)
+    caster = RayCaster(scene)
+    rays = intr.rays()
+    for node, heading in ((table.start_node, 0), (table.num_nodes // 2, 3), (0, 6)):
+        x, y = table.node_xy[node]
+        T = se2_to_matrix(float(x), float(y), 2 * math.pi * heading / table.headings) @ T_bc
+        depth = caster.render(T, intr, cam.min_range_m, cam.max_range_m)[0][0]
+        ok = np.isfinite(depth)
+        hits = transform_points(T, (rays[ok] * depth[ok][:, None]).astype(np.float32))
+        seen = zbuffer_samples(samples.points, tree, T, depth, intr, 10.0, 0.05)
+        np.testing.assert_array_equal(seen, table.view_samples(node, heading))
+        assert len(seen) > 50
+        gap, _ = cKDTree(hits).query(samples.points[seen])
+        assert gap.max() < 0.1  # on a returned surface (returns ~1–3 cm apart here)
+        near_return = np.flatnonzero(cKDTree(hits).query(samples.points)[0] <= 0.02)
+        assert np.isin(near_return, seen).mean() > 0.95
+    assert len(zbuffer_samples(samples.points, tree, T, np.full_like(depth, np.nan), intr,
+                               10.0, 0.05)) == 0  # no returns: nothing seen  # fmt: skip
+
+
+def test_a_version_1_table_reads_as_return_matching(table, tmp_path):
+    import json
+
+    path = table.save(tmp_path / "t.npz")
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files if k != "meta"}
+        meta = json.loads(str(z["meta"]))
+    meta["version"] = 1
+    del meta["config"]["sample_visibility"]
+    np.savez(path, meta=np.array(json.dumps(meta)), **arrays)
+    assert ViewTable.load(path).cfg.sample_visibility == "returns"
+    meta["version"] = 0
+    np.savez(path, meta=np.array(json.dumps(meta)), **arrays)
+    with pytest.raises(ValueError, match="version 0"):
+        ViewTable.load(path)
+    with pytest.raises(ValueError, match="sample_visibility"):
+        type(table.cfg)(sample_visibility="rays")
+
+
 def test_heading_bins_of_lattice_moves():
     assert [heading_bin(dr, dc, 8) for dr, dc in
             ((0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1))] == list(

@@ -13,8 +13,17 @@ real pipeline at thousands of decisions per minute; rendering and fusing frames 
    (:func:`~scanbot_perception.core.cloud.depth_to_cloud` with its ``CloudConfig``), and passed
    through the real quality-map core (:meth:`QualityMap.contributions`): the stored sparse
    update is what that frame adds to any map, by construction.
-3. **Surface samples**: the GT surface samples (the SC metric's, same density) within
-   ``sample_match_m`` of a depth return of the view — the SC-based rewards and the teacher.
+3. **Surface samples**: the GT surface samples (the SC metric's, same density) the view sees —
+   the SC-based rewards and the teacher. ``sample_visibility = 'zbuffer'`` (default): a sample
+   in the camera's frustum and range whose depth is within ``sample_match_m`` of the rendered
+   depth at its pixel — what the TSDF reconstructs (it interpolates the surface between depth
+   returns, so SC@5 counts such a sample). 'returns' (tables before version 2): within
+   ``sample_match_m`` of a depth return of every ``sample_pixel_stride``-th pixel — it misses
+   samples between sampled returns wherever the returns are sparser than the match radius (far
+   and grazing surfaces): measured along a frontier episode's real trajectory on validation
+   house small/90007 it read SC 0.737 where the TSDF's SC@5 read 0.802, 0.51 against 0.66 on
+   surfaces 3–4 m from the path, and so taught the teacher to undervalue far views
+   (docs/training.md).
 
 The sensor here is noise-free (the 'ideal' preset's exact depth); the full backend and every
 evaluation keep the configured sensor. Measured costs and agreement: docs/benchmarks.md.
@@ -43,7 +52,10 @@ from scanbot_sim_bridge.core.generator import GENERATOR_VERSION
 from scanbot_sim_bridge.core.raycast import RayCaster
 from scanbot_sim_bridge.core.scene import Scene, generate_scene, scene_extent_m
 
-TABLE_VERSION = 1
+TABLE_VERSION = 2
+#: versions :meth:`ViewTable.load` reads (1: before ``sample_visibility``, always 'returns')
+READABLE_VERSIONS = (1, 2)
+VISIBILITY = ("zbuffer", "returns")
 _EIGHT = ((0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1))
 
 
@@ -61,7 +73,10 @@ class ViewTableConfig:
     sample_match_m: float = 0.05
     """A sample is seen when a depth return lands this close (the SC@5 cm threshold)."""
     sample_pixel_stride: int = 2
-    """Every n-th pixel in u and v is matched against the samples (cost ∝ 1/n²)."""
+    """'returns' only: every n-th pixel in u and v is matched against the samples."""
+    sample_visibility: str = "zbuffer"
+    """How a view's seen samples are found: 'zbuffer' (projected into the rendered depth) or
+    'returns' (near a depth return; tables before version 2)."""
     render_batch: int = 64
 
     def __post_init__(self):
@@ -76,6 +91,10 @@ class ViewTableConfig:
                 raise ValueError(f"{name}: must be finite and > 0, got {v}")
         if self.sample_pixel_stride < 1 or self.render_batch < 1:
             raise ValueError("sample_pixel_stride and render_batch must be ≥ 1")
+        if self.sample_visibility not in VISIBILITY:
+            raise ValueError(
+                f"sample_visibility: one of {VISIBILITY}, got {self.sample_visibility!r}"
+            )
 
 
 def table_camera(sensor: str = "realistic") -> WorldConfig:
@@ -116,6 +135,27 @@ def cached_table(
 def quality_map_config_for(scene: Scene) -> QualityMapConfig:
     """The quality-map config an episode of ``scene`` uses (map sized from the scene)."""
     return QualityMapConfig().sized(map_size_for_extent(scene_extent_m(scene)))
+
+
+def zbuffer_samples(points, tree, T_map_camera, depth, intr, reach_m, tol_m) -> np.ndarray:
+    """Sorted int32 indices of the ``points`` (N, 3) a depth image sees: within ``reach_m`` of
+    the camera, in front of it and inside the image, with a finite depth at their pixel that is
+    within ``tol_m`` of their own z-depth (the optical frame's z)."""
+    t = T_map_camera[:3, 3]
+    near = np.asarray(tree.query_ball_point(t, reach_m), dtype=np.int64)
+    if len(near) == 0:
+        return np.zeros(0, np.int32)
+    pc = (points[near] - t) @ T_map_camera[:3, :3]  # map → optical frame
+    z = pc[:, 2]
+    front = z > 1e-6
+    near, pc, z = near[front], pc[front], z[front]
+    u = np.rint(intr.fx * pc[:, 0] / z + intr.cx).astype(np.int64)
+    v = np.rint(intr.fy * pc[:, 1] / z + intr.cy).astype(np.int64)
+    inside = (u >= 0) & (u < intr.width) & (v >= 0) & (v < intr.height)
+    near, z, u, v = near[inside], z[inside], u[inside], v[inside]
+    d = depth[v, u]
+    seen = np.isfinite(d) & (np.abs(d - z) <= tol_m)
+    return np.sort(near[seen]).astype(np.int32)
 
 
 class ViewTable:
@@ -190,9 +230,10 @@ class ViewTable:
     def load(cls, path) -> ViewTable:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
-            if meta.get("version") != TABLE_VERSION:
+            if meta.get("version") not in READABLE_VERSIONS:
                 raise ValueError(f"{path}: view table version {meta.get('version')}, "
-                                 f"expected {TABLE_VERSION}; delete it to rebuild")  # fmt: skip
+                                 f"expected one of {READABLE_VERSIONS}; delete it to rebuild")  # fmt: skip
+            meta["config"].setdefault("sample_visibility", "returns")  # version 1
             arrays = {k: z[k] for k in z.files if k != "meta"}
         return cls(arrays, meta)
 
@@ -260,6 +301,9 @@ class ViewTable:
         flats, values, cells, sidx = [], [], [], []
         st = cfg.sample_pixel_stride
         rays_s = intr.rays()[::st, ::st]
+        # the farthest a depth return can lie from the camera (z-depth × the corner ray)
+        reach_m = cam.max_range_m * float(np.linalg.norm(intr.rays()[[0, -1]][:, [0, -1]],
+                                                       axis=-1).max()) + cfg.sample_match_m  # fmt: skip
         for b0 in range(0, len(poses), cfg.render_batch):
             batch = np.stack(poses[b0 : b0 + cfg.render_batch])
             depth, ids = caster.render(batch, intr, cam.min_range_m, cam.max_range_m)
@@ -271,6 +315,10 @@ class ViewTable:
                 flats.append(up.flat.astype(np.int32))
                 values.append(up.value.astype(np.float16))
                 cells.append(up.agent_cell)
+                if cfg.sample_visibility == "zbuffer":
+                    sidx.append(zbuffer_samples(samples.points, tree, T, d, intr, reach_m,
+                                                cfg.sample_match_m))  # fmt: skip
+                    continue
                 ds = d[::st, ::st]
                 ok = np.isfinite(ds)
                 hit = transform_points(T, (rays_s[ok] * ds[ok][:, None]).astype(np.float32))

@@ -47,7 +47,7 @@ from scanbot_global_planner.core.learned import (
     load_model,
     save_model,
 )
-from scanbot_global_planner.core.view_table import cached_table
+from scanbot_global_planner.core.view_table import ViewTableConfig, cached_table
 from scanbot_global_planner.training.teacher import TeacherConfig, teacher_target, teacher_values
 
 
@@ -213,19 +213,25 @@ def run_policy(env: FastDecisionEnv, policy) -> dict:
     return _episode_stats(env)
 
 
-#: SC-proxy levels whose distance validation reports (the proxy reads 0.05–0.10 below the
-#: TSDF's SC@5, so 0.6 stands for the evaluation's SC ≥ 0.7 threshold; docs/training.md).
-THRESHOLD_SC = 0.6
+#: The SC-proxy level whose distance validation reports, by the table's sample visibility:
+#: the 'zbuffer' proxy reads within ~0.04 of the TSDF's SC@5 along real trajectories, so 0.7
+#: is the evaluation's SC ≥ 0.7 threshold; the old 'returns' proxy read 0.05–0.10 below, and
+#: 0.6 stood for it (docs/training.md).
+THRESHOLD_SC = {"zbuffer": 0.7, "returns": 0.6}
+
+
+def threshold_sc(env: FastDecisionEnv) -> float:
+    return THRESHOLD_SC[env.table.cfg.sample_visibility]
 
 
 def _episode_stats(env: FastDecisionEnv) -> dict:
-    d = env.distance_to(THRESHOLD_SC)
+    d = env.distance_to(threshold_sc(env))
     return {"auc": env.auc(), "sc": env.sc, "distance_m": env.distance_m,
             "distance_to_threshold_m": env.cfg.max_distance_m if d is None else d}  # fmt: skip
 
 
 def relative_distance(runs: list[dict], base: list[dict]) -> float:
-    """Mean per-scene relative change of the distance to :data:`THRESHOLD_SC` (censored at the
+    """Mean per-scene relative change of the distance to :func:`threshold_sc` (censored at the
     budget) against ``base`` (frontier) on the same scenes; −0.1 = 10 % shorter."""
     return float(np.mean([(r["distance_to_threshold_m"] - b["distance_to_threshold_m"])
                           / max(b["distance_to_threshold_m"], 1e-6)
@@ -354,10 +360,14 @@ def train(cfg: TrainConfig, progress=print) -> Path:
     log_path = out / "log.csv"
     baseline_path = out / "validation_baselines.json"
     base = json.loads(baseline_path.read_text()) if baseline_path.exists() else None
-    if base is not None and any("distance_to_threshold_m" not in r for r in base["frontier"]):
-        base = None  # written before the threshold distance was recorded: run them again
+    visibility = ViewTableConfig().sample_visibility  # of the tables cached_table gives
+    if base is not None and (
+        any("distance_to_threshold_m" not in r for r in base["frontier"])
+        or base.get("visibility", "returns") != visibility
+    ):
+        base = None  # written before the threshold distance, or on other tables: run again
     if base is None:
-        base = {"frontier": [], "teacher": []}
+        base = {"frontier": [], "teacher": [], "visibility": visibility}
         for split, seed in val_scenes:
             e = env_of(split, seed, 100)
             base["frontier"].append(run_policy(e, FrontierPolicy(lcfg.candidates.frontier)))
@@ -368,7 +378,7 @@ def train(cfg: TrainConfig, progress=print) -> Path:
     te_dist = relative_distance(base["teacher"], base["frontier"])
     progress(
         f"validation (fast env, AUC of SC): frontier {fr_auc:.4f}, teacher {te_auc:.4f}; "
-        f"distance to SC {THRESHOLD_SC}: teacher {100 * te_dist:+.1f} % of frontier's"
+        f"distance to the SC threshold ({THRESHOLD_SC}): teacher {100 * te_dist:+.1f} % of frontier's"
     )
     best_auc = -1.0
     if log_path.exists():
