@@ -2,8 +2,9 @@
 SC-proxy thresholds, next to the AUC training optimises.
 
 The held-out bar of issue #13 includes "distance to SC ≥ 0.7 & MC ≥ 0.6 at least 10 % shorter
-than frontier"; the proxy reads 0.05–0.10 below the TSDF's SC@5 (docs/training.md), so the
-thresholds here are 0.55–0.65. Validation seeds only.
+than frontier"; with version-1 view tables the proxy read 0.05–0.10 below the TSDF's SC@5
+(0.55–0.65 stood for 0.7), version-2 ('zbuffer') tables read about as the TSDF does (0.7).
+Validation seeds only.
 
     python scripts/diag_global_teacher.py --val "small:90000-90007;medium:90000-90005" \
         --out runs/diag_teacher.json [--model models/global_policy] [--lambdas 1] [--lookahead 1,2]
@@ -27,7 +28,7 @@ from scanbot_global_planner.core.view_table import cached_table
 from scanbot_global_planner.training.teacher import TeacherConfig
 from scanbot_global_planner.training.train import run_policy, teacher_episode
 
-THRESHOLDS = (0.55, 0.6, 0.65)
+THRESHOLDS = (0.55, 0.6, 0.65, 0.7)
 
 
 def main(argv=None) -> int:
