@@ -71,7 +71,8 @@ class ViewTableConfig:
     sample_density_per_m2: float = 100.0
     """GT surface samples per m² (the evaluation's SC samples use 100)."""
     sample_match_m: float = 0.05
-    """A sample is seen when a depth return lands this close (the SC@5 cm threshold)."""
+    """The SC@5 cm threshold: 'zbuffer', a sample is seen when the rendered depth at its pixel
+    is this close to its own; 'returns', when a depth return lands this close."""
     sample_pixel_stride: int = 2
     """'returns' only: every n-th pixel in u and v is matched against the samples."""
     sample_visibility: str = "zbuffer"
