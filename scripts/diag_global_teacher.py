@@ -38,6 +38,7 @@ def main(argv=None) -> int:
     p.add_argument("--model", default="", help="learned policy directory ('' = shipped)")
     p.add_argument("--lambdas", default="1")
     p.add_argument("--lookahead", default="1,2")
+    p.add_argument("--targets", default="0", help="teacher target_sc values (0 = plain rates)")
     p.add_argument("--cache", default="runs/view_tables")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
@@ -47,7 +48,9 @@ def main(argv=None) -> int:
     methods = {"frontier": None, "learned": None}
     for lam in [float(x) for x in a.lambdas.split(",")]:
         for la in [int(x) for x in a.lookahead.split(",")]:
-            methods[f"teacher_l{lam:g}_h{la}"] = TeacherConfig(lambda_m=lam, lookahead=la)
+            for tg in [float(x) for x in a.targets.split(",")]:
+                name = f"teacher_l{lam:g}_h{la}" + (f"_t{tg:g}" if tg > 0 else "")
+                methods[name] = TeacherConfig(lambda_m=lam, lookahead=la, target_sc=tg)
     rows = []
     for split, seed in scenes:
         env = FastDecisionEnv(cached_table(split, seed, a.cache),

@@ -7,7 +7,7 @@ GT poses, realistic sensor, exactly as `scanbot evaluate` runs a method), is not
 to SC ≥ 0.7 & MC ≥ 0.6 than frontier, no imitation of it will be.
 (:class:`~scanbot_global_planner.training.teacher.TrackedTeacherPolicy`.)
 Episodes are written as `scanbot evaluate` writes them (``<out>/episodes/*.json``, method
-``teacher-h<lookahead>``), so `scanbot compare <frontier run> <out>` pairs them; a rerun skips
+``teacher-h<lookahead>[-t<target>]``), so `scanbot compare <frontier run> <out>` pairs them; a rerun skips
 the episodes already written.
 
     python scripts/diag_teacher_full.py --scenes "small:90000-90007" --lookahead 2,1 \
@@ -33,7 +33,7 @@ from scanbot_global_planner.core.view_table import cached_table
 from scanbot_global_planner.training.teacher import TeacherConfig, TrackedTeacherPolicy
 
 
-def run(split: str, seed: int, lookahead: int, lam: float, cache: str) -> dict:
+def run(split: str, seed: int, lookahead: int, lam: float, cache: str, target: float) -> dict:
     cfg = EpisodeConfig(split=split, seed=seed, pose_mode="gt", sensor="realistic",
                         global_policy="learned", local_policy="none",
                         max_distance_m=BUDGET_M[split])  # fmt: skip
@@ -43,12 +43,13 @@ def run(split: str, seed: int, lookahead: int, lam: float, cache: str) -> dict:
     env = FastDecisionEnv(cached_table(split, seed, cache),
                           DecisionEnvConfig(max_distance_m=BUDGET_M[split]))  # fmt: skip
     ep.global_policy = TrackedTeacherPolicy(
-        env, TeacherConfig(lambda_m=lam, lookahead=lookahead), learned.cfg.candidates,
+        env, TeacherConfig(lambda_m=lam, lookahead=lookahead, target_sc=target),
+        learned.cfg.candidates,
         lambda: ep.traj_gt, learned.prepare,
     )  # fmt: skip
     res = ep.run()
     data = res.to_json()
-    method = f"teacher-h{lookahead}"
+    method = f"teacher-h{lookahead}" + (f"-t{target:g}" if target > 0 else "")
     data["method"] = method
     data["config"]["method"] = method
     data["config"]["global_policy"] = method
@@ -61,6 +62,12 @@ def main(argv=None) -> int:
     p.add_argument("--scenes", default="small:90000-90007")
     p.add_argument("--lookahead", default="2,1")
     p.add_argument("--lambda-m", type=float, default=1.0)
+    p.add_argument(
+        "--target-sc",
+        type=float,
+        default=0.0,
+        help="the teacher's rates to this seen share (0 = plain rates)",
+    )
     p.add_argument("--cache", default="runs/view_tables")
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
@@ -70,11 +77,12 @@ def main(argv=None) -> int:
     find_model_dir("")  # fail early without the shipped model (the candidates' config)
     for la in [int(x) for x in a.lookahead.split(",")]:
         for split, seed in parse_scenes(a.scenes, "validation"):
-            f = out / f"{episode_id(split, str(seed), f'teacher-h{la}', 'gt', 'realistic')}.json"
+            name = f"teacher-h{la}" + (f"-t{a.target_sc:g}" if a.target_sc > 0 else "")
+            f = out / f"{episode_id(split, str(seed), name, 'gt', 'realistic')}.json"
             if f.exists():
                 continue
             t0 = time.perf_counter()
-            data = run(split, seed, la, a.lambda_m, a.cache)
+            data = run(split, seed, la, a.lambda_m, a.cache, a.target_sc)
             tmp = f.with_suffix(".tmp")
             tmp.write_text(json.dumps(data))
             tmp.replace(f)

@@ -196,3 +196,49 @@ def test_tracked_teacher_sees_what_the_robot_passed_and_chooses_as_the_teacher(e
     n_seen = int(ref.seen.sum())
     tracked.select(obs)  # no new poses: nothing more seen
     assert int(tracked.env.seen.sum()) == n_seen
+
+
+def test_teacher_to_a_target_charges_the_distance_to_where_the_target_is_reached(env):
+    """leg_to_target equals walking the views one by one; with the target met or off the
+    teacher is the plain one; below it, each value is the capped gain per metre to the crossing."""
+    from scanbot_global_planner.training.teacher import leg_to_target
+
+    obs = env.reset()
+    t = env.table
+    cands = find_candidates(obs, LearnedConfig().candidates)
+    k = int(np.flatnonzero(cands.mask)[-1])
+    views, before, length = env.motion(env.snap(cands.xy[k]))
+    # brute force: the area seen after each view, in order
+    seen, area = env.seen.copy(), []
+    for v, h in views:
+        s = t.view_samples(v, h)
+        seen[s] = True
+        area.append(float(t.sample_w[seen & ~env.seen].sum()))
+    total = area[-1]
+    assert total > 0
+    g, d, s = leg_to_target(t, views, before, length, env.seen, None)
+    assert g == pytest.approx(total) and d == length and not env.seen[s].any()
+    need = 0.5 * total
+    j = next(i for i, a in enumerate(area) if a >= need - 1e-9)
+    g, d, _ = leg_to_target(t, views, before, length, env.seen, need)
+    assert g == pytest.approx(need) and d == pytest.approx(before[j])
+    assert d <= length
+
+    plain = teacher_values(env, cands, TeacherConfig(lambda_m=1.0))
+    met = TeacherConfig(lambda_m=1.0, target_sc=env.sc * 0.5)  # already above it
+    np.testing.assert_array_equal(teacher_values(env, cands, met), plain)
+    capped = TeacherConfig(lambda_m=1.0, target_sc=min(1.0, env.sc + 0.02))
+    need = capped.target_sc * env.total_w - env.seen_w
+    v = teacher_values(env, cands, capped)
+    for i in np.flatnonzero(np.isfinite(plain)):
+        m = env.motion(env.snap(cands.xy[i]))
+        g, d, _ = leg_to_target(t, m[0], m[1], m[2], env.seen, need)
+        assert g <= need + 1e-9
+        assert v[i] == pytest.approx(g / (d + 1.0) - 1e-6 * m[2])
+        if g < need:  # a leg that does not reach the target: the plain rate
+            assert v[i] == pytest.approx(plain[i])
+    two = teacher_values(env, cands, TeacherConfig(lambda_m=1.0, lookahead=2,
+                                                   target_sc=capped.target_sc))  # fmt: skip
+    assert (two[np.isfinite(v)] >= v[np.isfinite(v)] - 1e-9).all()  # stopping is one option
+    with pytest.raises(ValueError, match="target_sc"):
+        TeacherConfig(target_sc=1.5)

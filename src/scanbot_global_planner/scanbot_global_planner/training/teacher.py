@@ -12,6 +12,13 @@ With ``lookahead = 2`` a candidate's value is the best gain rate of going there 
 one of the other candidates (or stopping there): ``(g_k + g_kj) / (l_k + l_kj + 2·lambda_m)``,
 the second gain counting only what the first leg has not seen — a goal that opens a rich
 follow-up is no longer beaten by a crumb next to the robot.
+
+With ``target_sc`` > 0, while the seen share is below it, gains are capped at what the target
+still needs and a leg that reaches it is charged only the distance to where it does: the value
+is then the rate *to the threshold* — the issue's "GT-greedy lookahead minimising distance to
+the coverage threshold" — and the goal that crosses soonest wins (with 'zbuffer' view tables the
+proxy reads like the evaluation's SC@5, so 0.7 is its SC ≥ 0.7). Above the target, the plain
+rates.
 """
 
 from __future__ import annotations
@@ -35,10 +42,14 @@ class TeacherConfig:
     temperature: float = 0.1
     lookahead: int = 1
     """Goals looked ahead: 1 (the gain rate of each candidate) or 2 (and then the best next)."""
+    target_sc: float = 0.0
+    """Seen share below which the rates are rates to this threshold (0 = off)."""
 
     def __post_init__(self):
         if not (self.lambda_m >= 0 and self.temperature > 0):
             raise ValueError("TeacherConfig: lambda_m ≥ 0 and temperature > 0")
+        if not 0.0 <= self.target_sc <= 1.0:
+            raise ValueError(f"TeacherConfig: target_sc in [0, 1], got {self.target_sc}")
         if self.lookahead not in (1, 2):
             raise ValueError(f"TeacherConfig: lookahead 1 or 2, got {self.lookahead}")
 
@@ -48,6 +59,17 @@ def teacher_values(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig) 
     goals the robot cannot reach. Ties (no gain anywhere) go to the shortest path."""
     if cfg.lookahead == 2:
         return _two_step_values(env, cands, cfg)
+    need = _need(env, cfg)
+    if need is not None:
+        v = np.full(len(cands.mask), -np.inf)
+        for k in np.flatnonzero(cands.mask):
+            node = env.snap(cands.xy[k])
+            m = None if node is None else env.motion(node)
+            if m is None:
+                continue
+            gain, d = leg_to_target(env.table, m[0], m[1], m[2], env.seen, need)[:2]
+            v[k] = gain / (d + cfg.lambda_m) - 1e-6 * m[2]
+        return v
     v = np.full(len(cands.mask), -np.inf)
     for k in np.flatnonzero(cands.mask):
         g = env.peek_gain(cands.xy[k])
@@ -72,7 +94,37 @@ def teacher_target(values: np.ndarray, cfg: TeacherConfig) -> np.ndarray | None:
     return (p / p.sum()).astype(np.float32)
 
 
+def _need(env: FastDecisionEnv, cfg: TeacherConfig) -> float | None:
+    """GT surface area (m²) still missing to ``target_sc``; None when the target is off or met."""
+    if cfg.target_sc <= 0 or env.sc >= cfg.target_sc:
+        return None
+    return cfg.target_sc * env.total_w - env.seen_w
+
+
+def leg_to_target(table, views, before, length, seen, need):
+    """(capped gain, distance charged, samples newly seen) of driving ``views`` (with the
+    distance before each and the leg's ``length``) from the ``seen`` state: the gain capped at
+    ``need`` m² (None = uncapped) and, when the cap is reached, the distance at the view that
+    reaches it instead of the whole leg."""
+    idx = [table.view_samples(v, h) for v, h in views]
+    if not idx:
+        return 0.0, float(length), np.zeros(0, np.int64)
+    flat = np.concatenate(idx)
+    which = np.repeat(np.arange(len(idx)), [len(i) for i in idx])
+    new = ~seen[flat]
+    flat, which = flat[new], which[new]
+    uniq, first = np.unique(flat, return_index=True)
+    gain_per_view = np.bincount(which[first], weights=table.sample_w[uniq], minlength=len(idx))
+    total = float(gain_per_view.sum())
+    if need is None or total < need:
+        return total, float(length), uniq
+    j = int(np.searchsorted(np.cumsum(gain_per_view), need))
+    return float(need), float(before[min(j, len(before) - 1)]), uniq
+
+
 def _two_step_values(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig) -> np.ndarray:
+    if _need(env, cfg) is not None:
+        return _two_step_to_target(env, cands, cfg)
     t, lam = env.table, cfg.lambda_m
     first = {}  # candidate → (node, heading on arrival, new samples, gain, length)
     for k in np.flatnonzero(cands.mask):
@@ -163,3 +215,35 @@ class TrackedTeacherPolicy:
         self.visited.append(xy)
         return RoiGoal(xy, self.name, float(v[k]), {"index": k, "candidates": cands.count,
                                                     "seen_proxy": self.env.sc})  # fmt: skip
+
+
+def _two_step_to_target(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig) -> np.ndarray:
+    """:func:`_two_step_values` with the legs' gains capped at what ``target_sc`` still needs
+    (:func:`leg_to_target`): a first leg that reaches it is not charged a second."""
+    t, lam, need = env.table, cfg.lambda_m, _need(env, cfg)
+    first = {}
+    for k in np.flatnonzero(cands.mask):
+        node = env.snap(cands.xy[k])
+        m = None if node is None else env.motion(node)
+        if m is None:
+            continue
+        views, before, length = m
+        gain, d, s = leg_to_target(t, views, before, length, env.seen, need)
+        first[int(k)] = (node, views[-1][1] if views else env.heading, s, gain, d, length)
+    v = np.full(len(cands.mask), -np.inf)
+    for k, (node, heading, s, gain, d, length) in first.items():
+        best = gain / (d + lam)
+        if gain < need:
+            dist, pred = dijkstra(t.graph, indices=node, return_predecessors=True)
+            seen = env.seen.copy()
+            seen[s] = True
+            for j, (node_j, *_rest) in first.items():
+                if j == k:
+                    continue
+                m = lattice_motion(t, node, heading, node_j, dist, pred)
+                if m is None:
+                    continue
+                g2, d2, _ = leg_to_target(t, m[0], m[1], m[2], seen, need - gain)
+                best = max(best, (gain + g2) / (length + d2 + 2 * lam))
+        v[k] = best - 1e-6 * length
+    return v
