@@ -74,6 +74,8 @@ class TrainConfig:
     teacher_temperature: float = 0.1
     teacher_lookahead: int = 1
     """Goals the teacher looks ahead: 1 (gain rate) or 2 (and the best follow-up goal)."""
+    teacher_target_sc: float = 0.0
+    """The teacher's rates to this seen share while below it (0 = plain rates; TeacherConfig)."""
     init_model: str = ""
     """Start from this model directory's weights (fine-tuning; its network configuration must
     match) instead of a random initialisation; '' = random."""
@@ -90,6 +92,8 @@ class TrainConfig:
             raise ValueError("lr > 0 and beta_decay in [0, 1]")
         if self.teacher_lookahead not in (1, 2):
             raise ValueError(f"teacher_lookahead: 1 or 2, got {self.teacher_lookahead}")
+        if not 0.0 <= self.teacher_target_sc <= 1.0:
+            raise ValueError(f"teacher_target_sc: in [0, 1], got {self.teacher_target_sc}")
 
 
 # ---------------------------------------------------------------------- data
@@ -324,7 +328,9 @@ def train(cfg: TrainConfig, progress=print) -> Path:
     train_scenes = parse_scenes(cfg.train, "train")
     val_scenes = parse_scenes(cfg.val, "validation")
     lcfg = LearnedConfig(NetConfig(), CandidateConfig(), deterministic=True)
-    tcfg = TeacherConfig(cfg.teacher_lambda_m, cfg.teacher_temperature, cfg.teacher_lookahead)
+    tcfg = TeacherConfig(
+        cfg.teacher_lambda_m, cfg.teacher_temperature, cfg.teacher_lookahead, cfg.teacher_target_sc
+    )
     torch.manual_seed(cfg.seed)
     net = RankNet(lcfg.net)
     if cfg.init_model:
