@@ -5,7 +5,8 @@ In-process frontier episodes with estimated poses (``slam_model``), the realisti
 the degraded table's wheel-slip bursts (``scanbot degraded``'s ``wheel_slip``: a 1 s burst every
 20 s on average, the base moving 30 % of what the wheels report), each house in two arms:
 ``old`` (a rejected registration changes nothing) and ``inflate`` (the default, 1.0); optional
-``skip`` (inflation + ``model_skip_gated_frames``). One JSON line per episode in
+``skip`` (inflation + ``model_skip_gated_frames``) and ``yaw`` (inflation + the yaw search,
+``model_yaw_search_steps`` 4 × 0.15 rad). One JSON line per episode in
 ``--out``/episodes.jsonl (resumable), the paired table in ``--out``/table.md.
 
     python scripts/ablate_slip_recovery.py --seeds 0-7 --budget-m 30 --out docs/results/slam_slip
@@ -21,7 +22,9 @@ from pathlib import Path
 import numpy as np
 from _ablation import run_cells
 
-ARMS = {"old": (0.0, False), "inflate": (1.0, False), "skip": (1.0, True)}
+#: arm → (model_reject_inflation, model_skip_gated_frames, model_yaw_search_steps)
+ARMS = {"old": (0.0, False, 0), "inflate": (1.0, False, 0), "skip": (1.0, True, 0),
+        "yaw": (1.0, False, 4)}  # fmt: skip
 #: Arms recorded in episodes.jsonl by earlier code (kept; not rerunnable): ``inflate_v1``, the
 #: inflation on every gated registration (before two agreeing ones were required).
 RECORDED_ARMS = ("inflate_v1",)
@@ -31,10 +34,11 @@ def run_one(split: str, seed: int, arm: str, budget_m: float, condition: str) ->
     from scanbot_bringup.core.episode import Episode
     from scanbot_bringup.degraded import episode_config
 
-    inflation, skip = ARMS[arm]
+    inflation, skip, yaw_steps = ARMS[arm]
     ep = Episode(episode_config(split, seed, condition, "slam_model", budget_m))
     pipe = ep.fusion.pipeline
-    pcfg = replace(pipe.pose_cfg, model_reject_inflation=inflation, model_skip_gated_frames=skip)
+    pcfg = replace(pipe.pose_cfg, model_reject_inflation=inflation, model_skip_gated_frames=skip,
+                   model_yaw_search_steps=yaw_steps)  # fmt: skip
     pipe.pose_cfg = pcfg  # every holder of the pose configuration
     pipe.estimator.cfg = pcfg
     pipe.estimator.filter.cfg = pcfg
@@ -58,9 +62,9 @@ def run_one(split: str, seed: int, arm: str, budget_m: float, condition: str) ->
 
 def summary(rows: list[dict], base: str = "old") -> str:
     by = {(r["condition"], r["seed"], r["arm"]): r for r in rows}
-    out = ["| condition | arm | houses | SC@5 old → arm | Δ SC@5 mean [min, max] | houses better "
-           "| distance m old → arm | position RMSE m old → arm | degraded frames old → arm |",
-           "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    out = [f"| condition | arm | houses | SC@5 {base} → arm | Δ SC@5 mean [min, max] | houses "
+           f"better | distance m {base} → arm | position RMSE m {base} → arm | degraded frames "
+           f"{base} → arm |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for cond in sorted({r["condition"] for r in rows}):
         for arm in [a for a in (*ARMS, *RECORDED_ARMS) if a != base]:
             pairs = [(by[(cond, s, base)], by[(cond, s, arm)]) for (c, s, a) in by
@@ -107,8 +111,9 @@ def main(argv=None) -> int:
     out = Path(a.out)
     rows = run_cells(out, ("condition", "seed", "arm"), (a.conditions.split(","), seeds, arms),
                      lambda cond, seed, arm: run_one(a.split, seed, arm, a.budget_m, cond))  # fmt: skip
-    (out / "table.md").write_text(summary(rows))
-    print(summary(rows))
+    text = summary(rows) + "\nAgainst the default (`inflate`):\n\n" + summary(rows, "inflate")
+    (out / "table.md").write_text(text)
+    print(text)
     return 0
 
 

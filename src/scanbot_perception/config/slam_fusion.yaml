@@ -66,6 +66,8 @@ slam_fusion:
       model_reject_agree_m: 0.05
       model_reject_agree_rad: 0.05
       model_skip_gated_frames: false
+      model_yaw_search_rad: 0.15
+      model_yaw_search_steps: 0
       model_degraded_sigma_m: 0.05
       model_degraded_sigma_rad: 0.05
     tsdf:

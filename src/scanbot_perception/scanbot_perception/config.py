@@ -135,6 +135,13 @@ class PoseConfig:
     #: and the quality map (its pose is known to disagree with the model; fused, it would
     #: corrupt the model the next registrations align to). False = fuse every frame.
     model_skip_gated_frames: bool = False
+    #: When the registration from the odometry's prediction fails or fits below
+    #: model_min_fitness, it is retried from the prediction turned by ±k × this (k = 1 …
+    #: model_yaw_search_steps) and the best fitting one is the measurement: a wheel that slips
+    #: during a turn leaves a heading error of tenths of a radian, beyond the registration's
+    #: basin (model_correspondence_m at 2–4 m range). 0 steps = off.
+    model_yaw_search_rad: float = 0.15
+    model_yaw_search_steps: int = 0
     #: A pose is flagged degraded when the filter's standard deviation exceeds either of these
     #: (position: the larger principal σ of x, y; heading: σ of yaw) — the health signal of
     #: /diagnostics and the episode's degraded_frames, whatever the frame's registration did.
@@ -147,6 +154,10 @@ class PoseConfig:
         _positive(self, "model_depth_max_m", "model_iterations", "model_depth_outlier_m")
         _positive(self, "model_pixel_stride", "model_correspondence_m", "model_refresh_frames")
         _positive(self, "model_refresh_m")
+        _positive(self, "model_yaw_search_rad")
+        if self.model_yaw_search_steps < 0:
+            raise ValueError(f"PoseConfig.model_yaw_search_steps: must be ≥ 0, got "
+                             f"{self.model_yaw_search_steps}")  # fmt: skip
         _positive(self, "model_depth_huber_m", "model_sigma_xy_m", "model_sigma_yaw_rad")
         _positive(self, "model_gate_chi2", "model_degraded_sigma_m", "model_degraded_sigma_rad")
         _non_negative(

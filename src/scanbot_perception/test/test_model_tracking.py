@@ -246,3 +246,36 @@ def test_a_frame_the_gate_rejects_is_kept_out_of_the_maps(skip):
     assert out.fused is not skip and (len(out.points_map) == 0) is skip
     assert pipe.tsdf.frames == frames + (0 if skip else 1)
     assert pipe.frames == 4, "a skipped frame still counts as a processed frame"
+
+
+@pytest.mark.parametrize("steps", [0, 3])
+def test_a_heading_lost_to_a_slipping_turn_is_found_by_the_yaw_search(steps):
+    """The wheels report a 0.8 rad turn, the base turned 0.45 rad: the registration from the
+    prediction is 0.35 rad off, beyond its basin. With the yaw search (±0.15 rad steps) it is
+    found again and, once registrations agree, the pose follows; without, the pose keeps the
+    odometry's heading."""
+    tsdf = _model([base_pose(-1.5, -1.0, a) for a in np.arange(0.0, 2 * np.pi, 0.5)])
+    tracker = FrameToModelTracker(PoseConfig(mode="odometry_model"))
+    cfg = PoseConfig(mode="odometry_model", model_yaw_search_steps=steps)
+    est = PoseEstimator(cfg, MOUNT)
+    est.update_model(base_pose(-1.5, -1.0, 0.0), lambda pred: None)
+    truth = base_pose(-1.5, -1.0, 0.45)
+    calls = []
+
+    def register(pred):
+        calls.append(pred)
+        return tracker.register(tsdf, _depth(truth), INTR, pred @ MOUNT)
+
+    first = register(base_pose(-1.5, -1.0, 0.8))
+    assert first.T_map_camera is None or first.fitness < cfg.model_min_fitness
+    calls.clear()
+    for _ in range(4):  # the base stands still: the same frame again
+        e = est.update_model(base_pose(-1.5, -1.0, 0.8), register)
+    yaw_err = abs(transforms.wrap_angle(se2_of(e.T_map_base)[2] - 0.45))
+    if steps:
+        assert yaw_err < 0.02, yaw_err
+        assert len(calls) > 4  # the search ran while the prediction was off
+    else:
+        assert yaw_err > 0.3 and len(calls) == 4
+    with pytest.raises(ValueError, match="model_yaw_search"):
+        PoseConfig(model_yaw_search_steps=-1)

@@ -220,6 +220,24 @@ class PoseEstimator:
             PoseEstimate(new_pose, weak is not None, reason, True, corr_m, corr_rad)
         )
 
+    def _yaw_search(self, register, pred: np.ndarray, reg):
+        """The best fitting registration from ``pred`` turned by ±k ×
+        ``model_yaw_search_rad`` about the base (k = 1 … ``model_yaw_search_steps``, nearest
+        first), or ``reg`` when none fits at least ``model_min_fitness``."""
+        c = self.cfg
+        best = reg
+        for k in range(1, c.model_yaw_search_steps + 1):
+            for sign in (1.0, -1.0):
+                r = register(
+                    pred @ transforms.se2_to_matrix(0.0, 0.0, sign * k * c.model_yaw_search_rad)
+                )
+                if r.T_map_camera is not None and r.fitness >= c.model_min_fitness and (
+                    best.T_map_camera is None or best.fitness < c.model_min_fitness
+                    or r.fitness > best.fitness
+                ):  # fmt: skip
+                    best = r
+        return best
+
     def update_model(self, T_odom_base: np.ndarray, register, points_cam: np.ndarray | None = None,
                      normals_cam: np.ndarray | None = None) -> PoseEstimate:  # fmt: skip
         """One depth frame in mode 'odometry_model': the odometry predicts, ``register`` (the
@@ -247,6 +265,10 @@ class PoseEstimator:
             if reason not in (OK, DEGENERATE):
                 return self._accept(PoseEstimate(pred, self.filter.uncertain(), reason, False))
         reg = register(pred)
+        if (reg.T_map_camera is None or reg.fitness < self.cfg.model_min_fitness) and (
+            self.cfg.model_yaw_search_steps > 0
+        ):
+            reg = self._yaw_search(register, pred, reg)
         if reg.T_map_camera is None:
             return self._accept(
                 PoseEstimate(pred, self.filter.uncertain(), TRACKING_FAILED, False)
