@@ -139,7 +139,9 @@ class PoseConfig:
     #: model_min_fitness, it is retried from the prediction turned by ±k × this (k = 1 …
     #: model_yaw_search_steps) and the best fitting one is the measurement: a wheel that slips
     #: during a turn leaves a heading error of tenths of a radian, beyond the registration's
-    #: basin (model_correspondence_m at 2–4 m range). 0 steps = off.
+    #: basin (model_correspondence_m at 2–4 m range). 0 steps = off, the default: with 4
+    #: steps, on 8 training houses with wheel slip, SC@5 −0.038 against the filter alone (1/8
+    #: houses better; docs/results/slam_slip) — a wrong heading that fits is found as often.
     model_yaw_search_rad: float = 0.15
     model_yaw_search_steps: int = 0
     #: A pose is flagged degraded when the filter's standard deviation exceeds either of these
