@@ -384,7 +384,7 @@ def train(cfg: TrainConfig, progress=print) -> Path:
     te_dist = relative_distance(base["teacher"], base["frontier"])
     progress(
         f"validation (fast env, AUC of SC): frontier {fr_auc:.4f}, teacher {te_auc:.4f}; "
-        f"distance to the SC threshold ({THRESHOLD_SC}): teacher {100 * te_dist:+.1f} % of frontier's"
+        f"distance to SC {THRESHOLD_SC[visibility]}: teacher {100 * te_dist:+.1f} % of frontier's"
     )
     best_auc = -1.0
     if log_path.exists():
