@@ -32,7 +32,6 @@ from scanbot_global_planner.core.candidates import Candidates
 from scanbot_global_planner.core.decision_env import (
     FastDecisionEnv,
     lattice_motion,
-    path_samples,
 )
 
 
@@ -123,35 +122,35 @@ def leg_to_target(table, views, before, length, seen, need):
 
 
 def _two_step_values(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig) -> np.ndarray:
-    if _need(env, cfg) is not None:
-        return _two_step_to_target(env, cands, cfg)
-    t, lam = env.table, cfg.lambda_m
-    first = {}  # candidate → (node, heading on arrival, new samples, gain, length)
+    """Each candidate's best rate of going there and then on to another candidate (or stopping
+    there); with ``target_sc`` below the seen share, the legs' gains capped at what the target
+    still needs (:func:`leg_to_target`) and a first leg that reaches it charged no second."""
+    t, lam, need = env.table, cfg.lambda_m, _need(env, cfg)
+    first = {}  # candidate → (node, heading on arrival, new samples, gain, distance, length)
     for k in np.flatnonzero(cands.mask):
         node = env.snap(cands.xy[k])
         m = None if node is None else env.motion(node)
         if m is None:
             continue
-        views, _, length = m
-        s = path_samples(t, views)
-        s = s[~env.seen[s]]
-        first[int(k)] = (node, views[-1][1] if views else env.heading, s,
-                         float(t.sample_w[s].sum()), length)  # fmt: skip
+        views, before, length = m
+        gain, d, s = leg_to_target(t, views, before, length, env.seen, need)
+        first[int(k)] = (node, views[-1][1] if views else env.heading, s, gain, d, length)
     v = np.full(len(cands.mask), -np.inf)
-    for k, (node, heading, s, gain, length) in first.items():
-        best = gain / (length + lam)
-        dist, pred = dijkstra(t.graph, indices=node, return_predecessors=True)
-        seen = env.seen.copy()
-        seen[s] = True
-        for j, (node_j, *_rest) in first.items():
-            if j == k:
-                continue
-            m = lattice_motion(t, node, heading, node_j, dist, pred)
-            if m is None:
-                continue
-            s2 = path_samples(t, m[0])
-            gain2 = float(t.sample_w[s2[~seen[s2]]].sum())
-            best = max(best, (gain + gain2) / (length + m[2] + 2 * lam))
+    for k, (node, heading, s, gain, d, length) in first.items():
+        best = gain / (d + lam)
+        if need is None or gain < need:
+            dist, pred = dijkstra(t.graph, indices=node, return_predecessors=True)
+            seen = env.seen.copy()
+            seen[s] = True
+            rest = None if need is None else need - gain
+            for j, (node_j, *_more) in first.items():
+                if j == k:
+                    continue
+                m = lattice_motion(t, node, heading, node_j, dist, pred)
+                if m is None:
+                    continue
+                g2, d2, _ = leg_to_target(t, m[0], m[1], m[2], seen, rest)
+                best = max(best, (gain + g2) / (length + d2 + 2 * lam))
         v[k] = best - 1e-6 * length
     return v
 
@@ -215,35 +214,3 @@ class TrackedTeacherPolicy:
         self.visited.append(xy)
         return RoiGoal(xy, self.name, float(v[k]), {"index": k, "candidates": cands.count,
                                                     "seen_proxy": self.env.sc})  # fmt: skip
-
-
-def _two_step_to_target(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig) -> np.ndarray:
-    """:func:`_two_step_values` with the legs' gains capped at what ``target_sc`` still needs
-    (:func:`leg_to_target`): a first leg that reaches it is not charged a second."""
-    t, lam, need = env.table, cfg.lambda_m, _need(env, cfg)
-    first = {}
-    for k in np.flatnonzero(cands.mask):
-        node = env.snap(cands.xy[k])
-        m = None if node is None else env.motion(node)
-        if m is None:
-            continue
-        views, before, length = m
-        gain, d, s = leg_to_target(t, views, before, length, env.seen, need)
-        first[int(k)] = (node, views[-1][1] if views else env.heading, s, gain, d, length)
-    v = np.full(len(cands.mask), -np.inf)
-    for k, (node, heading, s, gain, d, length) in first.items():
-        best = gain / (d + lam)
-        if gain < need:
-            dist, pred = dijkstra(t.graph, indices=node, return_predecessors=True)
-            seen = env.seen.copy()
-            seen[s] = True
-            for j, (node_j, *_rest) in first.items():
-                if j == k:
-                    continue
-                m = lattice_motion(t, node, heading, node_j, dist, pred)
-                if m is None:
-                    continue
-                g2, d2, _ = leg_to_target(t, m[0], m[1], m[2], seen, need - gain)
-                best = max(best, (gain + g2) / (length + d2 + 2 * lam))
-        v[k] = best - 1e-6 * length
-    return v
