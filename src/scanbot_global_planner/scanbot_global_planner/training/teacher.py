@@ -29,10 +29,7 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from scanbot_global_planner.core.candidates import Candidates
-from scanbot_global_planner.core.decision_env import (
-    FastDecisionEnv,
-    lattice_motion,
-)
+from scanbot_global_planner.core.decision_env import FastDecisionEnv, lattice_motion
 
 
 @dataclass(frozen=True)
@@ -58,24 +55,15 @@ def teacher_values(env: FastDecisionEnv, cands: Candidates, cfg: TeacherConfig) 
     goals the robot cannot reach. Ties (no gain anywhere) go to the shortest path."""
     if cfg.lookahead == 2:
         return _two_step_values(env, cands, cfg)
-    need = _need(env, cfg)
-    if need is not None:
-        v = np.full(len(cands.mask), -np.inf)
-        for k in np.flatnonzero(cands.mask):
-            node = env.snap(cands.xy[k])
-            m = None if node is None else env.motion(node)
-            if m is None:
-                continue
-            gain, d = leg_to_target(env.table, m[0], m[1], m[2], env.seen, need)[:2]
-            v[k] = gain / (d + cfg.lambda_m) - 1e-6 * m[2]
-        return v
+    need = _need(env, cfg)  # None: the plain rate (leg_to_target uncapped)
     v = np.full(len(cands.mask), -np.inf)
     for k in np.flatnonzero(cands.mask):
-        g = env.peek_gain(cands.xy[k])
-        if g is None:
+        node = env.snap(cands.xy[k])
+        m = None if node is None else env.motion(node)
+        if m is None:
             continue
-        gain, length = g
-        v[k] = gain / (length + cfg.lambda_m) - 1e-6 * length
+        gain, d, _ = leg_to_target(env.table, m[0], m[1], m[2], env.seen, need)
+        v[k] = gain / (d + cfg.lambda_m) - 1e-6 * m[2]
     return v
 
 
