@@ -218,7 +218,7 @@ def run_policy(env: FastDecisionEnv, policy) -> dict:
 
 
 #: The SC-proxy level whose distance validation reports, by the table's sample visibility:
-#: the 'zbuffer' proxy reads within ~0.04 of the TSDF's SC@5 along real trajectories, so 0.7
+#: the 'zbuffer' proxy read within 0.045 of the TSDF's SC@5 along a real trajectory, so 0.7
 #: is the evaluation's SC ≥ 0.7 threshold; the old 'returns' proxy read 0.05–0.10 below, and
 #: 0.6 stood for it (docs/training.md).
 THRESHOLD_SC = {"zbuffer": 0.7, "returns": 0.6}
