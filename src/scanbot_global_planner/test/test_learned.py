@@ -136,3 +136,89 @@ def test_quality_viewpoints_face_the_unseen_side_of_an_object():
     assert not ((xs < 0.0) & (np.abs(c.xy[c.mask][:, 1]) < 0.3)).any()
     with pytest.raises(ValueError):
         dataclasses.replace(cfg_c, quality_target=0.0)
+
+
+# ---------------------------------------------------------------------- gain features
+
+
+def _gain_obs(data, res=0.05, pose=(0.5, 0.5, 0.0)):
+    from scanbot_common.core.grid import GridMap
+
+    return GlobalObservation(GridMap(np.asarray(data, np.int8), res, (0.0, 0.0)), pose)
+
+
+def test_path_lengths_go_around_a_wall_and_are_inf_without_a_path():
+    from scanbot_global_planner.core.candidates import _goal_cells, path_lengths
+
+    cfg = CandidateConfig()
+    occ = np.zeros((120, 120), np.int8)  # 6 m × 6 m free, walls all around
+    occ[:3], occ[-3:], occ[:, :3], occ[:, -3:] = 100, 100, 100, 100
+    occ[3:90, 58:62] = 100  # a wall x = 2.9–3.1 m from the south wall to y = 4.5 m
+    obs = _gain_obs(occ, pose=(1.5, 1.0, 0.0))
+    goals = _goal_cells(obs, cfg)
+    d = path_lengths(goals, (1.5, 1.0), np.array([[1.5, 3.0], [4.5, 1.0]]))
+    assert d[0] == pytest.approx(2.0, abs=0.25)  # straight north
+    # around the wall's end (y ≈ 4.5 + clearance): far longer than the 3 m straight line
+    assert 8.0 < d[1] < 10.0, d
+    occ[3:-3, 58:62] = 100  # the wall now closes the room: no path east
+    goals = _goal_cells(_gain_obs(occ, pose=(1.5, 1.0, 0.0)), cfg)
+    d = path_lengths(goals, (1.5, 1.0), np.array([[1.5, 3.0], [4.5, 1.0]]))
+    assert np.isfinite(d[0]) and np.isinf(d[1])
+
+
+def test_visible_unknown_counts_the_area_in_sight_and_stops_at_walls():
+    from scanbot_global_planner.core.candidates import visible_unknown
+
+    grid = _gain_obs(np.full((200, 200), -1, np.int8)).occupancy  # 10 m × 10 m unknown
+    a = visible_unknown(grid, np.array([[5.0, 5.0]]), 2.0, 180)[0]
+    assert a == pytest.approx(math.pi * 2.0**2, rel=0.05)
+    data = np.full((200, 200), -1, np.int8)
+    data[:, 100:102] = 100  # a wall at x = 5.0–5.1 m: the east half is out of sight
+    grid = _gain_obs(data).occupancy
+    a_wall = visible_unknown(grid, np.array([[4.9, 5.0]]), 2.0, 180)[0]
+    assert a_wall == pytest.approx(a / 2, rel=0.1)
+    data[80:120, 80:100] = 0  # known free around the goal: less unknown in sight
+    grid = _gain_obs(data).occupancy
+    assert visible_unknown(grid, np.array([[4.9, 5.0]]), 2.0, 180)[0] < 0.8 * a_wall
+
+
+def test_gain_features_are_appended_and_the_network_must_take_them(env):
+    from scanbot_global_planner.core.candidates import GAIN_FEATURES, feature_names
+
+    obs = env.reset()
+    cfg = CandidateConfig(gain_features=True)
+    plain = find_candidates(obs, CandidateConfig())
+    cands = find_candidates(obs, cfg)
+    n = len(FEATURES)
+    assert feature_names(cfg) == FEATURES + GAIN_FEATURES
+    assert cands.features.shape == (16, n + len(GAIN_FEATURES))
+    np.testing.assert_array_equal(cands.features[:, :n], plain.features)
+    f = cands.features[cands.mask]
+    # a path is never shorter than the straight line (up to the path search's 0.1 m cells)
+    assert (f[:, n] >= f[:, 2] - 0.03).all()
+    assert ((f[:, n + 1] >= 0) & (f[:, n + 1] <= 1)).all()
+    with pytest.raises(ValueError, match="candidate features"):
+        LearnedConfig(NetConfig(), cfg)
+    LearnedConfig(NetConfig(num_features=n + len(GAIN_FEATURES)), cfg)
+
+
+def test_a_network_with_more_features_starts_as_the_one_it_is_initialised_from(env):
+    from scanbot_global_planner.core.learned import init_from
+
+    obs = env.reset()
+    old = _net(1)
+    cfg = CandidateConfig(gain_features=True)
+    new = RankNet(NetConfig(num_features=len(FEATURES) + 3)).eval()
+    assert init_from(new, old) == []
+    c_new = find_candidates(obs, cfg)
+    c_old = find_candidates(obs, CandidateConfig())
+    with torch.no_grad():
+        lo, _, _ = old(**batch_inputs([decision_input(obs, c_old, old.cfg, None)]),
+                       h=old.initial_state())  # fmt: skip
+        ln, _, _ = new(**batch_inputs([decision_input(obs, c_new, new.cfg, None)]),
+                       h=new.initial_state())  # fmt: skip
+    m = torch.from_numpy(c_old.mask)
+    torch.testing.assert_close(ln[0, m], lo[0, m])
+    # a scorer of another shape cannot be initialised from it
+    with pytest.raises(ValueError, match="scorer"):
+        init_from(RankNet(NetConfig(scorer_hidden=64)), old)

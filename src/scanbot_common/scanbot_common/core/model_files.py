@@ -123,12 +123,23 @@ def resume_checkpoint(path: Path, net, opt, cfg, may_change: tuple[str, ...]) ->
     return int(state["iteration"]) + 1
 
 
+def _parse_bool(text: str) -> bool:
+    t = text.strip().lower()
+    if t in ("1", "true", "yes", "on"):
+        return True
+    if t in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
 def config_from_argv(cls, argv, prog: str, description: str):
     """A config dataclass from ``--field-name value`` options (one per field, its default and
-    type); a field's ValueError becomes a usage error."""
+    type); a field's ValueError becomes a usage error. A bool field takes true/false (1/0,
+    yes/no, on/off)."""
     p = argparse.ArgumentParser(prog=prog, description=description)
     for f in dataclasses.fields(cls):
-        p.add_argument("--" + f.name.replace("_", "-"), type=type(f.default), default=f.default)
+        kind = _parse_bool if isinstance(f.default, bool) else type(f.default)
+        p.add_argument("--" + f.name.replace("_", "-"), type=kind, default=f.default)
     a = p.parse_args(argv)
     try:
         return cls(**{f.name: getattr(a, f.name) for f in dataclasses.fields(cls)})

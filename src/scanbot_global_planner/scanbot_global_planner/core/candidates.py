@@ -28,7 +28,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import ndimage
+from scipy import ndimage, sparse
+from scipy.sparse.csgraph import dijkstra
 
 from scanbot_global_planner.core.frontier import (
     FrontierConfig,
@@ -57,6 +58,19 @@ FEATURES = (
     "frontiers_left",  # number of frontier candidates / max_frontiers
 )
 
+#: Appended to :data:`FEATURES` when ``CandidateConfig.gain_features``: what a classical
+#: next-best-view planner ranks by (:func:`gain_features`).
+GAIN_FEATURES = (
+    "path_distance",  # shortest path robot → goal (not through obstacles), / scale_m (≤ 3; 3 = none)
+    "visible_unknown",  # unknown area visible from the goal within gain_range_m, / (π range²)
+    "unknown_rate",  # log1p(visible unknown m² / (path m + 1 m)) / 4
+)
+
+
+def feature_names(cfg: CandidateConfig) -> tuple[str, ...]:
+    """The per-candidate feature columns of ``cfg``."""
+    return FEATURES + (GAIN_FEATURES if cfg.gain_features else ())
+
 
 @dataclass(frozen=True)
 class CandidateConfig:
@@ -80,6 +94,12 @@ class CandidateConfig:
     """Farthest-point sampling stops when the next viewpoint would be closer than this."""
     scale_m: float = 10.0
     """Metres → features."""
+    gain_features: bool = False
+    """Append :data:`GAIN_FEATURES` (path length on the known map, visible unknown area)."""
+    gain_range_m: float = 4.0
+    """Range of the visible-unknown rays (the depth camera's useful range)."""
+    gain_rays: int = 90
+    """Rays per goal (2D, all around) for the visible unknown area."""
     frontier: FrontierConfig = field(default_factory=FrontierConfig)
 
     def __post_init__(self):
@@ -88,7 +108,9 @@ class CandidateConfig:
             raise ValueError("candidate counts ≥ 0, at least one candidate, quality_min_cells ≥ 1")
         if not 0 < self.quality_target <= 1:
             raise ValueError(f"quality_target: in (0, 1], got {self.quality_target}")
-        for name in ("coverage_spacing_m", "scale_m", "quality_distance_m"):
+        if self.gain_rays < 4:
+            raise ValueError(f"gain_rays: ≥ 4, got {self.gain_rays}")
+        for name in ("coverage_spacing_m", "scale_m", "quality_distance_m", "gain_range_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: must be > 0, got {v}")
@@ -107,7 +129,7 @@ class Candidates:
     xy: np.ndarray
     """(K, 2) float64 goal positions in the map frame (rows past ``count`` are zero)."""
     features: np.ndarray
-    """(K, len(FEATURES)) float32."""
+    """(K, len(feature_names(cfg))) float32."""
     mask: np.ndarray
     """(K,) bool: valid rows."""
     info: tuple[dict, ...]
@@ -150,6 +172,9 @@ class _Goals:
     away: np.ndarray
     grid: object
     off: tuple[int, int]
+    passable: np.ndarray
+    """(h, w) bool: cells with passage clearance (unknown ones too, as the navigator plans
+    through them), the robot's component of them (all of them when the robot is in none)."""
 
     def cell(self, xy) -> tuple[int, int] | None:
         rc = self.grid.world_to_cell(np.asarray(xy, dtype=np.float64).reshape(1, 2))
@@ -173,17 +198,19 @@ def _goal_cells(obs: GlobalObservation, cfg: CandidateConfig) -> _Goals | None:
     clearance = ndimage.distance_transform_edt(grid.data < 50) * res
     ok = free & (clearance >= fcfg.goal_clearance_m)
     robot_rc = robot_full - np.array(off)
+    passable = clearance > fcfg.passage_clearance_m
     if fcfg.passage_clearance_m > 0 and grid.in_bounds(robot_rc[None])[0]:
         comp = robot_component(clearance > fcfg.passage_clearance_m, robot_rc,
                                fcfg.robot_search_radius_m / res)  # fmt: skip
         if comp is not None:
             ok &= comp
+            passable &= comp
     traj = _trajectory_mask(obs, grid)
     if traj is not None and traj.any():
         away = ndimage.distance_transform_edt(~traj) * res
     else:
         away = np.full(grid.data.shape, np.inf)
-    return _Goals(ok, away, grid, off)
+    return _Goals(ok, away, grid, off, passable)
 
 
 def _keep_clear_of(xy: np.ndarray, obs: GlobalObservation, cfg: CandidateConfig, visited_xy):
@@ -296,6 +323,96 @@ def quality_viewpoints(
     return xy[chosen], deficit[chosen]
 
 
+#: Path lengths (:func:`path_lengths`) are searched on cells of about this size.
+PATH_CELL_M = 0.1
+
+
+def path_lengths(goals: _Goals, start_xy, xy: np.ndarray) -> np.ndarray:
+    """(M,) shortest 8-connected path lengths (m) over ``goals.passable`` from the cell nearest
+    ``start_xy`` to the cells nearest each of ``xy`` (M, 2), searched on cells pooled to about
+    :data:`PATH_CELL_M` (a pooled cell is passable when any of its cells is); inf where no
+    path connects them (a goal more than two pooled cells from any passable one)."""
+    grid = goals.grid
+    p = max(1, int(round(PATH_CELL_M / grid.resolution_m)))
+    step = p * grid.resolution_m
+    H, W = goals.passable.shape
+    Hp, Wp = -(-H // p), -(-W // p)
+    pad = np.zeros((Hp * p, Wp * p), bool)
+    pad[:H, :W] = goals.passable
+    pooled = pad.reshape(Hp, p, Wp, p).any(axis=(1, 3))
+    out = np.full(len(xy), np.inf)
+    if len(xy) == 0 or not pooled.any():
+        return out
+    gap, near = ndimage.distance_transform_edt(~pooled, return_indices=True)
+
+    def nodes(points) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest passable pooled cell of each point, and whether it is within two
+        pooled cells of the point's (farther, the point is not in the robot's component)."""
+        rc = grid.world_to_cell(np.asarray(points, dtype=np.float64).reshape(-1, 2)) // p
+        inside = (rc[:, 0] >= 0) & (rc[:, 0] < Hp) & (rc[:, 1] >= 0) & (rc[:, 1] < Wp)
+        r = np.clip(rc[:, 0], 0, Hp - 1)
+        c = np.clip(rc[:, 1], 0, Wp - 1)
+        return near[0][r, c] * Wp + near[1][r, c], inside & (gap[r, c] <= 2.0)
+
+    ids = np.arange(Hp * Wp).reshape(Hp, Wp)
+    src, dst, w = [], [], []
+    for dr, dc, length in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2)), (1, -1, math.sqrt(2))):
+        ca = slice(0, Wp - dc) if dc >= 0 else slice(-dc, Wp)  # this cell's columns
+        cb = slice(dc, Wp) if dc >= 0 else slice(0, Wp + dc)  # its neighbour's
+        ra, rb = slice(0, Hp - dr), slice(dr, Hp)
+        both = pooled[ra, ca] & pooled[rb, cb]
+        src.append(ids[ra, ca][both])
+        dst.append(ids[rb, cb][both])
+        w.append(np.full(int(both.sum()), length * step))
+    n = Hp * Wp
+    graph = sparse.coo_matrix((np.concatenate(w), (np.concatenate(src), np.concatenate(dst))),
+                              shape=(n, n)).tocsr()  # fmt: skip
+    start, _ = nodes([start_xy])
+    dist = dijkstra(graph, directed=False, indices=int(start[0]))
+    goal, near_enough = nodes(xy)
+    return np.where(near_enough, dist[goal], np.inf)
+
+
+def visible_unknown(grid, xy: np.ndarray, range_m: float, rays: int) -> np.ndarray:
+    """(M,) unknown area (m²) visible from each of ``xy`` (M, 2) on the occupancy grid: ``rays``
+    2D rays all around, each sample of a ray before its first occupied cell (≥ 50) and within
+    ``range_m`` counted when unknown (< 0), weighted by the area of the ring sector it stands
+    for (so far samples count as much as the area they cover)."""
+    res = grid.resolution_m
+    data = grid.data
+    H, W = data.shape
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if len(xy) == 0:
+        return np.zeros(0)
+    steps = np.arange(1, max(1, int(range_m / res)) + 1)
+    ang = np.linspace(0.0, 2 * math.pi, rays, endpoint=False)
+    rc0 = grid.world_to_cell(xy)
+    rr = np.rint(rc0[:, 0, None, None] + np.sin(ang)[None, :, None] * steps).astype(np.int64)
+    cc = np.rint(rc0[:, 1, None, None] + np.cos(ang)[None, :, None] * steps).astype(np.int64)
+    inb = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
+    v = np.full(rr.shape, -1, np.int16)
+    v[inb] = data[rr[inb], cc[inb]]
+    blocked = np.cumsum(v >= 50, axis=2) > 0
+    unknown = (v < 0) & ~blocked & inb
+    weight = 2 * math.pi * steps * res * res / rays  # the ring sector of each sample
+    return (unknown * weight).sum(axis=(1, 2))
+
+
+def gain_features(
+    obs: GlobalObservation, cfg: CandidateConfig, goals: _Goals | None, xy: np.ndarray
+) -> np.ndarray:
+    """(M, len(GAIN_FEATURES)) for goals ``xy`` (M, 2)."""
+    if goals is not None:
+        path = path_lengths(goals, obs.pose_xy_yaw[:2], xy)
+    else:
+        path = np.full(len(xy), np.inf)
+    vis = visible_unknown(obs.occupancy, xy, cfg.gain_range_m, cfg.gain_rays)
+    reach = np.isfinite(path)
+    rate = np.where(reach, np.log1p(vis / (np.where(reach, path, 0.0) + 1.0)) / 4.0, 0.0)
+    return np.column_stack([np.minimum(path / cfg.scale_m, 3.0),
+                            vis / (math.pi * cfg.gain_range_m**2), rate]).astype(np.float32)  # fmt: skip
+
+
 def find_candidates(obs: GlobalObservation, cfg: CandidateConfig, visited_xy=()) -> Candidates:
     """The candidate goals of one decision (padded to ``cfg.max_candidates``): frontiers
     (cheapest first) in rows 0.., quality viewpoints from row ``max_frontiers``, coverage
@@ -309,7 +426,7 @@ def find_candidates(obs: GlobalObservation, cfg: CandidateConfig, visited_xy=())
     goals = _goal_cells(obs, cfg)
     qual_xy, qual_def = quality_viewpoints(obs, cfg, visited, goals)
     cov_xy, cov_away = coverage_viewpoints(obs, cfg, visited, goals)
-    K, F = cfg.max_candidates, len(FEATURES)
+    K, F = cfg.max_candidates, len(feature_names(cfg))
     xy = np.zeros((K, 2))
     feats = np.zeros((K, F), np.float32)
     mask = np.zeros(K, bool)
@@ -331,7 +448,7 @@ def find_candidates(obs: GlobalObservation, cfg: CandidateConfig, visited_xy=())
         bearing = math.atan2(dy, dx) - yaw
         xy[k] = (gx, gy)
         mask[k] = True
-        feats[k] = (dx / s, dy / s, math.hypot(dx, dy) / s,
+        feats[k, : len(FEATURES)] = (dx / s, dy / s, math.hypot(dx, dy) / s,
                     (math.hypot(dx, dy) if near_m is None else near_m) / s, size / s, rank / K,
                     rel, float(relaxed and kind == 0), math.cos(bearing), math.sin(bearing),
                     float(kind == 1), float(kind == 2), deficit, away_at(gx, gy),
@@ -352,4 +469,6 @@ def find_candidates(obs: GlobalObservation, cfg: CandidateConfig, visited_xy=())
         k = cfg.max_frontiers + cfg.max_quality + j
         row(k, float(p[0]), float(p[1]), None, 0.0, j, 0.0, 2, 0.0)
         info[k] = {"kind": "coverage", "trajectory_distance_m": float(a)}
+    if cfg.gain_features and mask.any():
+        feats[mask, len(FEATURES) :] = gain_features(obs, cfg, goals, xy[mask])
     return Candidates(xy, feats, mask, tuple(info))

@@ -34,6 +34,7 @@ from scanbot_global_planner.core.candidates import (
     FEATURES,
     CandidateConfig,
     Candidates,
+    feature_names,
     find_candidates,
 )
 from scanbot_global_planner.core.frontier import FrontierConfig
@@ -54,9 +55,14 @@ class NetConfig:
     width: int = 32
     hidden: int = 128
     num_features: int = len(FEATURES)
+    scorer_hidden: int = 128
+    """Width of the per-candidate scorer's hidden layers."""
+    scorer_layers: int = 1
+    """Hidden layers of the per-candidate scorer (1 = the shipped v2 network)."""
 
     def __post_init__(self):
-        if min(self.map_channels, self.obs_cells, self.width, self.hidden) < 1:
+        if min(self.map_channels, self.obs_cells, self.width, self.hidden, self.scorer_hidden,
+               self.scorer_layers) < 1:  # fmt: skip
             raise ValueError("NetConfig: sizes must be ≥ 1")
         if self.obs_cells % 4:
             raise ValueError(f"obs_cells: a multiple of 4, got {self.obs_cells}")
@@ -82,9 +88,11 @@ class RankNet(nn.Module):
         self.summary = nn.Sequential(nn.Linear(4 * w2 + POSE_FEATURES, cfg.hidden), nn.ReLU())
         self.gru = nn.GRUCell(cfg.hidden, cfg.hidden)
         self.feat = nn.Sequential(nn.Linear(cfg.num_features, 32), nn.ReLU())
-        self.scorer = nn.Sequential(
-            nn.Linear(2 * w2 + 32 + cfg.hidden, 128), nn.ReLU(), nn.Linear(128, 1)
-        )
+        layers, d = [], 2 * w2 + 32 + cfg.hidden
+        for _ in range(cfg.scorer_layers):
+            layers += [nn.Linear(d, cfg.scorer_hidden), nn.ReLU()]
+            d = cfg.scorer_hidden
+        self.scorer = nn.Sequential(*layers, nn.Linear(d, 1))
         self.critic = nn.Sequential(nn.Linear(cfg.hidden + cfg.hidden, 64), nn.ReLU(),
                                     nn.Linear(64, 1))  # fmt: skip
         for m in self.modules():
@@ -215,6 +223,12 @@ class LearnedConfig:
     deterministic: bool = True
     """Argmax of the logits (evaluation); False samples (training rollouts)."""
 
+    def __post_init__(self):
+        n = len(feature_names(self.candidates))
+        if self.net.num_features != n:
+            raise ValueError(f"the network takes {self.net.num_features} candidate features, "
+                             f"the candidate configuration gives {n}")  # fmt: skip
+
     def to_json(self) -> dict:
         return asdict(self)
 
@@ -235,6 +249,28 @@ def find_model_dir(path: str = "") -> Path:
     '' = :data:`DEFAULT_MODEL_DIR`."""
     return model_files.find_model_dir(path, DEFAULT_MODEL_DIR, __file__,
                                       "train one with `scanbot train global run` or pass its path")  # fmt: skip
+
+
+def init_from(net: RankNet, init: RankNet) -> list[str]:
+    """Copy ``init``'s weights into ``net`` (fine-tuning): every tensor of the same shape, and
+    the candidate-feature layer's weights into its first columns when ``net`` takes more
+    candidate features (the new columns zero, so ``net`` starts as ``init`` does). Returns the
+    names of the tensors ``net`` keeps its own initialisation for; raises ValueError when a
+    tensor is of another shape in any other way."""
+    src, dst = init.state_dict(), net.state_dict()
+    own = []
+    for k, v in dst.items():
+        w = src.get(k)
+        if w is None:
+            own.append(k)
+        elif w.shape == v.shape:
+            dst[k] = w.clone()
+        elif k == "feat.0.weight" and w.shape[0] == v.shape[0] and w.shape[1] < v.shape[1]:
+            dst[k] = torch.cat([w, torch.zeros(v.shape[0], v.shape[1] - w.shape[1])], 1)
+        else:
+            raise ValueError(f"{k}: {tuple(w.shape)} in the initial model, {tuple(v.shape)} here")
+    net.load_state_dict(dst)
+    return own
 
 
 def save_model(directory, net: RankNet, cfg: LearnedConfig, card: dict | None = None) -> Path:

@@ -32,7 +32,11 @@ from scanbot_common.core.model_files import (
     save_checkpoint,
 )
 from scanbot_common.core.seeds import BUDGET_M, parse_scenes
-from scanbot_global_planner.core.candidates import CandidateConfig, find_candidates
+from scanbot_global_planner.core.candidates import (
+    CandidateConfig,
+    feature_names,
+    find_candidates,
+)
 from scanbot_global_planner.core.decision_env import DecisionEnvConfig, FastDecisionEnv
 from scanbot_global_planner.core.frontier import FrontierPolicy
 from scanbot_global_planner.core.learned import (
@@ -44,6 +48,7 @@ from scanbot_global_planner.core.learned import (
     batch_inputs,
     decision_input,
     find_model_dir,
+    init_from,
     load_model,
     save_model,
 )
@@ -77,15 +82,21 @@ class TrainConfig:
     teacher_target_sc: float = 0.0
     """The teacher's rates to this seen share while below it (0 = plain rates; TeacherConfig)."""
     init_model: str = ""
-    """Start from this model directory's weights (fine-tuning; its network configuration must
-    match) instead of a random initialisation; '' = random."""
+    """Start from this model directory's weights (fine-tuning: its candidates and network as
+    this run's, except that this run may add the gain features, whose new inputs start at zero
+    weight) instead of a random initialisation; '' = random."""
+    gain_features: bool = False
+    """Give the network the candidates' gain features (CandidateConfig.gain_features)."""
+    scorer_hidden: int = 128
+    scorer_layers: int = 1
+    """The per-candidate scorer's hidden width and layers (NetConfig)."""
     seed: int = 0
     threads: int = 1
     """torch threads (the rollouts are single-threaded numpy)."""
 
     def __post_init__(self):
         for name in ("iterations", "episodes_per_iteration", "max_decisions", "epochs",
-                     "batch_episodes", "threads"):  # fmt: skip
+                     "batch_episodes", "threads", "scorer_hidden", "scorer_layers"):  # fmt: skip
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: must be ≥ 1")
         if not (self.lr > 0 and 0 <= self.beta_decay <= 1):
@@ -327,7 +338,10 @@ def train(cfg: TrainConfig, progress=print) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     train_scenes = parse_scenes(cfg.train, "train")
     val_scenes = parse_scenes(cfg.val, "validation")
-    lcfg = LearnedConfig(NetConfig(), CandidateConfig(), deterministic=True)
+    ccfg = CandidateConfig(gain_features=cfg.gain_features)
+    ncfg = NetConfig(num_features=len(feature_names(ccfg)), scorer_hidden=cfg.scorer_hidden,
+                     scorer_layers=cfg.scorer_layers)  # fmt: skip
+    lcfg = LearnedConfig(ncfg, ccfg, deterministic=True)
     tcfg = TeacherConfig(
         cfg.teacher_lambda_m, cfg.teacher_temperature, cfg.teacher_lookahead, cfg.teacher_target_sc
     )
@@ -335,10 +349,12 @@ def train(cfg: TrainConfig, progress=print) -> Path:
     net = RankNet(lcfg.net)
     if cfg.init_model:
         init_net, init_cfg, _ = load_model(find_model_dir(cfg.init_model))
-        if init_cfg.net != lcfg.net or init_cfg.candidates != lcfg.candidates:
+        gain = {f: getattr(ccfg, f) for f in ("gain_features", "gain_range_m", "gain_rays")}
+        same_net = dataclasses.replace(init_cfg.net, num_features=ncfg.num_features) == ncfg
+        if not same_net or dataclasses.replace(init_cfg.candidates, **gain) != ccfg:
             raise SystemExit(f"--init-model {cfg.init_model}: its network or candidate "
                              "configuration differs from this run's")  # fmt: skip
-        net.load_state_dict(init_net.state_dict())
+        init_from(net, init_net)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     ckpt = out / "checkpoint.pt"
     rng = np.random.default_rng(cfg.seed)
