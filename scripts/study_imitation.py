@@ -29,7 +29,13 @@ from scanbot_global_planner.core.learned import (
     find_model_dir,
     load_model,
 )
-from scanbot_global_planner.training.train import TrainConfig, _expand, load_data, train_epoch
+from scanbot_global_planner.training.train import (
+    Step,
+    TrainConfig,
+    _expand,
+    load_data,
+    train_epoch,
+)
 
 VARIANTS = {
     # name: (NetConfig overrides, start from the shipped weights)
@@ -37,6 +43,14 @@ VARIANTS = {
     "scratch": ({}, False),
     "wide": ({"scorer_hidden": 256, "scorer_layers": 2}, False),
 }
+
+
+def soften(step: Step, t_label: float, t_new: float) -> Step:
+    """The step with its soft target at temperature ``t_new`` instead of ``t_label``: the
+    target is softmax((v − v_best) / (v_best · T)), so p^(T/T′) renormalised is the same
+    softmax at T′."""
+    p = step.target.astype(np.float64) ** (t_label / t_new)
+    return Step(step.inp, (p / p.sum()).astype(np.float32))
 
 
 @torch.no_grad()
@@ -69,6 +83,9 @@ def main() -> int:
     ap.add_argument("--lr", type=float, default=3e-4)
     ap.add_argument("--holdout", type=float, default=0.2)
     ap.add_argument("--temperature", type=float, default=0.1, help="the teacher's (labels)")
+    ap.add_argument("--train-temperature", type=float, default=0.0,
+                    help="train on the labels softened to this temperature (0 = as they are); "
+                         "evaluation keeps the labels' own")  # fmt: skip
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", required=True)
@@ -84,12 +101,14 @@ def main() -> int:
     pool = [episodes[i] for i in order[n_hold:]]
     over, warm = VARIANTS[a.variant]
     results = {"data": a.data, "variant": a.variant, "net": over, "init_shipped": warm,
-               "lr": a.lr, "held_out_episodes": len(hold), "runs": []}  # fmt: skip
+               "lr": a.lr, "train_temperature": a.train_temperature, "held_out_episodes": len(hold), "runs": []}  # fmt: skip
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     for frac in (float(f) for f in a.fractions.split(",")):
         torch.manual_seed(a.seed)
         train = pool[: max(1, int(round(frac * len(pool))))]
+        if a.train_temperature > 0:
+            train = [[soften(s, a.temperature, a.train_temperature) for s in ep] for ep in train]
         if warm:
             net, _, _ = load_model(find_model_dir(""))
         else:

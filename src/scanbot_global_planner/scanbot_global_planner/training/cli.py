@@ -1,7 +1,8 @@
 """``scanbot train global …``: view tables and the learned global policy's training.
 
 scanbot train global tables --splits small --seeds 0-39 [--cache runs/view_tables]
-scanbot train global run --out runs/train_global [...]   (see --help)
+scanbot train global run --out runs/train_global [...]   (DAgger imitation; see --help)
+scanbot train global ppo --out runs/ppo_global [...]     (PPO fine-tuning; see --help)
 """
 
 from __future__ import annotations
@@ -45,11 +46,14 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     cmds = {"tables": _tables}
     try:
+        from scanbot_global_planner.training.ppo import main as ppo_main
         from scanbot_global_planner.training.train import main as train_main
 
         cmds["run"] = train_main
+        cmds["ppo"] = ppo_main
     except ImportError as exc:  # torch missing: tables still work
         cmds["run"] = lambda _argv, exc=exc: sys.exit(f"scanbot train global run: {exc}")
+        cmds["ppo"] = lambda _argv, exc=exc: sys.exit(f"scanbot train global ppo: {exc}")
     if not argv or argv[0] not in cmds:
         print(__doc__.strip(), file=sys.stderr)
         return 2

@@ -271,6 +271,45 @@ def teacher_episode(env: FastDecisionEnv, lcfg: LearnedConfig, tcfg: TeacherConf
     return _episode_stats(env)
 
 
+class EnvCache:
+    """``env_of(split, seed, max_decisions)``: one fast environment per scene (its view table
+    from ``cache``), its decision cap set per call; the split's evaluation budget."""
+
+    def __init__(self, cache: str):
+        self.cache = cache
+        self.envs: dict[tuple[str, int], FastDecisionEnv] = {}
+
+    def __call__(self, split: str, seed: int, max_decisions: int) -> FastDecisionEnv:
+        key = (split, seed)
+        if key not in self.envs:
+            t = cached_table(split, seed, self.cache)
+            self.envs[key] = FastDecisionEnv(t, DecisionEnvConfig(max_distance_m=BUDGET_M[split]))
+        e = self.envs[key]
+        e.cfg = dataclasses.replace(e.cfg, max_decisions=max_decisions)
+        return e
+
+
+def validation_baselines(path: Path, val_scenes, env_of, lcfg, tcfg) -> dict:
+    """Frontier's and the teacher's validation episodes ({frontier, teacher, visibility}), read
+    from ``path`` or run and written there (again when written on other tables or before the
+    threshold distance)."""
+    base = json.loads(path.read_text()) if path.exists() else None
+    visibility = ViewTableConfig().sample_visibility  # of the tables cached_table gives
+    if base is not None and (
+        any("distance_to_threshold_m" not in r for r in base["frontier"])
+        or base.get("visibility", "returns") != visibility
+    ):
+        base = None
+    if base is None:
+        base = {"frontier": [], "teacher": [], "visibility": visibility}
+        for split, seed in val_scenes:
+            e = env_of(split, seed, 100)
+            base["frontier"].append(run_policy(e, FrontierPolicy(lcfg.candidates.frontier)))
+            base["teacher"].append(teacher_episode(e, lcfg, tcfg))
+        path.write_text(json.dumps(base, indent=1))
+    return base
+
+
 # ---------------------------------------------------------------------- learning
 
 
@@ -368,39 +407,16 @@ def train(cfg: TrainConfig, progress=print) -> Path:
         # on their own states only (data.npz is large and not committed with the checkpoint)
         progress(f"WARNING: {out / 'data.npz'} is missing: the states of iterations "
                  f"0–{start_it - 1} are lost; training goes on with new states only")  # fmt: skip
-    envs: dict[tuple[str, int], FastDecisionEnv] = {}
-
-    def env_of(split, seed, max_decisions):
-        key = (split, seed)
-        if key not in envs:
-            t = cached_table(split, seed, cfg.cache)
-            envs[key] = FastDecisionEnv(t, DecisionEnvConfig(max_distance_m=BUDGET_M[split]))
-        e = envs[key]
-        e.cfg = dataclasses.replace(e.cfg, max_decisions=max_decisions)
-        return e
-
+    env_of = EnvCache(cfg.cache)
     log_path = out / "log.csv"
-    baseline_path = out / "validation_baselines.json"
-    base = json.loads(baseline_path.read_text()) if baseline_path.exists() else None
-    visibility = ViewTableConfig().sample_visibility  # of the tables cached_table gives
-    if base is not None and (
-        any("distance_to_threshold_m" not in r for r in base["frontier"])
-        or base.get("visibility", "returns") != visibility
-    ):
-        base = None  # written before the threshold distance, or on other tables: run again
-    if base is None:
-        base = {"frontier": [], "teacher": [], "visibility": visibility}
-        for split, seed in val_scenes:
-            e = env_of(split, seed, 100)
-            base["frontier"].append(run_policy(e, FrontierPolicy(lcfg.candidates.frontier)))
-            base["teacher"].append(teacher_episode(e, lcfg, tcfg))
-        baseline_path.write_text(json.dumps(base, indent=1))
+    base = validation_baselines(out / "validation_baselines.json", val_scenes, env_of, lcfg, tcfg)
     fr_auc = float(np.mean([r["auc"] for r in base["frontier"]]))
     te_auc = float(np.mean([r["auc"] for r in base["teacher"]]))
     te_dist = relative_distance(base["teacher"], base["frontier"])
     progress(
         f"validation (fast env, AUC of SC): frontier {fr_auc:.4f}, teacher {te_auc:.4f}; "
-        f"distance to SC {THRESHOLD_SC[visibility]}: teacher {100 * te_dist:+.1f} % of frontier's"
+        f"distance to SC {THRESHOLD_SC[base['visibility']]}: teacher {100 * te_dist:+.1f} % "
+        "of frontier's"
     )
     best_auc = -1.0
     if log_path.exists():

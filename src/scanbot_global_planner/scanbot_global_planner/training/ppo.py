@@ -1,0 +1,367 @@
+"""``scanbot train global ppo``: PPO fine-tuning of an imitation-trained global policy on the
+fast decision environment (learning.md: clone a privileged teacher with DAgger, then fine-tune
+with PPO; warm the critic up before PPO moves the actor — PIRLNav).
+
+Why: the teacher sees the ground truth, the learner only its map; imitating the teacher's
+choices cannot find the choices best *for what the learner knows* (its agreement with the
+teacher stays below 0.4 on held-out states, docs/training.md). PPO optimises the learner's
+own return.
+
+Reward: the environment's 'coverage' reward, r = −(1 − SC)·Δd / budget per decision, which over
+an episode sums to −(1 − AUC of SC against distance) — the evaluation's area under the curve;
+an episode whose policy has no goal left is charged the rest of the budget at its final SC
+(``env.finish()``).
+
+One update: ``episodes_per_update`` episodes on training scenes (random start node and heading,
+up to ``max_decisions`` decisions), the candidate sampled from the policy's softmax; advantages
+by GAE(γ, λ) — an episode cut by the decision cap (a time limit) bootstraps from the value of
+its last observation, one that spent its budget or ran out of goals does not; then ``epochs``
+passes of the clipped surrogate over minibatches of whole episodes (back-propagation through
+the GRU from its zero state, as the policy runs), stopped early when the approximate KL passes
+``target_kl``. The first ``critic_warmup`` updates train the critic head alone. Every
+``val_every`` updates the greedy policy runs on the validation scenes from their real starts
+(as ``scanbot train global run`` validates; ``best/`` by AUC). Checkpoint, ``log.csv`` and
+``curves.png`` after every update; rerunning the same command resumes.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from scanbot_common.core.model_files import (
+    append_row,
+    config_from_argv,
+    resume_checkpoint,
+    save_checkpoint,
+)
+from scanbot_common.core.seeds import parse_scenes
+from scanbot_global_planner.core.candidates import find_candidates
+from scanbot_global_planner.core.learned import (
+    LearnedPolicy,
+    RankNet,
+    batch_inputs,
+    decision_input,
+    find_model_dir,
+    load_model,
+    save_model,
+)
+from scanbot_global_planner.training.teacher import TeacherConfig
+from scanbot_global_planner.training.train import (
+    THRESHOLD_SC,
+    EnvCache,
+    _compact,
+    _expand,
+    relative_distance,
+    run_policy,
+    validation_baselines,
+)
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    out: str = "runs/ppo_global"
+    """Run directory: checkpoint, log.csv, curves.png, best/ and last/ models."""
+    init_model: str = "models/global_policy"
+    """The imitation-trained model to fine-tune (its network and candidates are kept)."""
+    cache: str = "runs/view_tables"
+    train: str = "small:0-19;medium:0-9"
+    """Training scenes — training seeds only."""
+    val: str = "small:90000-90007;medium:90000-90005"
+    """Validation scenes (``best/``) — validation seeds only."""
+    updates: int = 40
+    episodes_per_update: int = 8
+    max_decisions: int = 40
+    epochs: int = 4
+    batch_episodes: int = 4
+    lr: float = 1e-4
+    gamma: float = 1.0
+    """The rewards already weigh distance; γ = 1 keeps their sum the AUC."""
+    gae_lambda: float = 0.95
+    clip: float = 0.1
+    value_coef: float = 0.5
+    entropy_coef: float = 0.01
+    target_kl: float = 0.02
+    critic_warmup: int = 2
+    """Updates that train the critic head alone (the actor untouched)."""
+    val_every: int = 4
+    seed: int = 0
+    threads: int = 1
+
+    def __post_init__(self):
+        for name in ("updates", "episodes_per_update", "max_decisions", "epochs",
+                     "batch_episodes", "val_every", "threads"):  # fmt: skip
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: must be ≥ 1")
+        if not (self.lr > 0 and 0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
+            raise ValueError("lr > 0, gamma in (0, 1], gae_lambda in [0, 1]")
+        if not (0 < self.clip < 1 and self.target_kl > 0 and self.critic_warmup >= 0):
+            raise ValueError("clip in (0, 1), target_kl > 0, critic_warmup ≥ 0")
+        if min(self.value_coef, self.entropy_coef) < 0:
+            raise ValueError("value_coef and entropy_coef ≥ 0")
+
+
+@dataclass
+class Episode:
+    inputs: list  # DecisionInput, obs as uint8
+    actions: np.ndarray  # (T,) int64
+    logp: np.ndarray  # (T,) float32, of the acting policy
+    values: np.ndarray  # (T,) float32
+    rewards: np.ndarray  # (T,) float32
+    bootstrap: float  # the value after the last step (0 at a true end)
+    auc: float = 0.0
+    advantages: np.ndarray | None = None
+    returns: np.ndarray | None = None
+
+
+def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: int) -> Episode:
+    """One training episode with actions sampled from the policy."""
+    obs = env.reset(int(rng.integers(2**31)), random_start=True)
+    visited: list[tuple[float, float]] = []
+    prev = None
+    h = net.initial_state()
+    inputs, actions, logps, values, rewards = [], [], [], [], []
+    bootstrap = 0.0
+    for t in range(max_decisions + 1):
+        cands = find_candidates(obs, lcfg.candidates, visited)
+        if cands.count == 0:
+            if rewards:
+                rewards[-1] += env.finish()
+            else:
+                env.finish()
+            break
+        di = decision_input(obs, cands, lcfg.net, prev)
+        with torch.no_grad():
+            logits, value, h = net(**batch_inputs([di]), h=h)
+        if t == max_decisions:  # cut by the decision cap: a time limit, bootstrap
+            bootstrap = float(value[0])
+            break
+        p = torch.softmax(logits[0], 0).numpy().astype(np.float64)
+        k = int(rng.choice(len(p), p=p / p.sum()))
+        xy = (float(cands.xy[k, 0]), float(cands.xy[k, 1]))
+        visited.append(xy)
+        prev = xy
+        out = env.step(xy)
+        inputs.append(_compact(di))
+        actions.append(k)
+        logps.append(math.log(max(p[k], 1e-12)))
+        values.append(float(value[0]))
+        rewards.append(float(out.reward))
+        obs = out.obs
+        if out.truncated:
+            if env.decisions >= env.cfg.max_decisions and env.distance_m < env.cfg.max_distance_m:
+                # the environment's own cap (not the budget): a time limit too
+                cands = find_candidates(obs, lcfg.candidates, visited)
+                if cands.count:
+                    di = decision_input(obs, cands, lcfg.net, prev)
+                    with torch.no_grad():
+                        _, value, _ = net(**batch_inputs([di]), h=h)
+                    bootstrap = float(value[0])
+            break
+    return Episode(inputs, np.array(actions, np.int64), np.array(logps, np.float32),
+                   np.array(values, np.float32), np.array(rewards, np.float32), bootstrap,
+                   env.auc())  # fmt: skip
+
+
+def gae(ep: Episode, gamma: float, lam: float) -> None:
+    """``ep.advantages`` and ``ep.returns`` (advantages + values) by GAE(γ, λ)."""
+    T = len(ep.rewards)
+    adv = np.zeros(T, np.float32)
+    last = 0.0
+    for t in reversed(range(T)):
+        nxt = ep.values[t + 1] if t + 1 < T else ep.bootstrap
+        delta = ep.rewards[t] + gamma * nxt - ep.values[t]
+        last = delta + gamma * lam * last
+        adv[t] = last
+    ep.advantages = adv
+    ep.returns = adv + ep.values
+
+
+def ppo_update(net: RankNet, opt, episodes: list[Episode], cfg: PPOConfig, rng,
+               critic_only: bool) -> dict:  # fmt: skip
+    """``cfg.epochs`` passes over ``episodes`` (with advantages); returns the last pass's means."""
+    net.train()
+    all_adv = np.concatenate([e.advantages for e in episodes])
+    mu, sd = float(all_adv.mean()), float(all_adv.std()) + 1e-8
+    stats = {}
+    for epoch in range(cfg.epochs):
+        order = rng.permutation(len(episodes))
+        sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "kl": 0.0, "clipped": 0.0}
+        n = 0
+        for b0 in range(0, len(order), cfg.batch_episodes):
+            batch = [episodes[i] for i in order[b0 : b0 + cfg.batch_episodes]]
+            T = max(len(e.actions) for e in batch)
+            h = net.initial_state(len(batch))
+            pl, vl, ent, kl, clipped, count = 0.0, 0.0, 0.0, 0.0, 0.0, 0
+            for t in range(T):
+                live = [i for i, e in enumerate(batch) if t < len(e.actions)]
+                inp = batch_inputs([_expand(batch[i].inputs[t]) for i in live])
+                idx = torch.tensor(live)
+                logits, value, h_new = net(**inp, h=h[idx])
+                h = h.index_copy(0, idx, h_new)
+                logp_all = torch.log_softmax(logits, 1)
+                a = torch.tensor([int(batch[i].actions[t]) for i in live])
+                logp = logp_all.gather(1, a[:, None]).squeeze(1)
+                old = torch.tensor([float(batch[i].logp[t]) for i in live])
+                adv = torch.tensor([(float(batch[i].advantages[t]) - mu) / sd for i in live])
+                ret = torch.tensor([float(batch[i].returns[t]) for i in live])
+                ratio = torch.exp(logp - old)
+                surr = torch.min(ratio * adv, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv)
+                p = logp_all.exp()
+                e = -(p * logp_all.masked_fill(~inp["mask"], 0.0)).sum(1)
+                pl = pl - surr.sum()
+                vl = vl + ((value - ret) ** 2).sum()
+                ent = ent + e.sum()
+                kl = kl + (old - logp).detach().sum()
+                clipped += float(((ratio - 1).abs() > cfg.clip).float().sum())
+                count += len(live)
+            if critic_only:
+                loss = cfg.value_coef * vl / count
+            else:
+                loss = (pl + cfg.value_coef * vl - cfg.entropy_coef * ent) / count
+            opt.zero_grad()
+            loss.backward()
+            if critic_only:  # only the critic head moves
+                for name, prm in net.named_parameters():
+                    if not name.startswith("critic.") and prm.grad is not None:
+                        prm.grad = None
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 0.5)
+            opt.step()
+            for k, v in (("policy_loss", pl), ("value_loss", vl), ("entropy", ent), ("kl", kl)):
+                sums[k] += float(v.detach()) if torch.is_tensor(v) else float(v)
+            sums["clipped"] += clipped
+            n += count
+        stats = {k: v / max(n, 1) for k, v in sums.items()}
+        stats["epochs"] = epoch + 1
+        if not critic_only and stats["kl"] > cfg.target_kl:
+            break
+    net.eval()
+    return stats
+
+
+def plot_curves(log_path: Path, png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(csv.DictReader(log_path.open()))
+    if not rows:
+        return
+    u = [int(r["update"]) for r in rows]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
+    ax[0].plot(u, [float(r["train_auc"]) for r in rows], "o-", label="training episodes")
+    ax[0].set(xlabel="PPO update", ylabel="AUC of SC (fast env, sampled actions)")
+    vu = [(int(r["update"]), float(r["val_auc"])) for r in rows if r.get("val_auc")]
+    if vu:
+        ax[1].plot(*zip(*vu, strict=True), "o-", label="learned (greedy)")
+        ax[1].axhline(float(rows[0]["val_auc_frontier"]), color="gray", ls="--", label="frontier")
+        ax[1].axhline(float(rows[0]["val_auc_init"]), color="k", ls=":", label="initial model")
+    ax[1].set(xlabel="PPO update", ylabel="validation AUC of SC (fast env)")
+    ax[1].legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+#: What a resumed run may change.
+MAY_CHANGE = ("updates", "out", "cache", "threads")
+
+
+def validate(net, lcfg, val_scenes, env_of) -> list[dict]:
+    return [run_policy(env_of(split, seed, 100), LearnedPolicy(net, lcfg))
+            for split, seed in val_scenes]  # fmt: skip
+
+
+def train_ppo(cfg: PPOConfig, progress=print) -> Path:
+    torch.set_num_threads(cfg.threads)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    train_scenes = parse_scenes(cfg.train, "train")
+    val_scenes = parse_scenes(cfg.val, "validation")
+    net, lcfg, card0 = load_model(find_model_dir(cfg.init_model))
+    lcfg = dataclasses.replace(lcfg, deterministic=True)
+    torch.manual_seed(cfg.seed)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    ckpt = out / "checkpoint.pt"
+    start = resume_checkpoint(ckpt, net, opt, cfg, MAY_CHANGE)
+    rng = np.random.default_rng([cfg.seed, start])
+    if start:
+        progress(f"resuming after update {start - 1}")
+    env_of = EnvCache(cfg.cache)
+    base = validation_baselines(out / "validation_baselines.json", val_scenes, env_of, lcfg,
+                                TeacherConfig())  # fmt: skip
+    fr_auc = float(np.mean([r["auc"] for r in base["frontier"]]))
+    log_path = out / "log.csv"
+    rows = list(csv.DictReader(log_path.open())) if log_path.exists() else []
+    if rows:
+        init_auc = float(rows[0]["val_auc_init"])
+        best_auc = max(float(r["val_auc"]) for r in rows if r.get("val_auc"))
+    else:
+        init = validate(net, lcfg, val_scenes, env_of)
+        init_auc = best_auc = float(np.mean([r["auc"] for r in init]))
+        # best/ starts as the initial model: PPO must beat it on validation to replace it
+        save_model(out / "best", net, lcfg, {**card0, "ppo_update": -1, "val_auc_fast": init_auc})
+        progress(f"validation AUC: frontier {fr_auc:.4f}, the initial model {init_auc:.4f} "
+                 f"(distance to SC {THRESHOLD_SC[base['visibility']]}: "
+                 f"{100 * relative_distance(init, base['frontier']):+.1f} % of frontier's)")  # fmt: skip
+    for u in range(start, cfg.updates):
+        t0 = time.perf_counter()
+        episodes = []
+        for _ in range(cfg.episodes_per_update):
+            split, seed = train_scenes[int(rng.integers(len(train_scenes)))]
+            ep = collect(env_of(split, seed, cfg.max_decisions + 1), net, lcfg, rng,
+                         cfg.max_decisions)  # fmt: skip
+            if len(ep.actions):
+                gae(ep, cfg.gamma, cfg.gae_lambda)
+                episodes.append(ep)
+        t_roll = time.perf_counter() - t0
+        critic_only = u < cfg.critic_warmup
+        st = ppo_update(net, opt, episodes, cfg, rng, critic_only) if episodes else {}
+        row = {"update": u, "critic_only": int(critic_only), "episodes": len(episodes),
+               "decisions": sum(len(e.actions) for e in episodes),
+               "train_auc": round(float(np.mean([e.auc for e in episodes])), 5),
+               "explained_variance": round(_explained_variance(episodes), 4),
+               **{k: round(v, 5) for k, v in st.items()},
+               "val_auc": "", "val_dist_rel": "",
+               "val_auc_frontier": round(fr_auc, 5), "val_auc_init": round(init_auc, 5),
+               "rollout_s": round(t_roll, 1)}  # fmt: skip
+        card = {**card0, "ppo_update": u, "ppo_from": cfg.init_model, "train": cfg.train,
+                "val": cfg.val}  # fmt: skip
+        if (u + 1) % cfg.val_every == 0 or u + 1 == cfg.updates:
+            val = validate(net, lcfg, val_scenes, env_of)
+            val_auc = float(np.mean([r["auc"] for r in val]))
+            row["val_auc"] = round(val_auc, 5)
+            row["val_dist_rel"] = round(relative_distance(val, base["frontier"]), 4)
+            if val_auc > best_auc:
+                best_auc = val_auc
+                save_model(out / "best", net, lcfg, {**card, "val_auc_fast": val_auc})
+        row["wall_s"] = round(time.perf_counter() - t0, 1)
+        append_row(log_path, row)
+        save_model(out / "last", net, lcfg, card)
+        save_checkpoint(ckpt, net, opt, u, cfg)
+        plot_curves(log_path, out / "curves.png")
+        progress(" ".join(f"{k}={v}" for k, v in row.items()))
+    return out / "best"
+
+
+def _explained_variance(episodes: list[Episode]) -> float:
+    if not episodes:
+        return math.nan
+    v = np.concatenate([e.values for e in episodes])
+    r = np.concatenate([e.returns for e in episodes])
+    var = float(np.var(r))
+    return float("nan") if var < 1e-12 else 1.0 - float(np.var(r - v)) / var
+
+
+def main(argv=None) -> int:
+    cfg = config_from_argv(PPOConfig, argv, "scanbot train global ppo", __doc__.split("\n")[0])
+    train_ppo(cfg, progress=lambda s: print(s, flush=True))
+    return 0

@@ -1,0 +1,107 @@
+"""PPO fine-tuning units: advantages, rollouts, the clipped update, the resumable run."""
+
+import csv
+
+import numpy as np
+import pytest
+import torch
+
+from scanbot_global_planner.core.decision_env import FastDecisionEnv
+from scanbot_global_planner.core.learned import (
+    LearnedConfig,
+    NetConfig,
+    RankNet,
+    load_model,
+    save_model,
+)
+from scanbot_global_planner.core.view_table import ViewTable, table_camera
+from scanbot_global_planner.training.ppo import Episode, PPOConfig, collect, gae, ppo_update
+from scanbot_sim_bridge.core.example_scenes import two_rooms
+
+
+@pytest.fixture(scope="module")
+def env():
+    return FastDecisionEnv(ViewTable.build(two_rooms(), table_camera()))
+
+
+def _net(seed=0):
+    torch.manual_seed(seed)
+    return RankNet(NetConfig()).eval()
+
+
+def test_gae_by_hand_and_time_limit_bootstrap():
+    ep = Episode([], np.zeros(2, np.int64), np.zeros(2, np.float32),
+                 np.array([0.5, 0.25], np.float32), np.array([-0.1, -0.2], np.float32), 0.0)  # fmt: skip
+    gae(ep, gamma=1.0, lam=1.0)  # λ = 1: returns are the plain reward sums
+    np.testing.assert_allclose(ep.returns, [-0.3, -0.2], atol=1e-7)
+    np.testing.assert_allclose(ep.advantages, [-0.8, -0.45], atol=1e-7)
+    ep.bootstrap = 1.0  # cut by the decision cap: the last value is added in
+    gae(ep, gamma=0.9, lam=0.5)
+    d1 = -0.2 + 0.9 * 1.0 - 0.25
+    d0 = -0.1 + 0.9 * 0.25 - 0.5
+    np.testing.assert_allclose(ep.advantages, [d0 + 0.45 * d1, d1], atol=1e-6)
+
+
+def test_collect_samples_valid_candidates_and_bootstraps_only_when_cut(env):
+    net, lcfg = _net(), LearnedConfig()
+    rng = np.random.default_rng(0)
+    env.cfg = env.cfg.__class__(max_distance_m=env.cfg.max_distance_m, max_decisions=4)
+    ep = collect(env, net, lcfg, rng, 3)
+    assert 1 <= len(ep.actions) <= 3
+    assert np.isfinite(ep.logp).all() and (ep.logp <= 0).all()
+    assert (ep.rewards <= 0).all() and 0 < ep.auc <= 1
+    if len(ep.actions) == 3 and not env.done:
+        assert ep.bootstrap != 0.0  # cut by the cap: the critic's value of what is left
+    long = collect(env, net, lcfg, rng, 200)  # runs to the budget or out of goals
+    assert long.bootstrap == 0.0
+
+
+def test_the_update_raises_a_good_action_and_warmup_moves_the_critic_only(env):
+    net, lcfg = _net(1), LearnedConfig()
+    rng = np.random.default_rng(2)
+    ep = collect(env, net, lcfg, rng, 3)
+    gae(ep, 1.0, 0.95)
+    ep.advantages = np.zeros_like(ep.advantages)
+    ep.advantages[0] = 1.0  # the first action was good, the rest neutral
+    ep.returns = np.full_like(ep.returns, -0.5)
+    cfg = PPOConfig(epochs=3, batch_episodes=1, lr=1e-3, target_kl=10.0, entropy_coef=0.0)
+    before = {n: p.detach().clone() for n, p in net.named_parameters()}
+    ppo_update(net, torch.optim.Adam(net.parameters(), lr=1e-3), [ep], cfg, rng, True)
+    for n, p in net.named_parameters():
+        assert torch.equal(p, before[n]) != n.startswith("critic."), n
+    from scanbot_global_planner.core.learned import batch_inputs
+    from scanbot_global_planner.training.train import _expand
+
+    def logp0():
+        with torch.no_grad():
+            logits, _, _ = net(**batch_inputs([_expand(ep.inputs[0])]), h=net.initial_state())
+        return float(torch.log_softmax(logits[0], 0)[ep.actions[0]])
+
+    lp = logp0()
+    ppo_update(net, torch.optim.Adam(net.parameters(), lr=1e-3), [ep], cfg, rng, False)
+    assert logp0() > lp
+
+
+def test_ppo_run_checkpoints_resumes_and_keeps_the_initial_model_as_best(env, tmp_path,
+                                                                        monkeypatch):  # fmt: skip
+    from scanbot_global_planner.training import ppo
+    from scanbot_global_planner.training import train as tr
+
+    monkeypatch.setattr(tr, "cached_table", lambda split, seed, cache: env.table)
+    init = save_model(tmp_path / "init", _net(3), LearnedConfig(), {"name": "test"})
+    base = dict(out=str(tmp_path / "run"), init_model=str(init), train="small:0",
+                val="small:90000", episodes_per_update=2, max_decisions=3, epochs=1,
+                critic_warmup=1, val_every=1)  # fmt: skip
+    best = ppo.train_ppo(PPOConfig(updates=2, **base), progress=lambda s: None)
+    assert (best / "model.pt").is_file() and (tmp_path / "run" / "curves.png").is_file()
+    ppo.train_ppo(PPOConfig(updates=3, **base), progress=lambda s: None)
+    rows = list(csv.DictReader((tmp_path / "run" / "log.csv").open()))
+    assert [r["update"] for r in rows] == ["0", "1", "2"]
+    assert [r["critic_only"] for r in rows] == ["1", "0", "0"]
+    assert all(r["val_auc"] != "" for r in rows)
+    _, _, card = load_model(best)
+    assert card["val_auc_fast"] >= float(rows[0]["val_auc_init"])
+    with pytest.raises(SystemExit, match="another configuration"):
+        ppo.train_ppo(PPOConfig(updates=4, lr=0.5, **base), progress=lambda s: None)
+    with pytest.raises(ValueError, match="clip"):
+        PPOConfig(clip=0.0)
