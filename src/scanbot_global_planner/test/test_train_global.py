@@ -242,3 +242,43 @@ def test_teacher_to_a_target_charges_the_distance_to_where_the_target_is_reached
     assert (two[np.isfinite(v)] >= v[np.isfinite(v)] - 1e-9).all()  # stopping is one option
     with pytest.raises(ValueError, match="target_sc"):
         TeacherConfig(target_sc=1.5)
+
+
+def test_dagger_policy_labels_the_learners_decisions_and_mixes_by_beta(env):
+    """The real-pipeline DAgger policy records the learner's inputs with the tracked teacher's
+    target on the same candidates; β = 1 acts as the teacher, β = 0 (argmax) as the learner."""
+    import math
+
+    from scanbot_global_planner.core.learned import LearnedPolicy
+    from scanbot_global_planner.training.teacher import DaggerPolicy, TrackedTeacherPolicy
+
+    t = env.table
+    ref = FastDecisionEnv(t)
+    obs = ref.reset()
+    x0, y0 = t.node_xy[t.start_node]
+    poses = [(x0, y0, 2 * math.pi * k / t.headings) for k in range(t.headings)]
+    torch.manual_seed(0)
+    lcfg = LearnedConfig()
+    net = RankNet(NetConfig()).eval()
+    goals = {}
+    for beta in (1.0, 0.0):
+        learned = LearnedPolicy(net, lcfg)
+        teacher = TrackedTeacherPolicy(FastDecisionEnv(t), TeacherConfig(), lcfg.candidates,
+                                       lambda: poses, learned.prepare)  # fmt: skip
+        pol = DaggerPolicy(learned, teacher, beta, np.random.default_rng(0), sample=False)
+        pol.reset(0)
+        g = pol.select(obs)
+        assert g is not None and len(pol.steps) == 1
+        di, target = pol.steps[0]
+        cands = find_candidates(obs, lcfg.candidates)
+        np.testing.assert_array_equal(di.mask, cands.mask)
+        assert target.sum() == pytest.approx(1.0) and (target[~cands.mask] == 0).all()
+        v = teacher_values(teacher.env, cands, TeacherConfig())
+        goals[beta] = (g.xy_m, tuple(cands.xy[int(np.argmax(v))]))
+        assert learned.visited == [g.xy_m] and learned.previous_goal == g.xy_m
+    assert goals[1.0][0] == pytest.approx(goals[1.0][1])  # β = 1: the teacher's best
+    # β = 0, argmax: the learner's own choice
+    assert goals[0.0][0] == LearnedPolicy(net, lcfg).select(obs).xy_m
+    learned = LearnedPolicy(net, lcfg)
+    with pytest.raises(ValueError, match="beta"):
+        DaggerPolicy(learned, None, 1.5, np.random.default_rng(0))

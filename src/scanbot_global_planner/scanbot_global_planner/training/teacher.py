@@ -202,3 +202,65 @@ class TrackedTeacherPolicy:
         self.visited.append(xy)
         return RoiGoal(xy, self.name, float(v[k]), {"index": k, "candidates": cands.count,
                                                     "seen_proxy": self.env.sc})  # fmt: skip
+
+
+class DaggerPolicy:
+    """DAgger in the real pipeline: a :class:`~..core.interface.GlobalPolicy` whose decisions
+    are the learner's, each labelled by the tracked teacher on the same candidates.
+
+    At every decision the learner (a :class:`~..core.learned.LearnedPolicy`) builds its
+    candidates and inputs from the real observation and advances its GRU; the
+    :class:`TrackedTeacherPolicy` (synced to the robot's poses) scores the same candidates and
+    its soft target is recorded with the inputs in ``steps`` — the states the learner meets
+    in the pipeline it is judged in, not in the fast environment. The goal is the teacher's
+    best with probability ``beta``, else the learner's (sampled from its softmax when
+    ``sample``, else its argmax). Privileged (the teacher reads the GT): for training only.
+    """
+
+    name = "dagger"
+
+    def __init__(self, learned, teacher: TrackedTeacherPolicy, beta: float,
+                 rng: np.random.Generator, sample: bool = True):  # fmt: skip
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"beta: in [0, 1], got {beta}")
+        self.learned, self.teacher, self.beta, self.rng, self.sample = (
+            learned, teacher, beta, rng, sample)  # fmt: skip
+        self.steps: list = []
+        self.agree = 0
+
+    def reset(self, seed: int) -> None:
+        self.learned.reset(seed)
+        self.teacher.reset(seed)
+        self.steps = []
+        self.agree = 0
+
+    def select(self, obs):
+        import torch
+
+        from scanbot_global_planner.core.interface import RoiGoal
+
+        self.teacher.sync()
+        cands, logits, di = self.learned.scores(obs)
+        if cands.count == 0:
+            return None
+        env = self.teacher.env
+        env.node, env.heading = self.teacher._view_of(*obs.pose_xy_yaw)
+        v = teacher_values(env, cands, self.teacher.cfg)
+        target = teacher_target(v, self.teacher.cfg)
+        p = torch.softmax(logits, 0).numpy().astype(np.float64)
+        student = int(np.argmax(p))
+        if target is not None:
+            self.steps.append((di, target))
+            best = int(np.argmax(v))
+            self.agree += int(best == student)
+        if target is not None and self.rng.random() < self.beta:
+            k = best
+        elif self.sample:
+            k = int(self.rng.choice(len(p), p=p / p.sum()))
+        else:
+            k = student
+        xy = (float(cands.xy[k, 0]), float(cands.xy[k, 1]))
+        self.learned.visited.append(xy)
+        self.learned.previous_goal = xy
+        return RoiGoal(xy, self.name, float(p[k]), {"index": k, "candidates": cands.count,
+                                                    "labelled": target is not None})  # fmt: skip
