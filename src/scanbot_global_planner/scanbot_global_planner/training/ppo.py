@@ -58,9 +58,9 @@ from scanbot_global_planner.training.train import (
     THRESHOLD_SC,
     EnvCache,
     _compact,
-    _expand,
     relative_distance,
     run_policy,
+    unroll,
     validation_baselines,
 )
 
@@ -197,15 +197,11 @@ def ppo_update(net: RankNet, opt, episodes: list[Episode], cfg: PPOConfig, rng,
         n = 0
         for b0 in range(0, len(order), cfg.batch_episodes):
             batch = [episodes[i] for i in order[b0 : b0 + cfg.batch_episodes]]
-            T = max(len(e.actions) for e in batch)
-            h = net.initial_state(len(batch))
             pl, vl, ent, kl, clipped, count = 0.0, 0.0, 0.0, 0.0, 0.0, 0
-            for t in range(T):
-                live = [i for i, e in enumerate(batch) if t < len(e.actions)]
-                inp = batch_inputs([_expand(batch[i].inputs[t]) for i in live])
-                idx = torch.tensor(live)
-                logits, value, h_new = net(**inp, h=h[idx])
-                h = h.index_copy(0, idx, h_new)
+            steps = unroll(
+                net, [len(e.actions) for e in batch], lambda i, t, b=batch: b[i].inputs[t]
+            )
+            for t, live, inp, logits, value in steps:
                 logp_all = torch.log_softmax(logits, 1)
                 a = torch.tensor([int(batch[i].actions[t]) for i in live])
                 logp = logp_all.gather(1, a[:, None]).squeeze(1)

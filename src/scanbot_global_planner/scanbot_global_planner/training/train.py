@@ -313,6 +313,21 @@ def validation_baselines(path: Path, val_scenes, env_of, lcfg, tcfg) -> dict:
 # ---------------------------------------------------------------------- learning
 
 
+def unroll(net, lengths: list[int], inputs_at):
+    """Run ``net`` through a batch of episodes one decision at a time, each episode's GRU state
+    carried from its zero state (back-propagation through time; episodes of other lengths drop
+    out as they end). ``inputs_at(i, t)`` is episode i's (compact) DecisionInput at decision t.
+    Yields (t, live episode indices, batched inputs, logits, values) per decision."""
+    h = net.initial_state(len(lengths))
+    for t in range(max(lengths)):
+        live = [i for i, n in enumerate(lengths) if t < n]
+        inp = batch_inputs([_expand(inputs_at(i, t)) for i in live])
+        idx = torch.tensor(live)
+        logits, value, h_new = net(**inp, h=h[idx])
+        h = h.index_copy(0, idx, h_new)
+        yield t, live, inp, logits, value
+
+
 def train_epoch(net, opt, episodes: list[list[Step]], cfg: TrainConfig, rng) -> float:
     """One pass over the episodes in batches; soft cross-entropy, BPTT through each episode."""
     net.train()
@@ -320,16 +335,10 @@ def train_epoch(net, opt, episodes: list[list[Step]], cfg: TrainConfig, rng) -> 
     losses = []
     for b0 in range(0, len(order), cfg.batch_episodes):
         batch = [episodes[i] for i in order[b0 : b0 + cfg.batch_episodes]]
-        T = max(len(ep) for ep in batch)
-        h = net.initial_state(len(batch))
         total, count = 0.0, 0
-        for t in range(T):
-            live = [i for i, ep in enumerate(batch) if t < len(ep)]
-            inp = batch_inputs([_expand(batch[i][t].inp) for i in live])
+        steps = unroll(net, [len(ep) for ep in batch], lambda i, t, b=batch: b[i][t].inp)
+        for t, live, inp, logits, _ in steps:
             target = torch.from_numpy(np.stack([batch[i][t].target for i in live]))
-            idx = torch.tensor(live)
-            logits, _, h_new = net(**inp, h=h[idx])
-            h = h.index_copy(0, idx, h_new)
             logp = torch.log_softmax(logits, 1).masked_fill(~inp["mask"], 0.0)
             total = total - (target * logp).sum()
             count += len(live)
