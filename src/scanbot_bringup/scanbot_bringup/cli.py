@@ -3,8 +3,8 @@
 scanbot evaluate ...   methods × scenes × seeds in the in-process runner (see --help)
 scanbot launch GRAPH   start a graph file's nodes with the launcher
 scanbot compare RUN... paired comparison of methods against a baseline (see --help)
-scanbot train global tables|run ...   view tables / DAgger training of the learned global
-                       policy (docs/training.md)
+scanbot train global tables|run|ppo ...   view tables / DAgger training / PPO fine-tuning
+                       of the learned global policy (docs/training.md)
 scanbot degraded [--seeds ...]        the degraded-sensing table (docs/reliability.md)
 scanbot soak [--scans 10 --fresh]     consecutive scans in one graph: resources and metrics
                        per scan (docs/reliability.md)
@@ -114,7 +114,7 @@ def _compare(argv) -> int:
 
 def _train(argv) -> int:
     if not argv or argv[0] not in ("global", "local"):
-        print("usage: scanbot train global tables|run ... | scanbot train local run|evaluate "
+        print("usage: scanbot train global tables|run|ppo ... | scanbot train local run|evaluate "
               "... (docs/training.md)", file=sys.stderr)  # fmt: skip
         return 2
     if argv[0] == "local":
