@@ -23,18 +23,22 @@ houses, paired with frontier. Training seeds only.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import multiprocessing as mp
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from scanbot_common.core.model_files import append_row
+from scanbot_common.core.model_files import (
+    append_row,
+    config_from_argv,
+    resume_checkpoint,
+    save_checkpoint,
+)
 from scanbot_common.core.seeds import BUDGET_M, parse_scenes
 
 
@@ -74,20 +78,35 @@ def run_episode(job: dict) -> dict:
             "wall_s": time.perf_counter() - t0}  # fmt: skip
 
 
+@dataclass(frozen=True)
+class DaggerFullConfig:
+    out: str = "runs/dagger_full"
+    init_model: str = "models/global_policy"
+    train: str = "small:0-19"
+    """Training scenes — training seeds only."""
+    cache: str = "runs/view_tables"
+    iterations: int = 3
+    episodes_per_iteration: int = 16
+    betas: str = "0.5,0.25,0.1"
+    """The teacher's share per iteration (the last repeats)."""
+    epochs: int = 4
+    lr: float = 3e-4
+    workers: int = 2
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("iterations", "episodes_per_iteration", "epochs", "workers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: must be ≥ 1")
+        if not all(0.0 <= float(b) <= 1.0 for b in self.betas.split(",")):
+            raise ValueError(f"betas: each in [0, 1], got {self.betas!r}")
+
+
+#: What a resumed run may change.
+MAY_CHANGE = ("iterations", "out", "cache", "workers")
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--init-model", default="models/global_policy")
-    ap.add_argument("--train", default="small:0-19")
-    ap.add_argument("--cache", default="runs/view_tables")
-    ap.add_argument("--iterations", type=int, default=3)
-    ap.add_argument("--episodes-per-iteration", type=int, default=16)
-    ap.add_argument("--betas", default="0.5,0.25,0.1", help="teacher share per iteration")
-    ap.add_argument("--epochs", type=int, default=4)
-    ap.add_argument("--lr", type=float, default=3e-4)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=0)
-    a = ap.parse_args(argv)
     from scanbot_global_planner.core.learned import find_model_dir, load_model, save_model
     from scanbot_global_planner.training.train import (
         Step,
@@ -97,31 +116,23 @@ def main(argv=None) -> int:
         train_epoch,
     )
 
+    a = config_from_argv(DaggerFullConfig, argv, "dagger_full.py", __doc__.split("\n")[0])
     torch.set_num_threads(1)
     scenes = parse_scenes(a.train, "train")
     betas = [float(b) for b in a.betas.split(",")]
-    if len(betas) < a.iterations:
-        betas += [betas[-1]] * (a.iterations - len(betas))
+    betas += [betas[-1]] * max(0, a.iterations - len(betas))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     net, lcfg, card = load_model(find_model_dir(a.init_model))
     opt = torch.optim.Adam(net.parameters(), lr=a.lr, weight_decay=1e-5)
     ckpt = out / "checkpoint.pt"
-    args = {k: v for k, v in vars(a).items() if k not in ("iterations", "workers", "out")}
-    start = 0
-    if ckpt.exists():
-        state = torch.load(ckpt, weights_only=True)
-        if json.loads(state["config"]) != args:
-            raise SystemExit(f"{ckpt}: made with other arguments; use another --out")
-        net.load_state_dict(state["net"])
-        opt.load_state_dict(state["opt"])
-        start = int(state["iteration"]) + 1
+    start = resume_checkpoint(ckpt, net, opt, a, MAY_CHANGE)
+    if start:
         print(f"resuming after iteration {start - 1}", flush=True)
     episodes = load_data(out / "data.npz")
     if not (out / "last").exists():
         save_model(out / "last", net, lcfg, {**card, "dagger_full_iteration": -1})
     tcfg = TrainConfig(lr=a.lr)
-    rng = np.random.default_rng(a.seed)
     for it in range(start, a.iterations):
         rng = np.random.default_rng([a.seed, it])
         t0 = time.perf_counter()
@@ -131,17 +142,14 @@ def main(argv=None) -> int:
             jobs.append({"split": split, "seed": seed, "model": str(out / "last"),
                          "beta": betas[it], "rng": int(rng.integers(2**31)),
                          "cache": a.cache})  # fmt: skip
-        ctx = mp.get_context("spawn")
-        with ctx.Pool(a.workers) as pool:
+        with mp.get_context("spawn").Pool(a.workers) as pool:
             results = pool.map(run_episode, jobs, chunksize=1)
         t_roll = time.perf_counter() - t0
         new = [[Step(di, target) for di, target in r["steps"]] for r in results if r["steps"]]
         episodes += new
         loss = math.nan
-        net.train()
         for _ in range(a.epochs):
             loss = train_epoch(net, opt, episodes, tcfg, rng)
-        net.eval()
         n_new = sum(len(e) for e in new)
         row = {"iteration": it, "beta": betas[it], "episodes": len(episodes),
                "decisions": sum(len(e) for e in episodes), "new_decisions": n_new,
@@ -153,10 +161,7 @@ def main(argv=None) -> int:
         save_model(out / "last", net, lcfg, {**card, "dagger_full_iteration": it,
                                               "dagger_full_train": a.train})  # fmt: skip
         save_data(out / "data.npz", episodes)
-        tmp = ckpt.with_suffix(".tmp")
-        torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "iteration": it,
-                    "config": json.dumps(args)}, tmp)  # fmt: skip
-        tmp.replace(ckpt)
+        save_checkpoint(ckpt, net, opt, it, a)
         print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
     return 0
 

@@ -25,16 +25,15 @@ import torch
 from scanbot_global_planner.core.learned import (
     NetConfig,
     RankNet,
-    batch_inputs,
     find_model_dir,
     load_model,
 )
 from scanbot_global_planner.training.train import (
     Step,
     TrainConfig,
-    _expand,
     load_data,
     train_epoch,
+    unroll,
 )
 
 VARIANTS = {
@@ -54,23 +53,23 @@ def soften(step: Step, t_label: float, t_new: float) -> Step:
 
 
 @torch.no_grad()
-def evaluate(net: RankNet, episodes, temperature: float) -> dict:
+def evaluate(net: RankNet, episodes, temperature: float, batch_episodes: int = 16) -> dict:
     net.eval()
     ce, agree, ratio, n = 0.0, 0, 0.0, 0
-    for ep in episodes:
-        h = net.initial_state()
-        for s in ep:
-            inp = batch_inputs([_expand(s.inp)])
-            logits, _, h = net(**inp, h=h)
-            logp = torch.log_softmax(logits[0], 0).masked_fill(~inp["mask"][0], 0.0)
-            t = torch.from_numpy(s.target)
-            ce -= float((t * logp).sum())
-            k = int(torch.argmax(logits[0]))
-            best = int(np.argmax(s.target))
-            agree += int(k == best)
-            pk = max(float(s.target[k]), 1e-30)
-            ratio += max(0.0, 1.0 + temperature * np.log(pk / float(s.target[best])))
-            n += 1
+    for b0 in range(0, len(episodes), batch_episodes):
+        batch = episodes[b0 : b0 + batch_episodes]
+        steps = unroll(net, [len(ep) for ep in batch], lambda i, t, b=batch: b[i][t].inp)
+        for t, live, inp, logits, _ in steps:
+            logp = torch.log_softmax(logits, 1).masked_fill(~inp["mask"], 0.0)
+            for j, i in enumerate(live):
+                target = batch[i][t].target
+                ce -= float((torch.from_numpy(target) * logp[j]).sum())
+                k = int(torch.argmax(logits[j]))
+                best = int(np.argmax(target))
+                agree += int(k == best)
+                pk = max(float(target[k]), 1e-30)
+                ratio += max(0.0, 1.0 + temperature * np.log(pk / float(target[best])))
+                n += 1
     return {"ce": ce / n, "agreement": agree / n, "value_ratio": ratio / n, "decisions": n}
 
 

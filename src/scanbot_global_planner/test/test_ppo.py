@@ -52,6 +52,9 @@ def test_collect_samples_valid_candidates_and_bootstraps_only_when_cut(env):
     assert (ep.rewards <= 0).all() and 0 < ep.auc <= 1
     if len(ep.actions) == 3 and not env.done:
         assert ep.bootstrap != 0.0  # cut by the cap: the critic's value of what is left
+    with pytest.raises(ValueError, match="decision cap"):
+        collect(env, net, lcfg, rng, 4)  # the env's own cap would cut it unbootstrapped
+    env.cfg = env.cfg.__class__(max_distance_m=env.cfg.max_distance_m, max_decisions=201)
     long = collect(env, net, lcfg, rng, 200)  # runs to the budget or out of goals
     assert long.bootstrap == 0.0
 

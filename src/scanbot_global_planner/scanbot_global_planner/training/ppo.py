@@ -45,7 +45,6 @@ from scanbot_common.core.model_files import (
 from scanbot_common.core.seeds import parse_scenes
 from scanbot_global_planner.core.candidates import find_candidates
 from scanbot_global_planner.core.learned import (
-    LearnedPolicy,
     RankNet,
     batch_inputs,
     decision_input,
@@ -59,8 +58,8 @@ from scanbot_global_planner.training.train import (
     EnvCache,
     _compact,
     relative_distance,
-    run_policy,
     unroll,
+    validate,
     validation_baselines,
 )
 
@@ -122,7 +121,12 @@ class Episode:
 
 
 def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: int) -> Episode:
-    """One training episode with actions sampled from the policy."""
+    """One training episode with actions sampled from the policy, cut after ``max_decisions``
+    (then bootstrapped from the critic's value of the next observation). The environment's
+    own decision cap must lie beyond it, so that only the budget truncates a step."""
+    if env.cfg.max_decisions <= max_decisions:
+        raise ValueError(f"the environment's decision cap ({env.cfg.max_decisions}) must exceed "
+                         f"max_decisions ({max_decisions})")  # fmt: skip
     obs = env.reset(int(rng.integers(2**31)), random_start=True)
     visited: list[tuple[float, float]] = []
     prev = None
@@ -155,15 +159,7 @@ def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: in
         values.append(float(value[0]))
         rewards.append(float(out.reward))
         obs = out.obs
-        if out.truncated:
-            if env.decisions >= env.cfg.max_decisions and env.distance_m < env.cfg.max_distance_m:
-                # the environment's own cap (not the budget): a time limit too
-                cands = find_candidates(obs, lcfg.candidates, visited)
-                if cands.count:
-                    di = decision_input(obs, cands, lcfg.net, prev)
-                    with torch.no_grad():
-                        _, value, _ = net(**batch_inputs([di]), h=h)
-                    bootstrap = float(value[0])
+        if out.truncated:  # the budget is spent (the rewards charged it): a true end
             break
     return Episode(inputs, np.array(actions, np.int64), np.array(logps, np.float32),
                    np.array(values, np.float32), np.array(rewards, np.float32), bootstrap,
@@ -269,11 +265,6 @@ def plot_curves(log_path: Path, png: Path) -> None:
 
 #: What a resumed run may change.
 MAY_CHANGE = ("updates", "out", "cache", "threads")
-
-
-def validate(net, lcfg, val_scenes, env_of) -> list[dict]:
-    return [run_policy(env_of(split, seed, 100), LearnedPolicy(net, lcfg))
-            for split, seed in val_scenes]  # fmt: skip
 
 
 def train_ppo(cfg: PPOConfig, progress=print) -> Path:

@@ -184,17 +184,22 @@ class TrackedTeacherPolicy:
             self.env.node = node
         self._k = len(poses)
 
+    def values(self, obs, cands: Candidates) -> np.ndarray:
+        """:func:`teacher_values` of ``cands`` with what the robot has seen so far and the
+        lattice robot at ``obs``'s pose."""
+        self.sync()
+        self.env.node, self.env.heading = self._view_of(*obs.pose_xy_yaw)
+        return teacher_values(self.env, cands, self.cfg)
+
     def select(self, obs):
         from scanbot_global_planner.core.candidates import find_candidates
         from scanbot_global_planner.core.interface import RoiGoal
 
-        self.sync()
         obs = self.prepare(obs)
-        self.env.node, self.env.heading = self._view_of(*obs.pose_xy_yaw)
         cands = find_candidates(obs, self.ccfg, self.visited)
         if cands.count == 0:
             return None
-        v = teacher_values(self.env, cands, self.cfg)
+        v = self.values(obs, cands)
         if not np.isfinite(v).any():
             return None
         k = int(np.argmax(v))
@@ -239,13 +244,10 @@ class DaggerPolicy:
 
         from scanbot_global_planner.core.interface import RoiGoal
 
-        self.teacher.sync()
         cands, logits, di = self.learned.scores(obs)
         if cands.count == 0:
             return None
-        env = self.teacher.env
-        env.node, env.heading = self.teacher._view_of(*obs.pose_xy_yaw)
-        v = teacher_values(env, cands, self.teacher.cfg)
+        v = self.teacher.values(obs, cands)
         target = teacher_target(v, self.teacher.cfg)
         p = torch.softmax(logits, 0).numpy().astype(np.float64)
         student = int(np.argmax(p))

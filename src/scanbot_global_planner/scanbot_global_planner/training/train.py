@@ -289,6 +289,12 @@ class EnvCache:
         return e
 
 
+def validate(net, lcfg: LearnedConfig, val_scenes, env_of) -> list[dict]:
+    """The greedy learner's episode stats on each validation scene from its real start."""
+    return [run_policy(env_of(split, seed, 100), LearnedPolicy(net, lcfg))
+            for split, seed in val_scenes]  # fmt: skip
+
+
 def validation_baselines(path: Path, val_scenes, env_of, lcfg, tcfg) -> dict:
     """Frontier's and the teacher's validation episodes ({frontier, teacher, visibility}), read
     from ``path`` or run and written there (again when written on other tables or before the
@@ -446,10 +452,7 @@ def train(cfg: TrainConfig, progress=print) -> Path:
         loss = math.nan
         for _ in range(cfg.epochs):
             loss = train_epoch(net, opt, episodes, cfg, rng)
-        val = []
-        for split, seed in val_scenes:
-            e = env_of(split, seed, 100)
-            val.append(run_policy(e, LearnedPolicy(net, lcfg)))
+        val = validate(net, lcfg, val_scenes, env_of)
         val_auc = float(np.mean([r["auc"] for r in val]))
         wall = time.perf_counter() - t0
         row = {
