@@ -164,15 +164,18 @@ def test_replay_of_the_bag_reproduces_the_live_metrics(graph_scan):
 def test_in_process_and_graph_runs_of_one_scene_agree(graph_scan):
     from scanbot_bringup.core.episode import EpisodeConfig, run_episode
 
-    _, m, _, _ = graph_scan
+    run, m, _, _ = graph_scan
     res = run_episode(EpisodeConfig(split=SPLIT, seed=SEED, global_policy="frontier",
                                     local_policy="greedy", pose_mode="gt",
                                     max_distance_m=BUDGET_M))  # fmt: skip
     ip = res.final
-    assert abs(ip["mc"] - m["mc"]) <= AGREEMENT_TOL, ("MC in-process vs graph", ip["mc"], m["mc"])
-    assert abs(ip["sc"]["0.05"] - m["sc"]["0.05"]) <= AGREEMENT_TOL, (
-        "SC@5cm in-process vs graph", ip["sc"]["0.05"], m["sc"]["0.05"],
-    )  # fmt: skip
+    d_mc, d_sc = abs(ip["mc"] - m["mc"]), abs(ip["sc"]["0.05"] - m["sc"]["0.05"])
+    # when they disagree, the graph run's last decisions and goal outcomes go with the failure
+    # (the run directory is gone once pytest prunes its temporary directories)
+    why = "" if max(d_mc, d_sc) <= AGREEMENT_TOL else _why(run)
+    assert d_mc <= AGREEMENT_TOL, ("MC in-process vs graph", ip["mc"], m["mc"], why)
+    sc = (ip["sc"]["0.05"], m["sc"]["0.05"])
+    assert d_sc <= AGREEMENT_TOL, ("SC@5cm in-process vs graph", *sc, why)
 
 
 def test_a_dead_node_is_reported_and_the_graph_shuts_down(ros_domain, tmp_path):

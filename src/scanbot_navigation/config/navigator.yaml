@@ -44,6 +44,9 @@ navigator:
       map_wait_s: 5.0
       narrow_passage_retry: true    # no path: the goal once more with the narrow margin
       narrow_safety_margin_m: 0.0
+      local_goal_source: "nbv"      # goals of this source are local views:
+      local_path_factor: 3.0        # unreachable when driven + planned > factor × straight
+      local_path_extra_m: 2.0       #   line at the start + extra (factor 0: no limit)
     node:
       map_frame: "map"
       control_rate_hz: 10.0

@@ -185,8 +185,21 @@ class RecoveryConfig:
     #: cm off (depth noise, pose error) closes it. ``narrow_passage_retry: false`` turns it off.
     narrow_passage_retry: bool = True
     narrow_safety_margin_m: float = 0.0
+    #: Local goals (from ``local_goal_source``: the local policy's next-best views) are ended as
+    #: unreachable when the distance already driven for the goal plus the planned path exceeds
+    #: ``local_path_factor`` × the straight-line distance from where the goal started +
+    #: ``local_path_extra_m`` (``local_path_factor`` 0 = no limit). A view chosen 2 m away is
+    #: not worth a 30 m detour round an unmapped wall, nor an oscillation between two routes as
+    #: the map changes under them (both seen in graph scans, docs/navigation.md).
+    local_goal_source: str = "nbv"
+    local_path_factor: float = 3.0
+    local_path_extra_m: float = 2.0
 
     def __post_init__(self):
+        _finite_pos("local_path_factor", self.local_path_factor, allow_zero=True)
+        _finite_pos("local_path_extra_m", self.local_path_extra_m, allow_zero=True)
+        _check(self.local_path_factor == 0 or self.local_path_factor >= 1, "local_path_factor",
+               "must be 0 (no limit) or ≥ 1", self.local_path_factor)  # fmt: skip
         _finite_pos("narrow_safety_margin_m", self.narrow_safety_margin_m, allow_zero=True)
         _finite_pos("stuck_window_s", self.stuck_window_s)
         _finite_pos("stuck_distance_m", self.stuck_distance_m)

@@ -102,6 +102,66 @@ def test_unknown_space_is_explored_and_an_unseen_wall_forces_a_replan():
     assert res.distance_m > 4.0  # it had to go round the wall through the gap
 
 
+def _long_wall() -> np.ndarray:
+    """6 m × 8 m, a wall at x = 3 m from the bottom to y = 4.8 m: (2, 0.5) → (4, 0.5) is 2 m
+    in a straight line and about 9.5 m round the wall's end."""
+    gt = np.zeros((120, 160), np.int8)
+    gt[:2, :] = gt[-2:, :] = gt[:, :2] = gt[:, -2:] = 100
+    gt[:96, 60:62] = 100
+    return gt
+
+
+def test_a_local_goal_round_a_long_detour_is_unreachable_and_a_global_one_is_driven():
+    gt = _long_wall()
+    nav = Navigator()
+    nav.set_map(GridMap(gt, RES))
+    assert nav.set_goal(4.0, 0.5, None, "map", "nbv", 0.0).accepted
+    res, _ = drive(nav, gt >= 50, 2.0, 0.5, 0.0)
+    # limit 3 × 2 m + 2 m = 8 m < the ~9.5 m path: refused before driving
+    assert res.status == "unreachable" and "path too long for a local goal" in res.reason, res
+    assert res.distance_m < 0.1
+    nav.set_goal(4.0, 0.5, None, "map", "roi", 0.0)  # a global goal has no such limit
+    res, collisions = drive(nav, gt >= 50, 2.0, 0.5, 0.0, t_max=400.0)
+    assert res.status == "succeeded" and res.distance_m > 9.0 and collisions == 0, res
+    unlimited = NavigatorConfig(recovery=RecoveryConfig(local_path_factor=0.0))
+    nav = Navigator(unlimited)
+    nav.set_map(GridMap(gt, RES))
+    nav.set_goal(4.0, 0.5, None, "map", "nbv", 0.0)
+    res, _ = drive(nav, gt >= 50, 2.0, 0.5, 0.0, t_max=400.0)
+    assert res.status == "succeeded", res
+
+
+def test_a_local_goal_is_given_up_when_the_map_reveals_its_path_is_a_detour():
+    # unknown at first: the straight 2 m path is planned and driven until the wall is seen;
+    # then driven + the path round the wall exceeds the limit and the goal ends there
+    gt = _long_wall()
+    known = np.full_like(gt, -1)
+    nav = Navigator()
+    nav.set_map(GridMap(known, RES))
+    nav.set_goal(4.0, 0.5, None, "map", "nbv", 0.0)
+
+    def reveal(nav_, t):
+        g = nav_.goal
+        if g is None or g.last_pose is None:
+            return
+        x, y, _ = g.last_pose
+        rr, cc = np.ogrid[: gt.shape[0], : gt.shape[1]]
+        m = (rr * RES - y) ** 2 + (cc * RES - x) ** 2 <= 0.8**2
+        known[m] = gt[m]
+        nav_.set_map(GridMap(known.copy(), RES))
+
+    res, collisions = drive(nav, gt >= 50, 2.0, 0.5, 0.0, on_step=reveal)
+    assert res.status == "unreachable" and "path too long for a local goal" in res.reason, res
+    assert 0.05 < res.distance_m < 8.0 and collisions == 0, res  # driven some, never the limit
+
+
+def test_local_path_limit_is_validated():
+    for bad in ({"local_path_factor": 0.5}, {"local_path_factor": -1.0},
+                {"local_path_extra_m": -1.0}, {"local_path_factor": float("nan")}):  # fmt: skip
+        with pytest.raises(ValueError, match="local_path"):
+            RecoveryConfig(**bad)
+
+
 def test_enclosed_goal_is_unreachable_with_the_nearest_reachable_cell():
     gt = np.zeros((60, 60), np.int8)
     gt[20:41, 20] = gt[20:41, 40] = gt[20, 20:41] = gt[40, 20:41] = 100

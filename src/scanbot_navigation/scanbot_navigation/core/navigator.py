@@ -90,6 +90,9 @@ class _Goal:
     history: deque = field(default_factory=deque)
     phase: str = "plan"
     narrow: bool = False  # planned with the narrow-passage margin (RecoveryConfig)
+    #: the most a local goal's driven distance + planned path may reach (inf: no limit), set
+    #: at its first step from where the robot then is (RecoveryConfig.local_path_factor)
+    path_limit_m: float | None = None
 
 
 class Navigator:
@@ -212,6 +215,11 @@ class Navigator:
             return StepOutput(stop, results=[self._finish(ABORTED, "pose has NaN or inf", t_s)])
         self._account_motion(g, x, y, yaw)
         rcfg = self.cfg.recovery
+        if g.path_limit_m is None:
+            g.path_limit_m = math.inf
+            if rcfg.local_path_factor > 0 and g.source == rcfg.local_goal_source:
+                d0 = math.hypot(g.x - x, g.y - y)
+                g.path_limit_m = rcfg.local_path_factor * d0 + rcfg.local_path_extra_m
         if rcfg.goal_timeout_s > 0 and t_s - g.t0 > rcfg.goal_timeout_s:
             return StepOutput(stop, results=[self._finish(ABORTED, "goal timeout", t_s, (x, y))])
         cm = self.costmap
@@ -272,6 +280,13 @@ class Navigator:
             if res.status == BUDGET:
                 return StepOutput(stop, results=[self._finish(
                     ABORTED, "planner expansion cap reached", t_s, (x, y))])  # fmt: skip
+            if g.path_limit_m < math.inf:
+                steps = np.diff(res.path, axis=0) if len(res.path) > 1 else np.zeros((0, 2))
+                path_m = float(np.hypot(steps[:, 0], steps[:, 1]).sum()) * cm.resolution_m
+                if g.distance_m + path_m > g.path_limit_m:
+                    return StepOutput(stop, results=[self._finish(UNREACHABLE,
+                        f"path too long for a local goal: {g.distance_m:.1f} m driven + "
+                        f"{path_m:.1f} m planned > {g.path_limit_m:.1f} m", t_s, (x, y))])  # fmt: skip
             # Progress along the same route (the new path is a suffix of the old) is no change:
             # the follower keeps its path and nothing is republished.
             old = g.path_cells
