@@ -7,7 +7,9 @@ per node its CPU seconds and share of the mission's wall time — which node the
 (sim → slam_fusion → quality_map → sim) waits on. The machine's load average at the start is
 recorded: figures taken while other jobs run are not the machine's best.
 
-Run: ``source install/setup.bash && python bench/bench_scan.py [--seed 100000]``.
+Run: ``source install/setup.bash && python bench/bench_scan.py [--seed 100000]
+[--real-time-factor 1.0]`` (the sim's pace cap, as ``scan --real-time-factor``; in lockstep the
+graph runs at most this fast).
 """
 
 from __future__ import annotations
@@ -54,12 +56,16 @@ def _node_cpu() -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, default=100000)
+    ap.add_argument("--real-time-factor", type=float, default=None,
+                    help="passed to scan (default: scan's own, 1.0)")  # fmt: skip
     args = ap.parse_args()
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "run"
         cmd = [sys.executable, "-m", "scanbot_bringup.cli", "scan", "--out", str(run),
                "--seed", str(args.seed), "--console", "plain"]  # fmt: skip
+        if args.real_time_factor is not None:
+            cmd += ["--real-time-factor", str(args.real_time_factor)]
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         cpu: dict[str, float] = {}
@@ -82,10 +88,11 @@ def main() -> None:
     mission_wall = (mission_end or time.perf_counter()) - (first_node or t0)
     rows = "\n".join(f"| `{k}` | {v:.0f} s | {100 * v / mission_wall:.0f} % |"
                      for k, v in sorted(cpu.items(), key=lambda kv: -kv[1]))  # fmt: skip
+    rtf = args.real_time_factor if args.real_time_factor is not None else "1.0 (scan's default)"
     md = f"""## `scan` wall time and cost per node (`bench/bench_scan.py`)
 
 The default small house (seed {args.seed}), the real multi-process graph in lockstep, GT poses,
-realistic sensor. Load average at the start: {load:.1f} (on {os.cpu_count()} cores: other jobs
+realistic sensor, real-time factor cap {rtf}. Load average at the start: {load:.1f} (on {os.cpu_count()} cores: other jobs
 were running when this is above ~0.5).
 
 | | |
@@ -93,14 +100,18 @@ were running when this is above ~0.5).
 | whole `scan` command (start-up, mission, bag merge, metrics) | {total:.0f} s |
 | mission (first node up → mission ends) | {mission_wall:.0f} s |
 | simulated time | {sim_s:.0f} s (real-time factor {sim_s / mission_wall:.2f}) |
-| result | MC {m["mc"]:.3f}, SC@5 cm {m["sc"]["0.05"]:.3f}, {m["distance_m"]:.1f} m |
+| result | MC {m["mc"]:.3f}, SC@5 cm {m["sc"]["0.05"]:.3f}, {m["distance_m"]:.1f} m, ended {m["mission"].get("termination", "?")}, {m["mission"].get("failed_goals", "?")} failed goals |
 
 | node | CPU | of the mission's wall time |
 |---|---|---|
 {rows}"""
     data = {"total_s": total, "mission_wall_s": mission_wall, "sim_s": sim_s, "load": load,
-            "node_cpu_s": cpu, "mc": m["mc"], "sc": m["sc"], "distance_m": m["distance_m"]}  # fmt: skip
-    write("scan", data, md, f"python bench/bench_scan.py --seed {args.seed}")
+            "node_cpu_s": cpu, "mc": m["mc"], "sc": m["sc"], "distance_m": m["distance_m"],
+            "real_time_factor": args.real_time_factor, "mission": m["mission"]}  # fmt: skip
+    how = f"python bench/bench_scan.py --seed {args.seed}"
+    if args.real_time_factor is not None:
+        how += f" --real-time-factor {args.real_time_factor:g}"
+    write("scan", data, md, how)
     print(md)
 
 
