@@ -47,6 +47,8 @@ navigator:
       local_goal_source: "nbv"      # goals of this source are local views:
       local_path_factor: 3.0        # unreachable when driven + planned > factor × straight
       local_path_extra_m: 2.0       #   line at the start + extra (factor 0: no limit)
+      goal_path_factor: 3.0         # any goal: aborted when driven + planned > factor ×
+      goal_path_extra_m: 10.0       #   its first plan + extra (factor 0: no limit)
     node:
       map_frame: "map"
       control_rate_hz: 10.0

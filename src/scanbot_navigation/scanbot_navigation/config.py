@@ -194,8 +194,20 @@ class RecoveryConfig:
     local_goal_source: str = "nbv"
     local_path_factor: float = 3.0
     local_path_extra_m: float = 2.0
+    #: Every goal is aborted ("no progress") when the distance driven for it plus the planned
+    #: path exceeds ``goal_path_factor`` × its first planned path + ``goal_path_extra_m``
+    #: (factor 0 = no limit): the route flipping between two ways round as the map changes
+    #: under them, for tens of metres (a graph scan's ROI goal 2.4 m away, 2026-12-21). The
+    #: first plan crosses unknown space as free, so discovered walls lengthen a legitimate
+    #: path: the margin is wide.
+    goal_path_factor: float = 3.0
+    goal_path_extra_m: float = 10.0
 
     def __post_init__(self):
+        _finite_pos("goal_path_factor", self.goal_path_factor, allow_zero=True)
+        _finite_pos("goal_path_extra_m", self.goal_path_extra_m, allow_zero=True)
+        _check(self.goal_path_factor == 0 or self.goal_path_factor >= 1, "goal_path_factor",
+               "must be 0 (no limit) or ≥ 1", self.goal_path_factor)  # fmt: skip
         _finite_pos("local_path_factor", self.local_path_factor, allow_zero=True)
         _finite_pos("local_path_extra_m", self.local_path_extra_m, allow_zero=True)
         _check(self.local_path_factor == 0 or self.local_path_factor >= 1, "local_path_factor",

@@ -155,10 +155,44 @@ def test_a_local_goal_is_given_up_when_the_map_reveals_its_path_is_a_detour():
     assert 0.05 < res.distance_m < 8.0 and collisions == 0, res  # driven some, never the limit
 
 
+def test_a_goal_whose_route_keeps_flipping_is_aborted_for_no_progress():
+    # a ring corridor round a block: the goal is as far over the top as round the bottom, and
+    # the corridor the robot is in closes ahead of it while the other opens (a map that keeps
+    # changing its mind about two doorways); the robot turns back and forth for ever
+    gt = np.zeros((80, 80), np.int8)
+    gt[:2, :] = gt[-2:, :] = gt[:, :2] = gt[:, -2:] = 100
+    gt[20:60, 20:60] = 100
+    top, bottom = (slice(60, 78), slice(39, 41)), (slice(2, 20), slice(39, 41))
+    nav = Navigator()
+    nav.set_map(GridMap(gt, RES))
+    assert nav.set_goal(3.5, 2.0, None, "map", "roi", 0.0).accepted
+    flips = []
+
+    def doors(nav_, t):
+        g = nav_.goal
+        if g is None or g.last_pose is None:
+            return
+        x, y, _ = g.last_pose
+        closed = top if y > 2.0 else bottom
+        if x > 1.2 and not (gt[closed] == 100).all():
+            gt[top] = gt[bottom] = 0
+            gt[closed] = 100
+            flips.append(t)
+            nav_.set_map(GridMap(gt.copy(), RES))
+
+    res, collisions = drive(nav, np.zeros_like(gt, bool), 0.5, 2.0, 0.0, t_max=600.0,
+                            on_step=doors)  # fmt: skip
+    assert res.status == "aborted" and res.reason.startswith("no progress"), res
+    assert len(flips) >= 2  # it did turn back more than once
+    # the limit: 3 × the first plan (about 6 m round either way) + 10 m
+    assert 20.0 < res.distance_m < 3 * 6.5 + 10 + 1.0, res
+
+
 def test_local_path_limit_is_validated():
     for bad in ({"local_path_factor": 0.5}, {"local_path_factor": -1.0},
-                {"local_path_extra_m": -1.0}, {"local_path_factor": float("nan")}):  # fmt: skip
-        with pytest.raises(ValueError, match="local_path"):
+                {"local_path_extra_m": -1.0}, {"local_path_factor": float("nan")},
+                {"goal_path_factor": 0.5}, {"goal_path_extra_m": float("inf")}):  # fmt: skip
+        with pytest.raises(ValueError, match="_path_"):
             RecoveryConfig(**bad)
 
 

@@ -445,7 +445,14 @@ class SlamFusionConfig:
     #: the camera_info scaled to match: 1 = all; 5 turns the Fetch head camera's 640 × 480
     #: into 128 × 96, the resolution the pipeline was built and timed at.
     depth_decimation: int = 1
-    map_cloud_period_s: float = 5.0
+    #: /scanbot/map_cloud (the TSDF surface) this often when changed, and when the mission
+    #: saves. Extracting it costs 1–2 s on a small house's finished map, during which the
+    #: node fuses no frame and the simulator's lockstep waits: at 5 s it was a third of a
+    #: graph scan's wall time (docs/perception.md).
+    map_cloud_period_s: float = 15.0
+    #: /scanbot/object_map (the object voxels, what the local policy reads; ~50 ms) this often
+    #: when changed, and when the mission saves.
+    object_map_period_s: float = 5.0
     diagnostics_period_s: float = 1.0
     #: Voxel size for the published frame cloud (metres; 0 = no down-sampling).
     frame_cloud_voxel_m: float = 0.0
@@ -458,7 +465,8 @@ class SlamFusionConfig:
     restore_checkpoint: bool = False
 
     def __post_init__(self):
-        _positive(self, "max_odom_age_s", "map_cloud_period_s", "diagnostics_period_s")
+        periods = ("map_cloud_period_s", "object_map_period_s", "diagnostics_period_s")
+        _positive(self, "max_odom_age_s", *periods)
         if not (math.isfinite(self.checkpoint_period_s) and self.checkpoint_period_s >= 0):
             raise ValueError(f"checkpoint_period_s: must be finite and ≥ 0, got "
                              f"{self.checkpoint_period_s}")  # fmt: skip

@@ -125,6 +125,7 @@ class SlamFusionNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos.COMMAND)
         self.create_service(Trigger, cfg.save_service, self._on_save)
         self.create_timer(cfg.map_cloud_period_s, self._publish_map_cloud)
+        self.create_timer(cfg.object_map_period_s, self._publish_object_map)
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
         add_reset_service(self, self.reset_scan)
         self.checkpoint_dir = Path(cfg.output_dir) / "checkpoint"
@@ -148,7 +149,7 @@ class SlamFusionNode(Node):
         self.degraded = 0
         self.last_reason = ""
         self.trajectory: list[tuple[int, np.ndarray]] = []
-        self._published_frames = -1
+        self._published_frames = self._published_object_frames = -1
         self._checkpointed_frames = -1
         #: the last fused frame's (stamp, pose message, frame cloud message)
         self._last_outputs: tuple | None = None
@@ -189,6 +190,7 @@ class SlamFusionNode(Node):
         ):
             old.unlink(missing_ok=True)
         self._publish_map_cloud()  # the latched maps: empty again
+        self._publish_object_map()
         return f"scan {self.scan}: map of {frames} frames dropped"
 
     # ------------------------------------------------------------------ checkpoint
@@ -464,12 +466,20 @@ class SlamFusionNode(Node):
     # ------------------------------------------------------------------ outputs
 
     def _publish_map_cloud(self) -> None:
+        """The TSDF surface on /scanbot/map_cloud, if a frame was fused since the last one."""
         if self.frames == self._published_frames:
             return
         self._published_frames = self.frames
         pts = self.tsdf.surface_points()
         stamp = self.get_clock().now().nanoseconds
         self.map_pub.publish(cv.points_to_cloud(pts, self.cfg.map_frame, stamp))
+
+    def _publish_object_map(self) -> None:
+        """The object voxels on /scanbot/object_map, if a frame was fused since the last."""
+        if self.frames == self._published_object_frames:
+            return
+        self._published_object_frames = self.frames
+        stamp = self.get_clock().now().nanoseconds
         self.object_pub.publish(object_map_cloud(self.objects, self.cfg.map_frame, stamp))
 
     def _publish_diagnostics(self) -> None:
@@ -521,6 +531,9 @@ class SlamFusionNode(Node):
             response.success, response.message = False, "nothing to save: no frame fused yet"
             return response
         directory = scan_output_dir(self.cfg.output_dir, self.scan)
+        # the latched maps as of now: the bag's last map cloud is what the scan is judged on
+        self._publish_map_cloud()
+        self._publish_object_map()
         try:
             paths = self.save(directory)
         except (OSError, ValueError) as exc:

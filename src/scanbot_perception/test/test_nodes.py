@@ -86,6 +86,7 @@ def slam(rclpy_context, tmp_path):
             Parameter("tsdf.block_count", value=2000),
             Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
             Parameter("map_cloud_period_s", value=0.3),
+            Parameter("object_map_period_s", value=0.3),
             Parameter("diagnostics_period_s", value=0.3),
             Parameter("output_dir", value=str(tmp_path / "run")),
         ],
@@ -670,6 +671,37 @@ def _call_trigger(h, name):
     fut = cli.call_async(Trigger.Request())
     assert h.spin_until(fut.done)
     return fut.result()
+
+
+def test_the_save_service_publishes_the_maps_as_of_now(rclpy_context, tmp_path):
+    """The map cloud goes out every map_cloud_period_s (15 s: extracting it stalls the frame
+    chain); the bag's last one is what a scan is judged on, so /scanbot/save publishes the
+    current map cloud and object map first, whatever the periods."""
+    node = SlamFusionNode(context=rclpy_context, parameter_overrides=[
+        Parameter("tsdf.block_count", value=2000), Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
+        Parameter("map_cloud_period_s", value=600.0), Parameter("object_map_period_s", value=600.0),
+        Parameter("output_dir", value=str(tmp_path / "run")),
+    ])  # fmt: skip
+    h = Harness(rclpy_context, node)
+    try:
+        depth_pub, odom_pub = _camera_up(h)
+        h.listen(PointCloud2, "/scanbot/map_cloud", qos.LATCHED)
+        h.listen(PointCloud2, "/scanbot/object_map", qos.LATCHED)
+        T0 = base_pose(-1.0, -1.0, 0.4)
+        odom_pub.publish(_odom(1 * SEC, T0))
+        depth, _ = _depth_msg(1 * SEC, T0)
+        assert h.spin_until(lambda: node.frames == 1, resend=lambda: depth_pub.publish(depth))
+        h.spin_until(lambda: False, timeout_s=0.5)
+        assert not h.got["/scanbot/map_cloud"] and not h.got["/scanbot/object_map"]
+        assert _call_trigger(h, "/scanbot/save").success
+        assert h.spin_until(lambda: h.got["/scanbot/map_cloud"] and h.got["/scanbot/object_map"])
+        assert h.got["/scanbot/map_cloud"][-1].width > 500
+        assert len(h.got["/scanbot/map_cloud"]) == 1  # once: nothing new fused since
+        assert _call_trigger(h, "/scanbot/save").success
+        h.spin_until(lambda: False, timeout_s=0.5)
+        assert len(h.got["/scanbot/map_cloud"]) == 1
+    finally:
+        h.close()
 
 
 def test_slam_fusion_reset_starts_the_next_scan_with_an_empty_map(rclpy_context, tmp_path):

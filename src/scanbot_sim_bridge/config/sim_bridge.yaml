@@ -21,7 +21,7 @@ sim_bridge:
     command_qos: command
     lockstep_topic: ''
     lockstep_type: nav_msgs/msg/OccupancyGrid
-    lockstep_timeout_s: 2.0
+    lockstep_timeout_s: 5.0
     renderer: raycast
     camera:
       width_px: 128

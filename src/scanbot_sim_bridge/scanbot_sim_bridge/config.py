@@ -376,8 +376,10 @@ class SimBridgeConfig:
     #: message type of lockstep_topic (any type with a std_msgs/Header ``header``)
     lockstep_type: str = "nav_msgs/msg/OccupancyGrid"
     #: wall seconds to wait for the lockstep acknowledgement of one frame before going on
-    #: (logged; a frame the chain dropped must not stall the simulation)
-    lockstep_timeout_s: float = 2.0
+    #: (logged; a frame the chain dropped must not stall the simulation). 2 s was too short:
+    #: a frame behind slam_fusion's map-cloud export waited longer under load, and every
+    #: timeout lets the robot drive on a map the frame is not in (docs/sim.md).
+    lockstep_timeout_s: float = 5.0
     #: a clock fault for robustness runs: once sim time reaches clock_jump_at_s (> 0), /clock
     #: and every stamp jump by clock_jump_s (< 0: back in time) — once per world (a reset
     #: re-arms it). 0 = never.

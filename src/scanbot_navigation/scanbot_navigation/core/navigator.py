@@ -93,6 +93,8 @@ class _Goal:
     #: the most a local goal's driven distance + planned path may reach (inf: no limit), set
     #: at its first step from where the robot then is (RecoveryConfig.local_path_factor)
     path_limit_m: float | None = None
+    #: the length of the goal's first planned path (RecoveryConfig.goal_path_factor)
+    first_path_m: float | None = None
 
 
 class Navigator:
@@ -280,13 +282,20 @@ class Navigator:
             if res.status == BUDGET:
                 return StepOutput(stop, results=[self._finish(
                     ABORTED, "planner expansion cap reached", t_s, (x, y))])  # fmt: skip
-            if g.path_limit_m < math.inf:
-                steps = np.diff(res.path, axis=0) if len(res.path) > 1 else np.zeros((0, 2))
-                path_m = float(np.hypot(steps[:, 0], steps[:, 1]).sum()) * cm.resolution_m
-                if g.distance_m + path_m > g.path_limit_m:
-                    return StepOutput(stop, results=[self._finish(UNREACHABLE,
-                        f"path too long for a local goal: {g.distance_m:.1f} m driven + "
-                        f"{path_m:.1f} m planned > {g.path_limit_m:.1f} m", t_s, (x, y))])  # fmt: skip
+            steps = np.diff(res.path, axis=0) if len(res.path) > 1 else np.zeros((0, 2))
+            path_m = float(np.hypot(steps[:, 0], steps[:, 1]).sum()) * cm.resolution_m
+            if g.first_path_m is None:
+                g.first_path_m = path_m
+            if g.distance_m + path_m > g.path_limit_m:
+                return StepOutput(stop, results=[self._finish(UNREACHABLE,
+                    f"path too long for a local goal: {g.distance_m:.1f} m driven + "
+                    f"{path_m:.1f} m planned > {g.path_limit_m:.1f} m", t_s, (x, y))])  # fmt: skip
+            limit = rcfg.goal_path_factor * g.first_path_m + rcfg.goal_path_extra_m
+            if rcfg.goal_path_factor > 0 and g.distance_m + path_m > limit:
+                return StepOutput(stop, results=[self._finish(ABORTED,
+                    f"no progress: {g.distance_m:.1f} m driven + {path_m:.1f} m planned > "
+                    f"{limit:.1f} m ({rcfg.goal_path_factor:g} × the first plan's "
+                    f"{g.first_path_m:.1f} m + {rcfg.goal_path_extra_m:g} m)", t_s, (x, y))])  # fmt: skip
             # Progress along the same route (the new path is a suffix of the old) is no change:
             # the follower keeps its path and nothing is republished.
             old = g.path_cells
