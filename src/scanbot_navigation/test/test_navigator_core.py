@@ -48,6 +48,23 @@ def drive(nav, occ, x, y, yaw, t_max=200.0, dt=0.1, on_step=None, radius_m=ROBOT
     raise AssertionError("navigator neither finished nor aborted the goal")
 
 
+def revealer(gt, known, radius_m):
+    """A crude sensor for drive()'s on_step: the truth within radius_m of the robot becomes
+    known (written into ``known``) and the navigator gets the map."""
+
+    def reveal(nav, t):
+        g = nav.goal
+        if g is None or g.last_pose is None:
+            return
+        x, y, _ = g.last_pose
+        rr, cc = np.ogrid[: gt.shape[0], : gt.shape[1]]
+        m = (rr * RES - y) ** 2 + (cc * RES - x) ** 2 <= radius_m**2
+        known[m] = gt[m]
+        nav.set_map(GridMap(known.copy(), RES))
+
+    return reveal
+
+
 def free_cells(nav):
     return np.argwhere(np.isfinite(nav.costmap.pen))
 
@@ -86,17 +103,7 @@ def test_unknown_space_is_explored_and_an_unseen_wall_forces_a_replan():
     nav.set_map(GridMap(known, RES))
     nav.set_goal(5.0, 1.0, None, "map", "nbv", 0.0)
 
-    def reveal(nav_, t):  # a crude sensor: the truth within 1.5 m of the robot becomes known
-        g = nav_.goal
-        if g is None or g.last_pose is None:
-            return
-        x, y, _ = g.last_pose
-        rr, cc = np.ogrid[: gt.shape[0], : gt.shape[1]]
-        m = (rr * RES - y) ** 2 + (cc * RES - x) ** 2 <= 1.5**2
-        known[m] = gt[m]
-        nav_.set_map(GridMap(known.copy(), RES))
-
-    res, collisions = drive(nav, gt >= 50, 1.0, 1.0, 0.0, on_step=reveal)
+    res, collisions = drive(nav, gt >= 50, 1.0, 1.0, 0.0, on_step=revealer(gt, known, 1.5))
     assert res.status == "succeeded", res
     assert res.replans >= 1 and collisions == 0
     assert res.distance_m > 4.0  # it had to go round the wall through the gap
@@ -140,17 +147,7 @@ def test_a_local_goal_is_given_up_when_the_map_reveals_its_path_is_a_detour():
     nav.set_map(GridMap(known, RES))
     nav.set_goal(4.0, 0.5, None, "map", "nbv", 0.0)
 
-    def reveal(nav_, t):
-        g = nav_.goal
-        if g is None or g.last_pose is None:
-            return
-        x, y, _ = g.last_pose
-        rr, cc = np.ogrid[: gt.shape[0], : gt.shape[1]]
-        m = (rr * RES - y) ** 2 + (cc * RES - x) ** 2 <= 0.8**2
-        known[m] = gt[m]
-        nav_.set_map(GridMap(known.copy(), RES))
-
-    res, collisions = drive(nav, gt >= 50, 2.0, 0.5, 0.0, on_step=reveal)
+    res, collisions = drive(nav, gt >= 50, 2.0, 0.5, 0.0, on_step=revealer(gt, known, 0.8))
     assert res.status == "unreachable" and "path too long for a local goal" in res.reason, res
     assert 0.05 < res.distance_m < 8.0 and collisions == 0, res  # driven some, never the limit
 
