@@ -446,9 +446,9 @@ class SlamFusionConfig:
     #: into 128 × 96, the resolution the pipeline was built and timed at.
     depth_decimation: int = 1
     #: /scanbot/map_cloud (the TSDF surface) this often when changed, and when the mission
-    #: saves. Extracting it costs 1–2 s on a small house's finished map, during which the
-    #: node fuses no frame and the simulator's lockstep waits: at 5 s it was a third of a
-    #: graph scan's wall time (docs/perception.md).
+    #: saves. Extracting it took 2.0 s on a small house's finished map (one measurement, a
+    #: loaded machine), during which the node fuses no frame and the simulator's lockstep
+    #: waits; at 5 s a scan makes ~60 of them (docs/perception.md).
     map_cloud_period_s: float = 15.0
     #: /scanbot/object_map (the object voxels, what the local policy reads; ~50 ms) this often
     #: when changed, and when the mission saves.
