@@ -22,7 +22,7 @@ slam_fusion:
     max_odom_age_s: 0.2
     instance_sync_tol_s: 0.02
     depth_decimation: 1        # every n-th pixel (5: 640x480 -> 128x96)
-    map_cloud_period_s: 15.0   # TSDF surface (1-2 s to extract; the lockstep waits on it)
+    map_cloud_period_s: 15.0   # TSDF surface (2.0 s to extract once measured; the lockstep waits)
     object_map_period_s: 5.0   # object voxels, for the local policy
     diagnostics_period_s: 1.0
     frame_cloud_voxel_m: 0.0

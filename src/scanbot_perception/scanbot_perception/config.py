@@ -446,8 +446,8 @@ class SlamFusionConfig:
     #: into 128 × 96, the resolution the pipeline was built and timed at.
     depth_decimation: int = 1
     #: /scanbot/map_cloud (the TSDF surface) this often when changed, and when the mission
-    #: saves. Extracting it took 2.0 s on a small house's finished map (one measurement, a
-    #: loaded machine), during which the node fuses no frame and the simulator's lockstep
+    #: saves. Extracting it took 2.0 s after a 40 m scan of the default small house (one
+    #: measurement, 3 cm voxels, a loaded machine), during which the node fuses no frame and the simulator's lockstep
     #: waits; at 5 s a scan makes ~60 of them (docs/perception.md).
     map_cloud_period_s: float = 15.0
     #: /scanbot/object_map (the object voxels, what the local policy reads; ~50 ms) this often
