@@ -15,7 +15,14 @@ from scanbot_global_planner.core.learned import (
     save_model,
 )
 from scanbot_global_planner.core.view_table import ViewTable, table_camera
-from scanbot_global_planner.training.ppo import Episode, PPOConfig, collect, gae, ppo_update
+from scanbot_global_planner.training.ppo import (
+    Episode,
+    PPOConfig,
+    collect,
+    gae,
+    ppo_update,
+    rloo,
+)
 from scanbot_sim_bridge.core.example_scenes import two_rooms
 
 
@@ -108,3 +115,60 @@ def test_ppo_run_checkpoints_resumes_and_keeps_the_initial_model_as_best(env, tm
         ppo.train_ppo(PPOConfig(updates=4, lr=0.5, **base), progress=lambda s: None)
     with pytest.raises(ValueError, match="clip"):
         PPOConfig(clip=0.0)
+
+
+def test_rloo_gives_each_episode_its_return_minus_the_others_mean():
+    def ep(rewards, bootstrap=0.0):
+        n = len(rewards)
+        return Episode([], np.zeros(n, np.int64), np.zeros(n, np.float32), np.zeros(n, np.float32),
+                       np.array(rewards, np.float32), bootstrap)  # fmt: skip
+
+    group = [ep([-0.1, -0.1]), ep([-0.4]), ep([-0.3, 0.0, -0.3], bootstrap=0.5)]
+    rloo(group)
+    # totals −0.2, −0.4, −0.6: each against the mean of the other two
+    np.testing.assert_allclose(group[0].advantages, [-0.2 + 0.5] * 2, atol=1e-6)
+    np.testing.assert_allclose(group[1].advantages, [-0.4 + 0.4], atol=1e-6)
+    np.testing.assert_allclose(group[2].advantages, [-0.6 + 0.3] * 3, atol=1e-6)
+    np.testing.assert_allclose(group[2].returns, [-0.1, 0.2, 0.2], atol=1e-6)  # to go + bootstrap
+    with pytest.raises(ValueError, match="≥ 2"):
+        rloo(group[:1])
+    with pytest.raises(ValueError, match="group_size"):
+        PPOConfig(advantage="rloo")
+    with pytest.raises(ValueError, match="divisor"):
+        PPOConfig(episodes_per_update=6, group_size=4)
+
+
+def test_the_threshold_reward_charges_exactly_the_distance_below_the_threshold(env):
+    """Same start, same actions (same rng): the rewards differ by −w·(distance to the threshold
+    or the whole budget) / budget in sum, and by nothing once the threshold is reached."""
+    net, lcfg = _net(4), LearnedConfig()
+    env.cfg = env.cfg.__class__(max_distance_m=env.cfg.max_distance_m, max_decisions=201)
+    budget = env.cfg.max_distance_m
+    for target in (0.3, 0.99):  # reached on the way / never
+        plain = collect(env, net, lcfg, np.random.default_rng(5), 200, start_seed=7)
+        d_plain = env.distance_to(target)
+        w = collect(env, net, lcfg, np.random.default_rng(5), 200, start_seed=7,
+                    threshold_weight=2.0, target_sc=target)  # fmt: skip
+        np.testing.assert_array_equal(plain.actions, w.actions)
+        below = budget if d_plain is None else d_plain
+        assert float((plain.rewards - w.rewards).sum()) == pytest.approx(2.0 * below / budget,
+                                                                         abs=1e-5)  # fmt: skip
+        assert (plain.rewards - w.rewards >= -1e-7).all()
+    assert d_plain is None  # the second target is out of reach in this scene
+
+
+def test_a_grouped_run_with_the_threshold_reward_trains_and_logs(env, tmp_path, monkeypatch):
+    from scanbot_global_planner.training import ppo
+    from scanbot_global_planner.training import train as tr
+
+    monkeypatch.setattr(tr, "cached_table", lambda split, seed, cache: env.table)
+    init = save_model(tmp_path / "init", _net(6), LearnedConfig(), {"name": "test"})
+    cfg = PPOConfig(out=str(tmp_path / "run"), init_model=str(init), train="small:0",
+                    val="small:90000", episodes_per_update=4, group_size=2, advantage="rloo",
+                    threshold_weight=1.0, max_decisions=3, epochs=1, critic_warmup=0,
+                    val_every=1, updates=1)  # fmt: skip
+    ppo.train_ppo(cfg, progress=lambda s: None)
+    (row,) = list(csv.DictReader((tmp_path / "run" / "log.csv").open()))
+    assert row["critic_only"] == "0" and int(row["episodes"]) in (2, 4)
+    assert row["val_auc"] != "" and float(row["decisions"]) >= 2
+    assert (tmp_path / "run" / "validated" / "0000" / "model.pt").is_file()

@@ -10,18 +10,29 @@ own return.
 Reward: the environment's 'coverage' reward, r = −(1 − SC)·Δd / budget per decision, which over
 an episode sums to −(1 − AUC of SC against distance) — the evaluation's area under the curve;
 an episode whose policy has no goal left is charged the rest of the budget at its final SC
-(``env.finish()``).
+(``env.finish()``). With ``threshold_weight`` w > 0 each decision is also charged
+−w·(distance it drove while the SC proxy was below the validation threshold) / budget (the rest
+of the budget when the episode ends short of it), so the episode's sum adds −w·(distance to the
+threshold) / budget — the issue's second measure.
+
+Advantages: 'gae' (default) — GAE(γ, λ) on the critic; 'rloo' — ``group_size`` episodes start
+from the same node and heading of the same scene, and every decision of an episode gets its
+return minus the mean return of the group's *other* episodes (leave-one-out; the houses differ
+far more than the policies do, docs/training.md, so a per-start baseline removes most of the
+variance the critic cannot).
 
 One update: ``episodes_per_update`` episodes on training scenes (random start node and heading,
 up to ``max_decisions`` decisions), the candidate sampled from the policy's softmax; advantages
 by GAE(γ, λ) — an episode cut by the decision cap (a time limit) bootstraps from the value of
-its last observation, one that spent its budget or ran out of goals does not; then ``epochs``
+its last observation, one that spent its budget or ran out of goals does not — or by the
+group's leave-one-out baseline; then ``epochs``
 passes of the clipped surrogate over minibatches of whole episodes (back-propagation through
 the GRU from its zero state, as the policy runs), stopped early when the approximate KL passes
 ``target_kl``. The first ``critic_warmup`` updates train the critic head alone. Every
 ``val_every`` updates the greedy policy runs on the validation scenes from their real starts
 (as ``scanbot train global run`` validates; ``best/`` by AUC). Checkpoint, ``log.csv`` and
-``curves.png`` after every update; rerunning the same command resumes.
+``curves.png`` after every update; every validated model in ``validated/<update>/``; rerunning
+the same command resumes.
 """
 
 from __future__ import annotations
@@ -58,10 +69,13 @@ from scanbot_global_planner.training.train import (
     EnvCache,
     _compact,
     relative_distance,
+    threshold_sc,
     unroll,
     validate,
     validation_baselines,
 )
+
+ADVANTAGES = ("gae", "rloo")
 
 
 @dataclass(frozen=True)
@@ -91,6 +105,12 @@ class PPOConfig:
     critic_warmup: int = 2
     """Updates that train the critic head alone (the actor untouched)."""
     val_every: int = 4
+    advantage: str = "gae"
+    """'gae' (the critic) or 'rloo' (leave-one-out over ``group_size`` episodes from one start)."""
+    group_size: int = 1
+    """Episodes per start (scene, node, heading); ``episodes_per_update`` must be a multiple."""
+    threshold_weight: float = 0.0
+    """w: each decision also charged −w·(distance driven below the SC threshold) / budget."""
     seed: int = 0
     threads: int = 1
 
@@ -103,8 +123,14 @@ class PPOConfig:
             raise ValueError("lr > 0, gamma in (0, 1], gae_lambda in [0, 1]")
         if not (0 < self.clip < 1 and self.target_kl > 0 and self.critic_warmup >= 0):
             raise ValueError("clip in (0, 1), target_kl > 0, critic_warmup ≥ 0")
-        if min(self.value_coef, self.entropy_coef) < 0:
-            raise ValueError("value_coef and entropy_coef ≥ 0")
+        if min(self.value_coef, self.entropy_coef, self.threshold_weight) < 0:
+            raise ValueError("value_coef, entropy_coef and threshold_weight ≥ 0")
+        if self.advantage not in ADVANTAGES:
+            raise ValueError(f"advantage: one of {ADVANTAGES}, got {self.advantage!r}")
+        if self.group_size < 1 or self.episodes_per_update % self.group_size:
+            raise ValueError("group_size ≥ 1 and a divisor of episodes_per_update")
+        if self.advantage == "rloo" and self.group_size < 2:
+            raise ValueError("advantage 'rloo' needs group_size ≥ 2")
 
 
 @dataclass
@@ -120,14 +146,28 @@ class Episode:
     returns: np.ndarray | None = None
 
 
-def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: int) -> Episode:
+def below_threshold_m(env, d0: float, target_sc: float) -> float:
+    """Distance the episode drove from ``d0`` to where it is now while the SC proxy was below
+    ``target_sc`` (0 once it has reached it)."""
+    dc = env.distance_to(target_sc)
+    return max(0.0, (env.distance_m if dc is None else min(env.distance_m, dc)) - d0)
+
+
+def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: int,
+            start_seed: int | None = None, threshold_weight: float = 0.0,
+            target_sc: float = 0.7) -> Episode:  # fmt: skip
     """One training episode with actions sampled from the policy, cut after ``max_decisions``
     (then bootstrapped from the critic's value of the next observation). The environment's
-    own decision cap must lie beyond it, so that only the budget truncates a step."""
+    own decision cap must lie beyond it, so that only the budget truncates a step. The start
+    (node, heading) is drawn from ``start_seed`` (a fresh one from ``rng`` when None); with
+    ``threshold_weight`` w the rewards add −w·(distance below ``target_sc``) / budget."""
     if env.cfg.max_decisions <= max_decisions:
         raise ValueError(f"the environment's decision cap ({env.cfg.max_decisions}) must exceed "
                          f"max_decisions ({max_decisions})")  # fmt: skip
-    obs = env.reset(int(rng.integers(2**31)), random_start=True)
+    if start_seed is None:
+        start_seed = int(rng.integers(2**31))
+    budget = env.cfg.max_distance_m
+    obs = env.reset(start_seed, random_start=True)
     visited: list[tuple[float, float]] = []
     prev = None
     h = net.initial_state()
@@ -136,10 +176,12 @@ def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: in
     for t in range(max_decisions + 1):
         cands = find_candidates(obs, lcfg.candidates, visited)
         if cands.count == 0:
+            d_end = env.distance_m
+            r_end = env.finish()
+            if threshold_weight and env.distance_to(target_sc) is None:
+                r_end -= threshold_weight * max(0.0, budget - d_end) / budget
             if rewards:
-                rewards[-1] += env.finish()
-            else:
-                env.finish()
+                rewards[-1] += r_end
             break
         di = decision_input(obs, cands, lcfg.net, prev)
         with torch.no_grad():
@@ -152,12 +194,16 @@ def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: in
         xy = (float(cands.xy[k, 0]), float(cands.xy[k, 1]))
         visited.append(xy)
         prev = xy
+        d0 = env.distance_m
         out = env.step(xy)
+        r = float(out.reward)
+        if threshold_weight:
+            r -= threshold_weight * below_threshold_m(env, d0, target_sc) / budget
         inputs.append(_compact(di))
         actions.append(k)
         logps.append(math.log(max(p[k], 1e-12)))
         values.append(float(value[0]))
-        rewards.append(float(out.reward))
+        rewards.append(r)
         obs = out.obs
         if out.truncated:  # the budget is spent (the rewards charged it): a true end
             break
@@ -178,6 +224,19 @@ def gae(ep: Episode, gamma: float, lam: float) -> None:
         adv[t] = last
     ep.advantages = adv
     ep.returns = adv + ep.values
+
+
+def rloo(group: list[Episode]) -> None:
+    """Leave-one-out advantages over episodes from one start: every decision of episode i gets
+    R_i − mean_{j≠i} R_j (R the episode's reward sum; the critic is not used); ``returns`` are
+    the rewards-to-go (the critic still trains on them, for the log's explained variance)."""
+    if len(group) < 2:
+        raise ValueError("a leave-one-out baseline needs ≥ 2 episodes")
+    totals = np.array([float(e.rewards.sum()) for e in group])
+    for i, e in enumerate(group):
+        base = (totals.sum() - totals[i]) / (len(group) - 1)
+        e.advantages = np.full(len(e.rewards), totals[i] - base, np.float32)
+        e.returns = np.cumsum(e.rewards[::-1])[::-1].astype(np.float32) + np.float32(e.bootstrap)
 
 
 def ppo_update(net: RankNet, opt, episodes: list[Episode], cfg: PPOConfig, rng,
@@ -302,13 +361,22 @@ def train_ppo(cfg: PPOConfig, progress=print) -> Path:
     for u in range(start, cfg.updates):
         t0 = time.perf_counter()
         episodes = []
-        for _ in range(cfg.episodes_per_update):
+        for _ in range(cfg.episodes_per_update // cfg.group_size):
             split, seed = train_scenes[int(rng.integers(len(train_scenes)))]
-            ep = collect(env_of(split, seed, cfg.max_decisions + 1), net, lcfg, rng,
-                         cfg.max_decisions)  # fmt: skip
-            if len(ep.actions):
-                gae(ep, cfg.gamma, cfg.gae_lambda)
-                episodes.append(ep)
+            start_seed = int(rng.integers(2**31))
+            env = env_of(split, seed, cfg.max_decisions + 1)
+            group = [collect(env, net, lcfg, rng, cfg.max_decisions, start_seed,
+                             cfg.threshold_weight, threshold_sc(env))
+                     for _ in range(cfg.group_size)]  # fmt: skip
+            group = [ep for ep in group if len(ep.actions)]
+            if cfg.advantage == "rloo":
+                if len(group) < 2:  # nothing to compare with
+                    continue
+                rloo(group)
+            else:
+                for ep in group:
+                    gae(ep, cfg.gamma, cfg.gae_lambda)
+            episodes += group
         t_roll = time.perf_counter() - t0
         critic_only = u < cfg.critic_warmup
         st = ppo_update(net, opt, episodes, cfg, rng, critic_only) if episodes else {}
@@ -327,6 +395,10 @@ def train_ppo(cfg: PPOConfig, progress=print) -> Path:
             val_auc = float(np.mean([r["auc"] for r in val]))
             row["val_auc"] = round(val_auc, 5)
             row["val_dist_rel"] = round(relative_distance(val, base["frontier"]), 4)
+            # every validated model is kept (~1 MB), so a checkpoint can be chosen on validation
+            # by another criterion than the AUC best/ is chosen by (the distance, both)
+            save_model(out / "validated" / f"{u:04d}", net, lcfg,
+                       {**card, "val_auc_fast": val_auc, "val_dist_rel": row["val_dist_rel"]})  # fmt: skip
             if val_auc > best_auc:
                 best_auc = val_auc
                 save_model(out / "best", net, lcfg, {**card, "val_auc_fast": val_auc})
