@@ -8,8 +8,11 @@ per node its CPU seconds and share of the mission's wall time — which node the
 recorded: figures taken while other jobs run are not the machine's best.
 
 Run: ``source install/setup.bash && python bench/bench_scan.py [--seed 100000]
-[--real-time-factor 1.0]`` (the sim's pace cap, as ``scan --real-time-factor``; in lockstep the
-graph runs at most this fast).
+[--real-time-factor 1.0] [--profile DIR]`` (the sim's pace cap, as ``scan --real-time-factor``;
+in lockstep the graph runs at most this fast). ``--profile DIR`` attaches ``py-spy record``
+(``pip install py-spy==0.4.3``; not a dependency) to every node as it starts and writes its
+collapsed stacks to ``DIR/<node>.txt`` and the functions that cost each node most to
+``DIR/summary.md`` (inclusive share of the node's samples).
 """
 
 from __future__ import annotations
@@ -31,8 +34,9 @@ from _report import write  # noqa: E402
 TICK = os.sysconf("SC_CLK_TCK")
 
 
-def _node_cpu() -> dict[str, float]:
-    """CPU seconds (user + system) of every running ScanBot node process, by node name."""
+def _node_cpu(pids: dict[str, int] | None = None) -> dict[str, float]:
+    """CPU seconds (user + system) of every running ScanBot node process, by node name (and
+    each node's pid into ``pids``)."""
     out = {}
     for pid in os.listdir("/proc"):
         if not pid.isdigit():
@@ -50,7 +54,32 @@ def _node_cpu() -> dict[str, float]:
                     Path(exe).name)  # fmt: skip
         fields = stat.rsplit(")", 1)[1].split()
         out[name] = (int(fields[11]) + int(fields[12])) / TICK
+        if pids is not None:
+            pids[name] = int(pid)
     return out
+
+
+def _summarise_profiles(folder: Path, top: int = 15) -> str:
+    """Per node, the functions on the most sampled stacks (inclusive share of its samples)."""
+    parts = []
+    for f in sorted(folder.glob("*.txt")):
+        total, incl = 0, {}
+        for line in f.read_text().splitlines():
+            stack, _, n = line.rpartition(" ")
+            if not stack or not n.isdigit():
+                continue
+            total += int(n)
+            for frame in set(stack.split(";")):
+                incl[frame] = incl.get(frame, 0) + int(n)
+        if not total:
+            continue
+        rows = sorted(incl.items(), key=lambda kv: -kv[1])
+        rows = [(k, v) for k, v in rows if v < 0.97 * total][:top]
+        parts.append(
+            f"### `{f.stem}` ({total} samples)\n\n| share | function |\n|---|---|\n"
+            + "\n".join(f"| {100 * v / total:.1f} % | `{k}` |" for k, v in rows)
+        )
+    return "\n\n".join(parts)
 
 
 def main() -> None:
@@ -58,7 +87,13 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=100000)
     ap.add_argument("--real-time-factor", type=float, default=None,
                     help="passed to scan (default: scan's own, 1.0)")  # fmt: skip
+    ap.add_argument("--profile", type=Path, default=None,
+                    help="py-spy every node into this folder (needs py-spy)")  # fmt: skip
+    ap.add_argument("--rate", type=int, default=50, help="py-spy samples per second")
     args = ap.parse_args()
+    spies: dict[str, subprocess.Popen] = {}
+    if args.profile is not None:
+        args.profile.mkdir(parents=True, exist_ok=True)
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "run"
@@ -72,7 +107,15 @@ def main() -> None:
         first_node = mission_end = None
         for line in proc.stdout:
             now = time.perf_counter()
-            sample = _node_cpu()
+            pids: dict[str, int] = {}
+            sample = _node_cpu(pids)
+            for name, pid in pids.items():
+                if args.profile is not None and name not in spies:
+                    spies[name] = subprocess.Popen(
+                        ["py-spy", "record", "--pid", str(pid), "--rate", str(args.rate),
+                         "--format", "raw", "--nonblocking",
+                         "--output", str(args.profile / f"{name}.txt")],
+                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
             if sample and first_node is None:
                 first_node = now
             for k, v in sample.items():
@@ -81,6 +124,11 @@ def main() -> None:
                 mission_end = now
         proc.wait()
         total = time.perf_counter() - t0
+        for spy in spies.values():
+            try:
+                spy.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                spy.terminate()
         if proc.returncode != 0:
             raise SystemExit(f"scan failed (exit {proc.returncode})")
         m = json.loads((run / "metrics.json").read_text())
@@ -111,6 +159,11 @@ were running when this is above ~0.5).
     how = f"python bench/bench_scan.py --seed {args.seed}"
     if args.real_time_factor is not None:
         how += f" --real-time-factor {args.real_time_factor:g}"
+    if args.profile is not None:  # a profiled run is slower: its figures are not the bench's
+        summary = _summarise_profiles(args.profile)
+        (args.profile / "summary.md").write_text(md + "\n\n" + summary + "\n")
+        print(md + "\n\n" + summary)
+        return
     write("scan", data, md, how)
     print(md)
 

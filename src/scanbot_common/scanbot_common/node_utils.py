@@ -9,6 +9,8 @@ executable (ros2/demos style: spin, exit quietly on Ctrl-C or external shutdown,
 from __future__ import annotations
 
 import dataclasses
+import math
+import time
 from collections import Counter
 from collections.abc import Callable
 
@@ -117,14 +119,48 @@ class RejectCounter:
 
 
 def start_checkpointing(node: Node, restore: bool, restore_fn: Callable[[], None],
-                        period_s: float, checkpoint_fn: Callable[[], object]) -> None:  # fmt: skip
+                        period_s: float, checkpoint_fn: Callable[[], object],
+                        max_share: float = 0.0) -> CheckpointPacer | None:  # fmt: skip
     """A node's checkpoint/restore wiring: ``restore_fn()`` now when ``restore`` (the launcher
     sets it on a respawn), then ``checkpoint_fn()`` every ``period_s`` of *wall* time (a
-    paused /clock must not stop it; 0 = never)."""
+    paused /clock must not stop it; 0 = never), paced by :class:`CheckpointPacer` so that
+    checkpoints take at most ``max_share`` of the wall time (0 = no bound)."""
     if restore:
         restore_fn()
-    if period_s > 0:
-        node.create_timer(period_s, checkpoint_fn, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    if period_s <= 0:
+        return None
+    pacer = CheckpointPacer(checkpoint_fn, max_share)
+    node.create_timer(period_s, pacer.tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return pacer
+
+
+class CheckpointPacer:
+    """Calls ``checkpoint_fn`` on a tick unless the last call is too recent for its cost: a
+    checkpoint that took t s starts the next one no sooner than t / ``max_share`` s after it
+    began (a 55 MB TSDF that takes 0.75 s to write goes every 15 s at 5 %, not every 5 s; the
+    cost of a checkpoint grows with the map, so a fixed period makes a long scan spend ever
+    more of its time writing them — 30 % of slam_fusion's samples in one profiled scan)."""
+
+    def __init__(self, checkpoint_fn: Callable[[], object], max_share: float,
+                 clock: Callable[[], float] = time.monotonic):  # fmt: skip
+        if not (0.0 <= max_share <= 1.0):
+            raise ValueError(f"checkpoint max_share: in [0, 1], got {max_share}")
+        self.fn, self.max_share, self.clock = checkpoint_fn, max_share, clock
+        self.next_s = -math.inf
+        self.calls = 0
+        self.last_cost_s = 0.0
+
+    def tick(self) -> bool:
+        """One timer tick: True when it checkpointed."""
+        t0 = self.clock()
+        if t0 < self.next_s:
+            return False
+        self.fn()
+        self.calls += 1
+        self.last_cost_s = self.clock() - t0
+        if self.max_share > 0:
+            self.next_s = t0 + self.last_cost_s / self.max_share
+        return True
 
 
 def add_reset_service(node: Node, reset_fn: Callable[[], str]) -> None:

@@ -11,6 +11,7 @@ quality_map:
     diagnostics_period_s: 1.0
     max_pose_age_s: 0.2
     checkpoint_period_s: 10.0   # map to <output_dir>/checkpoint/ (atomic)
+    checkpoint_max_share: 0.05   # at most 5 % of wall time on checkpoints
     restore_checkpoint: false   # the launcher sets it true when it respawns the node
     output_dir: "runs/perception"
     map:

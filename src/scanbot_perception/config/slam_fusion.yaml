@@ -28,6 +28,7 @@ slam_fusion:
     frame_cloud_voxel_m: 0.0
     output_dir: "runs/perception"
     checkpoint_period_s: 5.0   # TSDF, object map, pose to <output_dir>/checkpoint/
+    checkpoint_max_share: 0.05   # at most 5 % of wall time: a write of t s waits t / 0.05 for the next
     restore_checkpoint: false   # the launcher sets it true when it respawns the node
     pose:
       mode: "odometry_model"      # odometry_model | odometry_icp | odometry | external

@@ -24,6 +24,12 @@ def _non_negative(obj, *names: str) -> None:
             raise ValueError(f"{type(obj).__name__}.{n}: must be ≥ 0, got {v!r}")
 
 
+def _share(obj) -> None:
+    v = obj.checkpoint_max_share
+    if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+        raise ValueError(f"{type(obj).__name__}.checkpoint_max_share: in [0, 1], got {v!r}")
+
+
 POSE_MODES = ("odometry_icp", "odometry_model", "odometry", "external")
 
 
@@ -460,6 +466,9 @@ class SlamFusionConfig:
     #: Write the TSDF, object map, pose and trajectory to ``<output_dir>/checkpoint/`` this
     #: often (wall seconds, only when a frame was fused since; 0 = never).
     checkpoint_period_s: float = 10.0
+    #: At most this share of the wall time goes to checkpoints: one that took t s is followed
+    #: by the next no sooner than t / share s later (0 = every period regardless of cost).
+    checkpoint_max_share: float = 0.05
     #: Start from that checkpoint (the launcher sets it when it respawns the node; a fresh
     #: start never picks up an old run's map).
     restore_checkpoint: bool = False
@@ -470,6 +479,7 @@ class SlamFusionConfig:
         if not (math.isfinite(self.checkpoint_period_s) and self.checkpoint_period_s >= 0):
             raise ValueError(f"checkpoint_period_s: must be finite and ≥ 0, got "
                              f"{self.checkpoint_period_s}")  # fmt: skip
+        _share(self)
         _non_negative(self, "instance_sync_tol_s", "frame_cloud_voxel_m")
         if not (isinstance(self.depth_decimation, int) and self.depth_decimation >= 1):
             raise ValueError(f"depth_decimation: an integer ≥ 1, got {self.depth_decimation!r}")
@@ -499,6 +509,8 @@ class QualityMapNodeConfig:
     #: Write the map to ``<output_dir>/checkpoint/quality_map.npz`` this often (wall seconds,
     #: atomically, only when it changed; 0 = never).
     checkpoint_period_s: float = 10.0
+    #: At most this share of the wall time goes to checkpoints (as slam_fusion's).
+    checkpoint_max_share: float = 0.05
     #: Start from that checkpoint (the launcher sets it when it respawns the node, so a
     #: restarted node keeps its map; a fresh start never picks up an old run's map).
     restore_checkpoint: bool = False
@@ -509,3 +521,4 @@ class QualityMapNodeConfig:
             p = getattr(self, name)
             if not (isinstance(p, int | float) and math.isfinite(p) and p >= 0):
                 raise ValueError(f"{name}: must be finite and ≥ 0, got {p}")
+        _share(self)

@@ -70,7 +70,8 @@ class QualityMapNode(Node):
         self.checkpoint_path = Path(self.get_parameter("output_dir").value) / "checkpoint" / (
             "quality_map.npz")  # fmt: skip
         start_checkpointing(self, cfg.restore_checkpoint, self._restore,
-                            cfg.checkpoint_period_s, self.checkpoint)  # fmt: skip
+                            cfg.checkpoint_period_s, self.checkpoint,
+                            cfg.checkpoint_max_share)  # fmt: skip
 
     def _new_map(self) -> None:
         """A scan's start: no map (the next pose creates it there), nothing buffered."""

@@ -130,7 +130,8 @@ class SlamFusionNode(Node):
         add_reset_service(self, self.reset_scan)
         self.checkpoint_dir = Path(cfg.output_dir) / "checkpoint"
         start_checkpointing(self, cfg.restore_checkpoint, self._restore,
-                            cfg.checkpoint_period_s, self.checkpoint)  # fmt: skip
+                            cfg.checkpoint_period_s, self.checkpoint,
+                            cfg.checkpoint_max_share)  # fmt: skip
         self.get_logger().info(
             f"pose mode {self.pose_cfg.mode}, TSDF voxel {self.tsdf_cfg.voxel_size_m} m, "
             f"{self.tsdf_cfg.block_count} blocks preallocated; odometry from {odom_topic}"

@@ -226,6 +226,29 @@ def test_incremental_update_equals_batch_rebuild():
     np.testing.assert_allclose(m.raw(), _batch(SMALL, frames, cats), atol=1e-5)
 
 
+def test_read_outs_of_a_map_touched_in_one_corner_equal_the_whole_map_computation():
+    """The read-outs compute only inside the touched extent: equal to computing every cell,
+    before and after a round trip through the state, and the empty map reads all zero."""
+    cfg = QualityMapConfig(map_size_m=13.5, crop_pool=3, global_pool=9)
+    m = QualityMap(cfg, (0.0, 0.0))
+    assert not m.to_uint8().any() and not m.channels().any() and not m.raw()[:-1].any()
+    m.set_categories({1: "chair", 2: "table"})
+    rng = np.random.default_rng(3)
+    for i in range(8):  # frames near (−4, 3): a few metres of the 12 m map
+        agent = (-4.0 + 0.3 * i, 3.0 - 0.2 * i)
+        pts = np.column_stack([agent + rng.normal(0, 0.8, (200, 2)), rng.uniform(0, 1.5, 200)])
+        m.update(pts, rng.integers(0, 3, 200), agent, 0.4 * i)
+    full = m._normalised(m.layers, m.last_visit)
+    assert m._extent is not None and (m._extent[1] - m._extent[0]) < m.n // 2
+    np.testing.assert_array_equal(m.channels(), full)
+    np.testing.assert_array_equal(m.to_uint8(), np.rint(full * 255.0).astype(np.uint8))
+    raw = np.concatenate([m.layers, m._trajectory(m.last_visit)[None]])
+    np.testing.assert_array_equal(m.raw(), raw)
+    back = QualityMap.from_state(cfg, {k: np.array(v) for k, v in m.state().items()})
+    assert back._extent == m._extent
+    np.testing.assert_array_equal(back.to_uint8(), m.to_uint8())
+
+
 def _max_pool(a, k):
     c, h, w = a.shape
     return a.reshape(c, h // k, k, w // k, k).max(axis=(2, 4))

@@ -151,6 +151,10 @@ class QualityMap:
             for k in sorted({cfg.crop_pool, cfg.global_pool})
         }
         self.updates = 0
+        #: [r0, r1, c0, c1): rows and columns holding every cell a frame or a visit has
+        #: touched (None: none yet) — outside it every layer is 0 and no cell was visited, so
+        #: the read-outs compute only inside it (a small house is ~5 % of the 36 m map)
+        self._extent: list[int] | None = None
         #: trajectory clock in primitive steps (0.5 m of travel or 20° of turn each)
         self.clock = 0.0
         self._last_pose: tuple[float, float, float | None] | None = None
@@ -312,6 +316,7 @@ class QualityMap:
         self.agent_cell = up.agent_cell
         if up.agent_cell_in_map is not None:
             ar, ac = up.agent_cell_in_map
+            self._grow(ar, ar, ac, ac)
             self.last_visit[ar, ac] = clock
             for k, (_, lv) in self.pools.items():
                 lv[ar // k, ac // k] = clock
@@ -321,6 +326,15 @@ class QualityMap:
         self.clear_frames.reshape(-1)[up.clear_cells] += 1
         return up.stats
 
+    def _grow(self, r0: int, r1: int, c0: int, c1: int) -> None:
+        """Widen the touched extent to hold rows r0..r1 and columns c0..c1 (inclusive)."""
+        e = self._extent
+        if e is None:
+            self._extent = [r0, r1 + 1, c0, c1 + 1]
+        else:
+            e[0], e[1] = min(e[0], r0), max(e[1], r1 + 1)
+            e[2], e[3] = min(e[2], c0), max(e[3], c1 + 1)
+
     def max_flat(self, flat: np.ndarray, value: np.ndarray) -> None:
         """layers.flat[flat] = max(old, value) (flat = (channel·n + row)·n + col), and the same
         in every pooled map."""
@@ -328,6 +342,10 @@ class QualityMap:
             return
         flat = np.ascontiguousarray(flat, dtype=np.int64)
         value = np.ascontiguousarray(value, dtype=np.float32)
+        n = self.n
+        cell = flat % (n * n)
+        rows, cols = cell // n, cell % n
+        self._grow(int(rows.min()), int(rows.max()), int(cols.min()), int(cols.max()))
         _max_flat(self.layers.reshape(-1), flat, value, self.n, 1)
         for k, (pool, _) in self.pools.items():
             _max_flat(pool.reshape(-1), flat, value, self.n, k)
@@ -389,6 +407,9 @@ class QualityMap:
         m.origin_xy_m = (float(origin[0]), float(origin[1]))
         m.layers[:] = layers
         m.last_visit[:] = last_visit
+        rows, cols = np.nonzero((layers != 0).any(axis=0) | (last_visit != NEVER))
+        if len(rows):
+            m._grow(int(rows.min()), int(rows.max()), int(cols.min()), int(cols.max()))
         for name in ("hit_frames", "clear_frames"):  # absent from states saved before clearing
             if name in state:
                 arr = np.asarray(state[name])
@@ -429,20 +450,32 @@ class QualityMap:
         out[-1] = self._trajectory(last_visit)
         return out
 
+    def _read_out(self, dtype, fn) -> np.ndarray:
+        """(C, H, W) ``dtype``: ``fn(layers, last_visit)`` inside the touched extent, 0 outside
+        (where it is 0 for every read-out: empty layers, never-visited cells)."""
+        out = np.zeros((self.num_channels, self.n, self.n), dtype=dtype)
+        if self._extent is not None:
+            r0, r1, c0, c1 = self._extent
+            out[:, r0:r1, c0:c1] = fn(self.layers[:, r0:r1, c0:c1], self.last_visit[r0:r1, c0:c1])
+        return out
+
     def channels(self) -> np.ndarray:
         """(C, H, W) float32 in [0, 1]: obstacle normalised min(1, (count/threshold)²)."""
-        return self._normalised(self.layers, self.last_visit)
+        return self._read_out(np.float32, self._normalised)
 
     def raw(self) -> np.ndarray:
         """(C, H, W) float32: obstacle as the raw count, trajectory decayed."""
-        out = np.empty((self.num_channels, self.n, self.n), dtype=np.float32)
-        out[:-1] = self.layers
-        out[-1] = self._trajectory(self.last_visit)
-        return out
+
+        def raw(layers, last_visit):
+            return np.concatenate([layers, self._trajectory(last_visit)[None]])
+
+        return self._read_out(np.float32, raw)
 
     def to_uint8(self) -> np.ndarray:
         """(C, H, W) uint8 = round(255 × :meth:`channels`) for UInt8MultiArray."""
-        return np.rint(self.channels() * 255.0).astype(np.uint8)
+        return self._read_out(
+            np.uint8, lambda lay, lv: np.rint(self._normalised(lay, lv) * 255.0).astype(np.uint8)
+        )
 
     def pooled(self, k: int) -> np.ndarray:
         """(C, H/k, W/k) float32 in [0, 1]: the k×k max-pooled map (k in crop/global pool)."""
