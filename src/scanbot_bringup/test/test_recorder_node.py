@@ -2,6 +2,7 @@
 
 import time
 
+import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -9,7 +10,7 @@ from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2 import Reader
 
 from scanbot_bringup.core.bag import TYPESTORE
-from scanbot_bringup.recorder_node import RecorderNode, parse_topic
+from scanbot_bringup.recorder_node import EXECUTORS, RecorderNode, make_executor, parse_topic
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.transforms import se2_to_matrix
@@ -26,9 +27,11 @@ def _spin_then_close(ex, rec, pub_node, done, limit_s=2.0) -> None:
     pub_node.destroy_node()
 
 
-def test_records_topics_and_the_live_tf_with_their_qos(rclpy_context, tmp_path):
+@pytest.mark.parametrize("executor", EXECUTORS)
+def test_records_topics_and_the_live_tf_with_their_qos(rclpy_context, tmp_path, executor):
     """/odom and the graph's own /tf and /tf_static go into the bag as published; the static
-    transform, latched before the recorder started, still arrives (transient local)."""
+    transform, latched before the recorder started, still arrives (transient local) — in
+    either executor the node can spin in."""
     from nav_msgs.msg import Odometry
     from tf2_msgs.msg import TFMessage
 
@@ -50,7 +53,7 @@ def test_records_topics_and_the_live_tf_with_their_qos(rclpy_context, tmp_path):
     )
     odom_pub = pub_node.create_publisher(Odometry, "/odom", qos.COMMAND)
     tf_pub = pub_node.create_publisher(TFMessage, "/tf", qos.TF)
-    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex = make_executor(executor, rclpy_context)
     ex.add_node(rec)
     ex.add_node(pub_node)
     deadline = time.monotonic() + 10
