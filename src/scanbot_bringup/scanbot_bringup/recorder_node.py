@@ -11,10 +11,9 @@ optionally ``"name:pkg/msg/Type@period_s"``: at most one message per period of n
 the newest held back one always written at close, so a map's final state is in the bag),
 Log times are the node clock minus its jumps (``JumpAwareTime``), monotonic when /clock jumps.
 ``segment_s`` (durability granularity: a SIGKILL loses at most this much), ``compression``
-(``zstd`` MCAP chunk compression, the default, or ``none``) and ``executor``: ``events``
-(default: rclpy's experimental EventsExecutor, which takes a raw message for ~130 µs of CPU
-against the SingleThreadedExecutor's ~500 µs, measured on this machine; the recorder wakes
-~250 times per second of sim time) or ``single_threaded``. Started with
+(``zstd`` MCAP chunk compression, the default, or ``none``) and ``executor`` (``events``, the
+default, or ``single_threaded``: ``scanbot_common.node_utils.make_executor``; the recorder takes
+~250 messages per second of sim time, so the executor's cost per message is most of its CPU). Started with
 ``restore_checkpoint`` (the launcher adds it on a respawn) it records into the next free
 ``<bag_path>.<n>`` instead, leaving the bag of the instance that died as it was. Each topic's ``offered_qos_profiles`` in the
 bag's metadata is the profile its publishers offer (``scanbot_common.qos``; tf2's for /tf and
@@ -33,7 +32,7 @@ from rclpy.node import Node
 
 from scanbot_bringup.core.bag import TYPESTORE, BagRecorder, make_qos
 from scanbot_common import qos
-from scanbot_common.node_utils import JumpAwareTime
+from scanbot_common.node_utils import JumpAwareTime, executor_parameter, spin
 
 DEFAULT_TOPICS = [
     "/tf:tf2_msgs/msg/TFMessage",
@@ -128,22 +127,6 @@ def bag_qos(profile):
                     int(profile.depth), profile.history.name.lower())  # fmt: skip
 
 
-EXECUTORS = ("events", "single_threaded")
-#: the longest a SIGINT waits for the recorder's spin loop to notice it (s)
-SPIN_SLICE_S = 0.2
-
-
-def make_executor(kind: str, context=None):
-    """The executor the recorder spins in (``executor`` parameter)."""
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor(context=context)
-    from rclpy.executors import SingleThreadedExecutor
-
-    return SingleThreadedExecutor(context=context)
-
-
 def message_class(msgtype: str):
     pkg, kind, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
@@ -156,16 +139,12 @@ class RecorderNode(Node):
         self.declare_parameter("topics", DEFAULT_TOPICS)
         self.declare_parameter("segment_s", 1.0)
         self.declare_parameter("compression", "zstd")
-        self.declare_parameter("executor", "events")
         # set by the launcher on a respawn: the first bag stays as it is (crash-safe: its
         # complete segments are listed), the recording goes on in the next free one
         self.declare_parameter("restore_checkpoint", False)
         p = {n: self.get_parameter(n).value for n in ("bag_path", "topics", "segment_s",
-                                                      "compression", "restore_checkpoint",
-                                                      "executor")}  # fmt: skip
-        if p["executor"] not in EXECUTORS:
-            raise ValueError(f"parameter executor: one of {EXECUTORS}, got {p['executor']!r}")
-        self.executor_kind = str(p["executor"])
+                                                      "compression", "restore_checkpoint")}  # fmt: skip
+        self.executor_kind = executor_parameter(self)
         if not p["bag_path"]:
             raise ValueError("parameter bag_path: required (the bag directory to create)")
         path = continuation_path(p["bag_path"]) if p["restore_checkpoint"] else p["bag_path"]
@@ -223,13 +202,7 @@ def main(args=None) -> None:
     node = None
     try:
         node = RecorderNode()
-        executor = make_executor(node.executor_kind)
-        executor.add_node(node)
-        # spin_once in a Python loop, not spin(): the EventsExecutor's spin() stays in C++ and
-        # a SIGINT (the launcher's stop) never reaches Python's handler (seen here: the node
-        # kept running, its bag open); between spin_once calls the handler runs
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_SLICE_S)
+        spin(node, node.executor_kind)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

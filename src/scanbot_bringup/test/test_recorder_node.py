@@ -10,10 +10,11 @@ from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2 import Reader
 
 from scanbot_bringup.core.bag import TYPESTORE
-from scanbot_bringup.recorder_node import EXECUTORS, RecorderNode, make_executor, parse_topic
+from scanbot_bringup.recorder_node import RecorderNode, parse_topic
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.transforms import se2_to_matrix
+from scanbot_common.node_utils import EXECUTORS, make_executor
 
 
 def _spin_then_close(ex, rec, pub_node, done, limit_s=2.0) -> None:

@@ -69,13 +69,59 @@ def declare_config(node: Node, cls, prefix: str = ""):
     return cls(**values)
 
 
+#: the executors a node can spin in (its ``executor`` parameter)
+EXECUTORS = ("events", "single_threaded")
+#: the longest a SIGINT waits for a node's spin loop to notice it (s)
+SPIN_SLICE_S = 0.2
+
+
+def make_executor(kind: str, context=None):
+    """``events``: rclpy's experimental EventsExecutor (Jazzy ≥ 7.1.4), which takes a message
+    for ~130 µs of CPU against the SingleThreadedExecutor's ~500 µs (measured on this machine,
+    raw subscriptions at ~260 messages/s) — every node wakes for /clock at 50 Hz of sim time
+    besides its topics; ``single_threaded``: rclpy's default."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single_threaded":
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"parameter executor: one of {EXECUTORS}, got {kind!r}")
+
+
+def spin(node: Node, kind: str) -> None:
+    """Spin ``node`` in a ``kind`` executor until the context shuts down — in a ``spin_once``
+    loop, not ``spin()``: the EventsExecutor's ``spin()`` stays in C++ and a SIGINT (the
+    launcher's stop) never reaches Python's handler (seen: the node kept running)."""
+    executor = make_executor(kind)
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_SLICE_S)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+
+
+def executor_parameter(node: Node) -> str:
+    """The node's ``executor`` parameter (declared here when the node did not), checked."""
+    if not node.has_parameter("executor"):
+        node.declare_parameter("executor", EXECUTORS[0])
+    kind = str(node.get_parameter("executor").value)
+    if kind not in EXECUTORS:
+        raise ValueError(f"parameter executor: one of {EXECUTORS}, got {kind!r}")
+    return kind
+
+
 def run_node(factory: Callable[[], Node], args=None) -> None:
-    """Init, build the node, spin until Ctrl-C / shutdown, then always destroy and shut down."""
+    """Init, build the node, spin (in the executor its ``executor`` parameter names, the
+    EventsExecutor by default) until Ctrl-C / shutdown, then always destroy and shut down."""
     rclpy.init(args=args)
     node = None
     try:
         node = factory()
-        rclpy.spin(node)
+        spin(node, executor_parameter(node))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
