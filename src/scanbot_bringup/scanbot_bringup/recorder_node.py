@@ -11,9 +11,9 @@ optionally ``"name:pkg/msg/Type@period_s"``: at most one message per period of n
 the newest held back one always written at close, so a map's final state is in the bag),
 Log times are the node clock minus its jumps (``JumpAwareTime``), monotonic when /clock jumps.
 ``segment_s`` (durability granularity: a SIGKILL loses at most this much), ``compression``
-(``zstd`` MCAP chunk compression, the default, or ``none``) and ``executor`` (``events``, the
-default, or ``single_threaded``: ``scanbot_common.node_utils.make_executor``; the recorder takes
-~250 messages per second of sim time, so the executor's cost per message is most of its CPU). Started with
+(``zstd`` MCAP chunk compression, the default, or ``none``). It spins in the executor
+``SCANBOT_EXECUTOR`` names, as every node (``scanbot_common.node_utils.run_node``; it takes ~250
+messages per second of sim time, so the executor's cost per message is most of its CPU). Started with
 ``restore_checkpoint`` (the launcher adds it on a respawn) it records into the next free
 ``<bag_path>.<n>`` instead, leaving the bag of the instance that died as it was. Each topic's ``offered_qos_profiles`` in the
 bag's metadata is the profile its publishers offer (``scanbot_common.qos``; tf2's for /tf and
@@ -32,7 +32,7 @@ from rclpy.node import Node
 
 from scanbot_bringup.core.bag import TYPESTORE, BagRecorder, make_qos
 from scanbot_common import qos
-from scanbot_common.node_utils import JumpAwareTime, executor_parameter, spin
+from scanbot_common.node_utils import JumpAwareTime, executor_kind, spin
 
 DEFAULT_TOPICS = [
     "/tf:tf2_msgs/msg/TFMessage",
@@ -144,7 +144,6 @@ class RecorderNode(Node):
         self.declare_parameter("restore_checkpoint", False)
         p = {n: self.get_parameter(n).value for n in ("bag_path", "topics", "segment_s",
                                                       "compression", "restore_checkpoint")}  # fmt: skip
-        self.executor_kind = executor_parameter(self)
         if not p["bag_path"]:
             raise ValueError("parameter bag_path: required (the bag directory to create)")
         path = continuation_path(p["bag_path"]) if p["restore_checkpoint"] else p["bag_path"]
@@ -198,11 +197,12 @@ class RecorderNode(Node):
 
 
 def main(args=None) -> None:
+    kind = executor_kind()
     rclpy.init(args=args)
     node = None
     try:
         node = RecorderNode()
-        spin(node, node.executor_kind)
+        spin(node, kind)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

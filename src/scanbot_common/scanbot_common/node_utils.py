@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -69,7 +70,7 @@ def declare_config(node: Node, cls, prefix: str = ""):
     return cls(**values)
 
 
-#: the executors a node can spin in (its ``executor`` parameter)
+#: the executors a node can spin in (``SCANBOT_EXECUTOR``)
 EXECUTORS = ("events", "single_threaded")
 #: the longest a SIGINT waits for a node's spin loop to notice it (s)
 SPIN_SLICE_S = 0.2
@@ -88,7 +89,7 @@ def make_executor(kind: str, context=None):
         from rclpy.executors import SingleThreadedExecutor
 
         return SingleThreadedExecutor(context=context)
-    raise ValueError(f"parameter executor: one of {EXECUTORS}, got {kind!r}")
+    raise ValueError(f"executor: one of {EXECUTORS}, got {kind!r}")
 
 
 def spin(node: Node, kind: str) -> None:
@@ -104,24 +105,25 @@ def spin(node: Node, kind: str) -> None:
         executor.shutdown(timeout_sec=1.0)
 
 
-def executor_parameter(node: Node) -> str:
-    """The node's ``executor`` parameter (declared here when the node did not), checked."""
-    if not node.has_parameter("executor"):
-        node.declare_parameter("executor", EXECUTORS[0])
-    kind = str(node.get_parameter("executor").value)
+def executor_kind() -> str:
+    """The executor every node spins in: ``SCANBOT_EXECUTOR`` (``events``, the default, or
+    ``single_threaded``). An environment variable, not a ROS parameter: nodes refuse parameters
+    they do not know (the simulator checks every one, perception refuses changes after start)."""
+    kind = os.environ.get("SCANBOT_EXECUTOR", EXECUTORS[0])
     if kind not in EXECUTORS:
-        raise ValueError(f"parameter executor: one of {EXECUTORS}, got {kind!r}")
+        raise ValueError(f"SCANBOT_EXECUTOR: one of {EXECUTORS}, got {kind!r}")
     return kind
 
 
 def run_node(factory: Callable[[], Node], args=None) -> None:
-    """Init, build the node, spin (in the executor its ``executor`` parameter names, the
-    EventsExecutor by default) until Ctrl-C / shutdown, then always destroy and shut down."""
+    """Init, build the node, spin (in the executor ``SCANBOT_EXECUTOR`` names, the EventsExecutor
+    by default) until Ctrl-C / shutdown, then always destroy and shut down."""
+    kind = executor_kind()  # a bad value fails before the node starts
     rclpy.init(args=args)
     node = None
     try:
         node = factory()
-        spin(node, executor_parameter(node))
+        spin(node, kind)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

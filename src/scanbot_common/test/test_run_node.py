@@ -1,7 +1,8 @@
-"""run_node in each executor: a node spins, takes messages and timers, and a SIGINT — the
+"""run_node in each executor (``SCANBOT_EXECUTOR``): a node spins, takes messages and timers, and a SIGINT — the
 launcher's stop — ends it with ``close()`` called (the EventsExecutor's own ``spin()`` never
 returned on SIGINT: the reason for the spin_once loop)."""
 
+import os
 import signal
 import subprocess
 import sys
@@ -41,7 +42,7 @@ CHILD = textwrap.dedent(
         def close(self):
             print(f"CLOSED ticks>0={self.ticks > 0} got>0={self.got > 0}", flush=True)
 
-    run_node(Echo, ["x", "--ros-args", "-p", "executor:=" + sys.argv[1]])
+    run_node(Echo, ["x"])
     """
 )
 
@@ -57,8 +58,9 @@ def _wait_for(lines: list[str], text: str, timeout_s: float) -> bool:
 
 @pytest.mark.parametrize("executor", EXECUTORS)
 def test_a_node_spins_and_a_sigint_ends_it_with_close_called(executor):
+    env = {**os.environ, "SCANBOT_EXECUTOR": executor}
     proc = subprocess.Popen([sys.executable, "-c", CHILD, executor], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+                            stderr=subprocess.STDOUT, text=True, env=env)  # fmt: skip
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")))
     reader.start()
@@ -76,8 +78,13 @@ def test_a_node_spins_and_a_sigint_ends_it_with_close_called(executor):
     assert any("CLOSED ticks>0=True got>0=True" in ln for ln in lines), lines
 
 
-def test_an_unknown_executor_is_refused():
-    from scanbot_common.node_utils import make_executor
+def test_an_unknown_executor_is_refused(monkeypatch):
+    from scanbot_common.node_utils import executor_kind, make_executor
 
     with pytest.raises(ValueError, match="executor"):
         make_executor("multi")
+    monkeypatch.setenv("SCANBOT_EXECUTOR", "multi")
+    with pytest.raises(ValueError, match="SCANBOT_EXECUTOR"):
+        executor_kind()
+    monkeypatch.delenv("SCANBOT_EXECUTOR")
+    assert executor_kind() == "events"
