@@ -8,6 +8,9 @@ COLCON_FLAGS ?= --symlink-install
 PYTEST_ARGS ?=
 
 SCAN_ARGS ?=
+# the simulator's pace cap for make scan (the scan command's own default is 1.0, real time): in
+# lockstep the graph runs as fast as perception allows, up to this (docs/benchmarks.md)
+SCAN_RTF ?= 3
 
 .PHONY: setup build lint test scan bench fuzz reliability degraded soak killtable clean
 
@@ -28,7 +31,7 @@ test: build lint
 	@scripts/run_tests.sh $(PYTEST_ARGS)
 
 scan: build
-	@source install/setup.bash && python -m scanbot_bringup.cli scan $(SCAN_ARGS)
+	@source install/setup.bash && python -m scanbot_bringup.cli scan --real-time-factor $(SCAN_RTF) $(SCAN_ARGS)
 
 # the node fuzzers at full strength (make test runs them with 40 examples per topic)
 fuzz: build
