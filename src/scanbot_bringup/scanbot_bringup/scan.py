@@ -353,9 +353,13 @@ def main(argv=None) -> int:
 
     # the recorder wrote crash-safe 1 s segments; one file is what Foxglove and mcap open
     print("scan: merging the bag's segments into one MCAP file", flush=True)
+    t0 = time.perf_counter()
     for bag in run_bags(run_dir):
         consolidate_bag(bag)
+    t1 = time.perf_counter()
+    print(f"scan: bag merged in {t1 - t0:.1f} s; computing the metrics", flush=True)
     m = run_metrics(run_dir, a.split, a.seed)
+    print(f"scan: metrics in {time.perf_counter() - t1:.1f} s", flush=True)
     tg, te = m.pop("_trajectories")
     ep = {"episode": run_dir.name, "scene": {"split": a.split, "seed": a.seed},
           "config": {"pose_mode": EVAL_POSE_MODE[a.pose_mode],
