@@ -185,7 +185,7 @@ def start_checkpointing(node: Node, restore: bool, restore_fn: Callable[[], None
 class CheckpointPacer:
     """Calls ``checkpoint_fn`` on a tick unless the last call is too recent for its cost: a
     checkpoint that took t s starts the next one no sooner than t / ``max_share`` s after it
-    began (a 55 MB TSDF that takes 0.75 s to write goes every 15 s at 5 %, not every 5 s; the
+    began (at 5 %, a write that takes t s is followed by the next t / 0.05 s later, not after a fixed 5 s; the
     cost of a checkpoint grows with the map, so a fixed period makes a long scan spend ever
     more of its time writing them — 30 % of slam_fusion's samples in one profiled scan)."""
 
