@@ -38,6 +38,22 @@ def run_bags(run_dir: Path) -> list[Path]:
     return [p for p in [Path(run_dir) / "bag", *extra] if p.is_dir()]
 
 
+def merge_bags(run_dir: Path, log=print) -> int:
+    """Merge every bag of a run into one MCAP file each (``consolidate_bag``); a bag the merge
+    refuses (it would lose messages: a damaged segment) is kept as its segments, which every
+    reader and the metrics read as well, and said so. Returns how many were refused."""
+    from scanbot_bringup.core.bag import consolidate_bag
+
+    refused = 0
+    for bag in run_bags(run_dir):
+        try:
+            consolidate_bag(bag)
+        except RuntimeError as exc:
+            refused += 1
+            log(f"WARNING: bag kept as 1 s segments, not merged: {exc}")
+    return refused
+
+
 #: a ground-truth step longer than this is the simulator's reset putting the robot back at the
 #: start between two scans of one graph (a 0.5 m/s base at 25 Hz moves 2 cm), not travel
 TELEPORT_M = 1.0
@@ -349,13 +365,10 @@ def main(argv=None) -> int:
     if not res.ok:
         print(f"scan FAILED: {res.reason} (every node's log: {run_dir / 'logs'})", file=sys.stderr)
         return 1
-    from scanbot_bringup.core.bag import consolidate_bag
-
     # the recorder wrote crash-safe 1 s segments; one file is what Foxglove and mcap open
     print("scan: merging the bag's segments into one MCAP file", flush=True)
     t0 = time.perf_counter()
-    for bag in run_bags(run_dir):
-        consolidate_bag(bag)
+    merge_bags(run_dir, lambda text: print(f"scan: {text}", file=sys.stderr, flush=True))
     t1 = time.perf_counter()
     print(f"scan: bag merged in {t1 - t0:.1f} s; computing the metrics", flush=True)
     m = run_metrics(run_dir, a.split, a.seed)

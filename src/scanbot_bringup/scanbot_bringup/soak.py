@@ -149,7 +149,6 @@ def scan_row(run_dir: Path, split: str, seed: int, scan: int | None) -> dict:
 
 
 def run_graph(a, run_dir: Path, scans: int, sampler_console) -> bool:
-    from scanbot_bringup.core.bag import consolidate_bag
     from scanbot_bringup.launcher import Launcher
     from scanbot_bringup.scan import build_graph
     from scanbot_common.dds import allocate_domain_id
@@ -165,10 +164,9 @@ def run_graph(a, run_dir: Path, scans: int, sampler_console) -> bool:
         print(f"soak: {run_dir.name} FAILED: {res.reason} (logs: {run_dir / 'logs'})",
               file=sys.stderr)  # fmt: skip
         return False
-    from scanbot_bringup.scan import run_bags
+    from scanbot_bringup.scan import merge_bags
 
-    for bag in run_bags(run_dir):
-        consolidate_bag(bag)
+    merge_bags(run_dir, lambda text: print(f"soak: {text}", file=sys.stderr, flush=True))
     return True
 
 

@@ -123,6 +123,52 @@ def test_consolidate_merges_segments_into_one_mcap_file(tmp_path):
     assert consolidate_bag(bag) == out, "a one-file bag is left as it is"
 
 
+def test_consolidation_keeps_every_message_channel_and_order_of_the_segments(tmp_path):
+    """The merged file holds exactly the segments' messages in time order (a message stamped
+    earlier than the previous segment's last one included), message-less topics too."""
+    bag = tmp_path / "m"
+    clock = FakeClock()
+    with BagRecorder(bag, segment_s=1.0, clock=clock) as rec:
+        rec.add_topic("/odom", "nav_msgs/msg/Odometry")
+        rec.add_topic("/never", "std_msgs/msg/String")
+        for i in range(30):
+            clock.t = i * 0.1
+            rec.write("/odom", 1_000_000_000 + i * 100_000_000, _odom(i))
+        rec.write("/odom", 1_050_000_000, _odom(99))  # late: stamped inside segment 0's span
+        rec.add_topic("/late_topic", "std_msgs/msg/String")  # declared in the last segment only
+    with Reader(bag) as r:
+        before = [(c.topic, ts, bytes(raw)) for c, ts, raw in r.messages()]
+    consolidate_bag(bag)
+    with Reader(bag) as r:
+        after = [(c.topic, ts, bytes(raw)) for c, ts, raw in r.messages()]
+        assert {c.topic for c in r.connections} == {"/odom", "/never", "/late_topic"}
+    # rosbags yields a multi-file bag file by file (the late message after segment 2's); the
+    # merged file is in time order, ties in segment order
+    assert [ts for _, ts, _ in before][20] == 1_050_000_000
+    assert after == sorted(before, key=lambda m: m[1]) and len(after) == 31
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in info["topics_with_message_count"]}  # fmt: skip
+    assert counts == {"/odom": 31, "/never": 0, "/late_topic": 0}
+    assert info["files"][0]["message_count"] == info["message_count"] == 31
+    assert info["starting_time"]["nanoseconds_since_epoch"] == 1_000_000_000
+    assert info["duration"]["nanoseconds"] == 2_900_000_000
+
+
+def test_consolidation_that_would_lose_messages_leaves_the_bag_as_it_was(tmp_path):
+    bag = tmp_path / "x"
+    _three_segments(bag, "/never")
+    meta = bag / "metadata.yaml"
+    text = meta.read_text()
+    info = yaml.safe_load(text)
+    info["rosbag2_bagfile_information"]["message_count"] = 31  # one more than the segments hold
+    meta.write_text(yaml.safe_dump(info, sort_keys=False))
+    files = sorted(p.name for p in bag.iterdir())
+    with pytest.raises(RuntimeError, match="merged 30 messages, the metadata lists 31"):
+        consolidate_bag(bag)
+    assert sorted(p.name for p in bag.iterdir()) == files, "segments kept, nothing half-merged"
+
+
 def test_rejects_unknown_types_topics_and_existing_path(tmp_path):
     rec = BagRecorder(tmp_path / "b")
     with pytest.raises(ValueError, match="not a ROS 2 Jazzy message type"):
@@ -293,3 +339,22 @@ def test_metadata_appended_incrementally_equals_the_whole_document(tmp_path):
     assert meta["duration"]["nanoseconds"] == max(ends) - min(starts)
     assert {t["topic_metadata"]["name"]: t["message_count"]
             for t in meta["topics_with_message_count"]} == {"/odom": 30, "/chatter": 30}  # fmt: skip
+
+
+def test_a_run_whose_bag_the_merge_refuses_keeps_it_as_segments_and_goes_on(tmp_path):
+    """`scan` merges every bag of the run; one it refuses stays segmented (still a valid bag)
+    with a warning, instead of failing the scan after its mission."""
+    from scanbot_bringup.scan import merge_bags
+
+    _three_segments(tmp_path / "bag", "/never")
+    _three_segments(tmp_path / "bag.2", "/never")
+    meta = tmp_path / "bag.2" / "metadata.yaml"
+    info = yaml.safe_load(meta.read_text())
+    info["rosbag2_bagfile_information"]["message_count"] = 29
+    meta.write_text(yaml.safe_dump(info, sort_keys=False))
+    said = []
+    assert merge_bags(tmp_path, said.append) == 1
+    assert sorted(p.name for p in (tmp_path / "bag").iterdir()) == ["bag.mcap", "metadata.yaml"]
+    assert len(list((tmp_path / "bag.2").glob("bag.2_*.mcap"))) == 3
+    assert len(said) == 1 and "not merged" in said[0] and "bag.2" in said[0]
+    assert len(list(read_bag(tmp_path / "bag.2"))) == 30

@@ -36,7 +36,6 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
 
@@ -287,21 +286,25 @@ class _Segment:
         self._fh.close()
 
 
-def _writer(path: Path, compression: str) -> Writer:
-    w = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-    if compression == "zstd":  # chunk-level: the metadata says nothing, readers decompress
-        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-    return w
-
-
 def consolidate_bag(path, compression: str | None = None) -> Path:
     """Merge a closed segmented bag into one MCAP file (``<name>.mcap``), for tools that open a
     single file (Foxglove, ``mcap`` CLI). Ordered to survive an interruption (not kill-tested):
-    the merged file is written aside, moved in, then ``metadata.yaml`` is switched to it atomically, and only then are the segments
-    removed — interrupted at any point, the directory is a valid bag. Returns the MCAP path; a
-    bag that already has one file is left as it is. Topics keep their offered QoS; chunks are
-    compressed with ``compression`` (None: as the recorder compressed them)."""
-    from rosbags.rosbag2 import Reader
+    the merged file is written aside, moved in, then ``metadata.yaml`` is switched to it
+    atomically, and only then are the segments removed — interrupted at any point, the
+    directory is a valid bag. Returns the MCAP path; a bag that already has one file is left as
+    it is. Messages come out in time order (ties in segment order) with every topic's schema and
+    channel metadata (its offered QoS) as the segments hold them; chunks are compressed with
+    ``compression`` (None: as the recorder compressed them). Raises RuntimeError, leaving the
+    bag as it was, when the merged file would not hold exactly the messages the metadata lists.
+
+    Done with the ``mcap`` library record by record, not with rosbags: rosbags parses every
+    segment's channel QoS YAML with a pure-Python parser, 85 % of a 16.5 s merge of a 199-segment
+    scan bag (bench/bench_bag_merge.py, docs/benchmarks.md)."""
+    import heapq
+
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType
+    from mcap.writer import Writer as McapWriter
 
     path = Path(path)
     meta_path = path / "metadata.yaml"
@@ -313,35 +316,97 @@ def consolidate_bag(path, compression: str | None = None) -> Path:
         raise ValueError(f"compression: {compression!r}; choose one of {COMPRESSIONS}")
     if len(files) <= 1:
         return path / files[0] if files else path
+    name = f"{path.name}.mcap"
     work = path / ".merge"
     shutil.rmtree(work, ignore_errors=True)
-    with Reader(path) as reader:
-        writer = _writer(work, compression)
-        writer.open()
-        conns = {}
-        for c in reader.connections:
-            if c.topic not in conns:
-                conns[c.topic] = writer.add_connection(
-                    c.topic, c.msgtype, typestore=TYPESTORE,
-                    offered_qos_profiles=c.ext.offered_qos_profiles,
-                )  # fmt: skip
-        for conn, ts, raw in reader.messages():
-            writer.write(conns[conn.topic], ts, raw)
-        writer.close()
-    merged = yaml.safe_load((work / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    name = f"{path.name}.mcap"
-    os.replace(work / merged["relative_file_paths"][0], path / name)
+    work.mkdir()
+    part = work / name
+    comp = CompressionType.ZSTD if compression == "zstd" else CompressionType.NONE
+    topics_meta = [t["topic_metadata"] for t in info["topics_with_message_count"]]
+    counts = {t["name"]: 0 for t in topics_meta}
+    start_ns, end_ns, total = 0, 0, 0
+    handles = [open(path / f, "rb") for f in files]  # noqa: SIM115 - closed below
+    try:
+        readers = [make_reader(fh) for fh in handles]
+        with open(part, "wb") as out:
+            w = McapWriter(out, compression=comp)
+            w.start(profile="ros2", library="scanbot_bringup.core.bag")
+            schema_ids: dict[tuple, int] = {}
+            chan_ids: dict[str, int] = {}
+            seq: dict[str, int] = {}
+
+            def register(topic, schema_name, schema_data, metadata):
+                key = (schema_name, schema_data)
+                if key not in schema_ids:
+                    schema_ids[key] = w.register_schema(
+                        name=schema_name, encoding="ros2msg", data=schema_data)  # fmt: skip
+                chan_ids[topic] = w.register_channel(
+                    topic=topic, message_encoding="cdr", schema_id=schema_ids[key],
+                    metadata=dict(metadata))  # fmt: skip
+                seq[topic] = 0
+
+            # every channel of every segment (message-less ones too), in order of first
+            # appearance; then any topic of the metadata no segment holds
+            for r in readers:
+                summary = r.get_summary()
+                if summary is None:
+                    raise RuntimeError(f"{r}: a segment without a summary (not closed)")
+                for ch in summary.channels.values():
+                    if ch.topic not in chan_ids:
+                        sc = summary.schemas[ch.schema_id]
+                        register(ch.topic, sc.name, sc.data, ch.metadata)
+            for t in topics_meta:
+                if t["name"] not in chan_ids:
+                    register(t["name"], t["type"],
+                             TYPESTORE.generate_msgdef(t["type"], ros_version=2)[0].encode(),
+                             {"offered_qos_profiles":
+                              _yaml_dump(t.get("offered_qos_profiles") or []).strip()})  # fmt: skip
+
+            def stream(k, reader):
+                for _, channel, message in reader.iter_messages(log_time_order=True):
+                    yield message.log_time, k, channel.topic, message
+
+            # in time order (heapq.merge is stable: ties in segment order), so the first
+            # message's time is the start and the last's the end
+            for log_time, _, topic, m in heapq.merge(
+                *(stream(k, r) for k, r in enumerate(readers)), key=lambda e: e[0]
+            ):
+                w.add_message(chan_ids[topic], log_time=log_time, data=m.data,
+                              publish_time=m.publish_time, sequence=seq[topic])  # fmt: skip
+                seq[topic] += 1
+                counts[topic] = counts.get(topic, 0) + 1
+                start_ns = log_time if total == 0 else start_ns
+                end_ns = log_time
+                total += 1
+            w.finish()
+        if total != info["message_count"]:
+            raise RuntimeError(f"{path}: merged {total} messages, the metadata lists "
+                               f"{info['message_count']}; the segmented bag is left as it was")  # fmt: skip
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)  # nothing half-merged stays behind
+        raise
+    finally:
+        for fh in handles:
+            fh.close()
+    os.replace(part, path / name)
     shutil.rmtree(work)
+    merged = dict(info)
+    merged["duration"] = {"nanoseconds": end_ns - start_ns}
+    merged["starting_time"] = {"nanoseconds_since_epoch": start_ns}
+    merged["message_count"] = total
+    merged["topics_with_message_count"] = [
+        {"topic_metadata": t, "message_count": counts[t["name"]]} for t in topics_meta]  # fmt: skip
     merged["relative_file_paths"] = [name]
-    merged["files"][0]["path"] = name
+    merged["files"] = [{"path": name, "starting_time": {"nanoseconds_since_epoch": start_ns},
+                        "duration": merged["duration"], "message_count": total}]  # fmt: skip
     merged["custom_data"] = {
         **(info.get("custom_data") or {}),
         "consolidated_from": str(len(files)),
         "mcap_chunk_compression": compression,
     }  # rosbag2: string values
-    merged["ros_distro"] = info.get("ros_distro", "jazzy")
+    merged.setdefault("ros_distro", "jazzy")
     tmp = path / "metadata.yaml.tmp"
-    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": merged}, sort_keys=False))
+    tmp.write_text(_yaml_dump({"rosbag2_bagfile_information": merged}))
     os.replace(tmp, meta_path)
     for f in files:
         if f != name:
