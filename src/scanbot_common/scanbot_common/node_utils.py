@@ -93,15 +93,43 @@ def make_executor(kind: str, context=None):
 
 
 def spin(node: Node, kind: str) -> None:
-    """Spin ``node`` in a ``kind`` executor until the context shuts down — in a ``spin_once``
-    loop, not ``spin()``: the EventsExecutor's ``spin()`` stays in C++ and a SIGINT (the
-    launcher's stop) never reaches Python's handler (seen: the node kept running)."""
+    """Spin ``node`` in a ``kind`` executor until the context shuts down or a SIGINT / SIGTERM
+    arrives — in a ``spin_once`` loop, not ``spin()``: the EventsExecutor's ``spin()`` stays in
+    C++ and a SIGINT (the launcher's stop) never reaches Python's handler (seen: the node kept
+    running).
+
+    In the main thread the first of the two signals only sets a flag the loop reads between
+    callbacks, so the callback running when the launcher stops the graph finishes; a second one
+    (the launcher escalating SIGINT → SIGTERM) raises KeyboardInterrupt, so a callback that
+    never returns is still interrupted and ``close()`` runs. Python's default SIGINT
+    handler raised KeyboardInterrupt wherever the node was — seen: inside the recorder's MCAP
+    writer between taking a chunk's data and writing it, which lost the last segment's ~100
+    messages and left its indexes pointing at nothing (the bag merge refused it)."""
+    import signal
+    import threading
+
     executor = make_executor(kind)
     executor.add_node(node)
+    stop: list[int] = []
+
+    def on_signal(signum, _frame):
+        if stop:  # the second one (the launcher escalating): interrupt whatever runs
+            raise KeyboardInterrupt
+        stop.append(signum)
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, on_signal)
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=SPIN_SLICE_S)
     finally:
+        # back to what was there; a handler set outside Python (rclpy's own) reads as None:
+        # then Python's defaults, so a second signal during close() still ends the process
+        defaults = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
+        for sig, handler in previous.items():
+            signal.signal(sig, handler if handler is not None else defaults[sig])
         executor.shutdown(timeout_sec=1.0)
 
 
