@@ -49,6 +49,9 @@ navigator:
       local_path_extra_m: 2.0       #   line at the start + extra (factor 0: no limit)
       goal_path_factor: 3.0         # any goal: aborted when driven + planned > factor ×
       goal_path_extra_m: 10.0       #   its first plan + extra (factor 0: no limit)
+      goal_detour_factor: 0.0       # other goals (ROIs): unreachable when driven + planned >
+      goal_detour_extra_m: 15.0     #   factor × straight line at the start + extra (0: off;
+                                    #   measured, did not pay: docs/navigation.md)
     node:
       map_frame: "map"
       control_rate_hz: 10.0

@@ -202,8 +202,25 @@ class RecoveryConfig:
     #: path: the margin is wide.
     goal_path_factor: float = 3.0
     goal_path_extra_m: float = 10.0
+    #: Every other goal (the global policy's ROIs) is ended as unreachable when the distance
+    #: driven for it plus the planned path exceeds ``goal_detour_factor`` × the straight-line
+    #: distance from where the goal started + ``goal_detour_extra_m`` (factor 0, the default =
+    #: no limit): the local limit's looser twin, **off by default** because it did not pay.
+    #: Built for graph scans of the default house (2026-12-21) that spent their budget on a
+    #: frontier 2.5 m away behind furniture at the outer wall, first planned 27.8 m round the
+    #: house (SC@5 0.844 against 0.877–0.886; the no-progress guard never fired, the first plan
+    #: being the long one). Measured with 4 × + 15 m: in-process on 10 small validation houses
+    #: 3 of 20 episodes changed (±0.011 SC@5; 3 × + 10 m: 6, one by −0.117), and three graph
+    #: scans gave 0.882, 0.838, 0.860 — it refused that goal, but also a room reachable only the
+    #: long way round (docs/results/detour_limit/).
+    goal_detour_factor: float = 0.0
+    goal_detour_extra_m: float = 15.0
 
     def __post_init__(self):
+        _finite_pos("goal_detour_factor", self.goal_detour_factor, allow_zero=True)
+        _finite_pos("goal_detour_extra_m", self.goal_detour_extra_m, allow_zero=True)
+        _check(self.goal_detour_factor == 0 or self.goal_detour_factor >= 1, "goal_detour_factor",
+               "must be 0 (no limit) or ≥ 1", self.goal_detour_factor)  # fmt: skip
         _finite_pos("goal_path_factor", self.goal_path_factor, allow_zero=True)
         _finite_pos("goal_path_extra_m", self.goal_path_extra_m, allow_zero=True)
         _check(self.goal_path_factor == 0 or self.goal_path_factor >= 1, "goal_path_factor",

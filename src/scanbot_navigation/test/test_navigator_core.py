@@ -160,6 +160,7 @@ def test_a_goal_whose_route_keeps_flipping_is_aborted_for_no_progress():
     gt[:2, :] = gt[-2:, :] = gt[:, :2] = gt[:, -2:] = 100
     gt[20:60, 20:60] = 100
     top, bottom = (slice(60, 78), slice(39, 41)), (slice(2, 20), slice(39, 41))
+    # the detour limit off (its default): this is the first-plan guard on its own
     nav = Navigator()
     nav.set_map(GridMap(gt, RES))
     assert nav.set_goal(3.5, 2.0, None, "map", "roi", 0.0).accepted
@@ -185,11 +186,56 @@ def test_a_goal_whose_route_keeps_flipping_is_aborted_for_no_progress():
     assert 20.0 < res.distance_m < 3 * 6.5 + 10 + 1.0, res
 
 
+def _very_long_wall() -> np.ndarray:
+    """6 m × 16 m, a wall at x = 3 m from the bottom to y = 14.8 m: (2, 0.5) → (4, 0.5) is
+    2 m in a straight line and about 30 m round the wall's end."""
+    gt = np.zeros((320, 120), np.int8)
+    gt[:2, :] = gt[-2:, :] = gt[:, :2] = gt[:, -2:] = 100
+    gt[:296, 60:62] = 100
+    return gt
+
+
+def test_a_global_goal_behind_a_wall_with_a_very_long_way_round_is_unreachable():
+    """A graph scan's ROI 2.5 m away behind the outer wall was first planned 27.8 m round the
+    house through unknown space and driven until the budget was spent (2026-12-21). Off by
+    default (it did not pay, docs/navigation.md): on here at the values it was measured with."""
+    limited = NavigatorConfig(recovery=RecoveryConfig(goal_detour_factor=4.0,
+                                                      goal_detour_extra_m=15.0))  # fmt: skip
+    gt = _very_long_wall()
+    nav = Navigator(limited)
+    nav.set_map(GridMap(gt, RES))
+    assert nav.set_goal(4.0, 0.5, None, "map", "roi", 0.0).accepted
+    res, _ = drive(nav, gt >= 50, 2.0, 0.5, 0.0)
+    # limit 4 × 2 m + 15 m = 23 m < the ~30 m path: refused before driving
+    assert res.status == "unreachable" and "path too long for its distance" in res.reason, res
+    assert res.distance_m < 0.1
+    # unknown at first: the straight path is driven until the wall shows, then given up — by
+    # the first-plan guard here (its 2 m first plan: 3 × 2 + 10 m), the detour limit's twin
+    known = np.full_like(gt, -1)
+    nav = Navigator(limited)
+    nav.set_map(GridMap(known, RES))
+    nav.set_goal(4.0, 0.5, None, "map", "roi", 0.0)
+    res, collisions = drive(nav, gt >= 50, 2.0, 0.5, 0.0, on_step=revealer(gt, known, 0.8))
+    assert res.status in ("unreachable", "aborted"), res
+    assert res.reason.startswith(("path too long for its distance", "no progress")), res
+    assert 0.05 < res.distance_m < 23.0 and collisions == 0, res
+    # without the limit (the default) the way round is driven
+    nav = Navigator()
+    nav.set_map(GridMap(gt, RES))
+    nav.set_goal(4.0, 0.5, None, "map", "roi", 0.0)
+    res, collisions = drive(nav, gt >= 50, 2.0, 0.5, 0.0, t_max=600.0)
+    assert res.status == "succeeded" and res.distance_m > 28.0 and collisions == 0, res
+
+
 def test_local_path_limit_is_validated():
     for bad in ({"local_path_factor": 0.5}, {"local_path_factor": -1.0},
                 {"local_path_extra_m": -1.0}, {"local_path_factor": float("nan")},
                 {"goal_path_factor": 0.5}, {"goal_path_extra_m": float("inf")}):  # fmt: skip
         with pytest.raises(ValueError, match="_path_"):
+            RecoveryConfig(**bad)
+    for bad in ({"goal_detour_factor": 0.9}, {"goal_detour_factor": float("nan")},
+                {"goal_detour_extra_m": -0.1}):  # fmt: skip
+        with pytest.raises(ValueError, match="goal_detour_"):
             RecoveryConfig(**bad)
 
 

@@ -90,8 +90,9 @@ class _Goal:
     history: deque = field(default_factory=deque)
     phase: str = "plan"
     narrow: bool = False  # planned with the narrow-passage margin (RecoveryConfig)
-    #: the most a local goal's driven distance + planned path may reach (inf: no limit), set
-    #: at its first step from where the robot then is (RecoveryConfig.local_path_factor)
+    #: the most the goal's driven distance + planned path may reach (inf: no limit), set at
+    #: its first step from where the robot then is (RecoveryConfig.local_path_factor for local
+    #: goals, goal_detour_factor for the others)
     path_limit_m: float | None = None
     #: the length of the goal's first planned path (RecoveryConfig.goal_path_factor)
     first_path_m: float | None = None
@@ -219,9 +220,12 @@ class Navigator:
         rcfg = self.cfg.recovery
         if g.path_limit_m is None:
             g.path_limit_m = math.inf
-            if rcfg.local_path_factor > 0 and g.source == rcfg.local_goal_source:
-                d0 = math.hypot(g.x - x, g.y - y)
-                g.path_limit_m = rcfg.local_path_factor * d0 + rcfg.local_path_extra_m
+            d0 = math.hypot(g.x - x, g.y - y)
+            if g.source == rcfg.local_goal_source:
+                if rcfg.local_path_factor > 0:
+                    g.path_limit_m = rcfg.local_path_factor * d0 + rcfg.local_path_extra_m
+            elif rcfg.goal_detour_factor > 0:
+                g.path_limit_m = rcfg.goal_detour_factor * d0 + rcfg.goal_detour_extra_m
         if rcfg.goal_timeout_s > 0 and t_s - g.t0 > rcfg.goal_timeout_s:
             return StepOutput(stop, results=[self._finish(ABORTED, "goal timeout", t_s, (x, y))])
         cm = self.costmap
@@ -287,8 +291,9 @@ class Navigator:
             if g.first_path_m is None:
                 g.first_path_m = path_m
             if g.distance_m + path_m > g.path_limit_m:
+                kind = "a local goal" if g.source == rcfg.local_goal_source else "its distance"
                 return StepOutput(stop, results=[self._finish(UNREACHABLE,
-                    f"path too long for a local goal: {g.distance_m:.1f} m driven + "
+                    f"path too long for {kind}: {g.distance_m:.1f} m driven + "
                     f"{path_m:.1f} m planned > {g.path_limit_m:.1f} m", t_s, (x, y))])  # fmt: skip
             limit = rcfg.goal_path_factor * g.first_path_m + rcfg.goal_path_extra_m
             if rcfg.goal_path_factor > 0 and g.distance_m + path_m > limit:
