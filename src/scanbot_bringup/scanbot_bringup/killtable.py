@@ -71,7 +71,8 @@ def parse_log(log: str, node: str) -> dict:
 def scan_command(run_dir: Path, a) -> list[str]:
     return [sys.executable, "-m", "scanbot_bringup.cli", "scan", "--out", str(run_dir),
             "--split", a.split, "--seed", str(a.seed), "--max-distance-m", str(a.max_distance_m),
-            "--timeout-s", str(a.timeout_s), "--console", "plain"]  # fmt: skip
+            "--timeout-s", str(a.timeout_s), "--console", "plain",
+            "--real-time-factor", str(a.real_time_factor)]  # fmt: skip
 
 
 def run_case(run_dir: Path, a, node: str | None) -> dict:
@@ -152,6 +153,8 @@ def main(argv=None) -> int:
     p.add_argument("--at-m", type=float, default=15.0, help="kill once the mission drove this")
     p.add_argument("--nodes", default=",".join(RESPAWNED))
     p.add_argument("--timeout-s", type=float, default=2400.0, help="per scan (wall clock)")
+    p.add_argument("--real-time-factor", type=float, default=1.0,
+                   help="the simulator's pace cap for every scan of the table (as scan's)")  # fmt: skip
     p.add_argument("--rescore", action="store_true",
                    help="recompute every row's metrics from its run directory, run nothing")  # fmt: skip
     a = p.parse_args(argv)

@@ -76,3 +76,15 @@ def test_the_log_says_what_the_restart_did():
     assert parse_log(log.split("\n")[0], "quality_map")["goals_reissued"] == 0, (
         "not a mission line"
     )
+
+
+def test_every_scan_of_the_table_runs_at_the_requested_pace(tmp_path):
+    from types import SimpleNamespace
+
+    from scanbot_bringup.killtable import scan_command
+
+    a = SimpleNamespace(split="small", seed=100000, max_distance_m=60.0, timeout_s=2400.0,
+                        real_time_factor=3.0)  # fmt: skip
+    cmd = scan_command(tmp_path / "run", a)
+    assert cmd[cmd.index("--real-time-factor") + 1] == "3.0"
+    assert cmd[cmd.index("--out") + 1] == str(tmp_path / "run")
