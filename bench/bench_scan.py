@@ -8,7 +8,7 @@ per node its CPU seconds and share of the mission's wall time — which node the
 recorded: figures taken while other jobs run are not the machine's best.
 
 Run: ``source install/setup.bash && python bench/bench_scan.py [--seed 100000]
-[--real-time-factor 1.0] [--profile DIR]`` (the sim's pace cap, as ``scan --real-time-factor``;
+[--real-time-factor 1.0] [--profile DIR] [--keep DIR]`` (the sim's pace cap, as ``scan --real-time-factor``;
 in lockstep the graph runs at most this fast). ``--profile DIR`` attaches ``py-spy record``
 (``pip install py-spy==0.4.3``; not a dependency) to every node as it starts and writes its
 collapsed stacks to ``DIR/<node>.txt`` and the functions that cost each node most to
@@ -90,13 +90,16 @@ def main() -> None:
     ap.add_argument("--profile", type=Path, default=None,
                     help="py-spy every node into this folder (needs py-spy)")  # fmt: skip
     ap.add_argument("--rate", type=int, default=50, help="py-spy samples per second")
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="run the scan into this directory and keep it (default: a temporary "
+                         "one, removed)")  # fmt: skip
     args = ap.parse_args()
     spies: dict[str, subprocess.Popen] = {}
     if args.profile is not None:
         args.profile.mkdir(parents=True, exist_ok=True)
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
-        run = Path(tmp) / "run"
+        run = args.keep if args.keep is not None else Path(tmp) / "run"
         cmd = [sys.executable, "-m", "scanbot_bringup.cli", "scan", "--out", str(run),
                "--seed", str(args.seed), "--console", "plain"]  # fmt: skip
         if args.real_time_factor is not None:
