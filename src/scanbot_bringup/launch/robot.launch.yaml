@@ -64,12 +64,14 @@ launch:
     name: global_policy
     param:
     - {from: "$(find-pkg-share scanbot_global_planner)/config/global_policy.yaml"}
+    - {name: output_dir, value: $(var run_dir)}
 - node:
     pkg: scanbot_local_planner
     exec: local_policy
     name: local_policy
     param:
     - {from: "$(find-pkg-share scanbot_local_planner)/config/local_policy.yaml"}
+    - {name: output_dir, value: $(var run_dir)}
 - node:
     pkg: scanbot_bringup
     exec: recorder

@@ -124,6 +124,7 @@ launch:
     respawn: true        # restarted when it dies (perception resumes its checkpoint)
     param:
     - {from: "$(find-pkg-share scanbot_global_planner)/config/global_policy.yaml"}
+    - {name: output_dir, value: $(var run_dir)}
     - {name: policy, value: $(var global_policy)}
     - {name: model_path, value: $(var model_path)}
     - {name: decisions_dir, value: $(var run_dir)/decisions}
@@ -134,6 +135,7 @@ launch:
     respawn: true        # restarted when it dies (perception resumes its checkpoint)
     param:
     - {from: "$(find-pkg-share scanbot_local_planner)/config/local_policy.yaml"}
+    - {name: output_dir, value: $(var run_dir)}
     - {name: policy, value: $(var local_policy)}
     - {name: model_path, value: $(var local_model_path)}
 - node:

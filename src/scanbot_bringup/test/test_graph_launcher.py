@@ -272,7 +272,9 @@ def test_sim_graph_passes_the_local_policy_choice_to_its_node():
     g = load_graph(share / "launch" / "sim.launch.yaml",
                    {"run_dir": "/tmp/x", "local_policy": "learned", "local_model_path": "/m"})  # fmt: skip
     node = next(n for n in g.nodes if n.name == "local_policy")
-    assert dict(node.params) == {"policy": "learned", "model_path": "/m"}
+    assert dict(node.params) == {"policy": "learned", "model_path": "/m", "output_dir": "/tmp/x"}
+    planner = next(n for n in g.nodes if n.name == "global_policy")
+    assert dict(planner.params)["output_dir"] == "/tmp/x"  # both planners checkpoint their memory
     default = load_graph(share / "launch" / "sim.launch.yaml", {"run_dir": "/tmp/x"})
     node = next(n for n in default.nodes if n.name == "local_policy")
     assert dict(node.params)["policy"] == "greedy"

@@ -12,6 +12,8 @@ global_policy:
     markers_topic: /scanbot/markers
     pose_timeout_s: 2.0
     decisions_dir: ""        # record every decision (observation + answer) here; "" = off
+    output_dir: ""           # run dir: the node's memory -> checkpoint/global_policy.json ("" = none)
+    restore_checkpoint: false # start from that memory (the launcher sets it on a respawn)
     frontier.potential_scale: 12.0   # tuned on validation seeds (docs/results/frontier_tuning.md)
     frontier.gain_scale: 1.0
     frontier.min_frontier_size_m: 0.5

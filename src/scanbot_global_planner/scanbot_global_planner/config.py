@@ -29,6 +29,14 @@ class GlobalPolicyNodeConfig:
     """When set, every ``~/select`` answer is recorded there with the observation it was made
     on (``NNNN.npz``, :mod:`scanbot_global_planner.core.decision_record`; the sim launch sets
     ``<run_dir>/decisions``); "" = nothing written."""
+    output_dir: str = ""
+    """The run directory: after every decision the node's memory — the policy's (visited ROIs,
+    the learned policy's recurrent state, the random policy's generator), the failed goals it
+    was told of and its decision count — is written atomically to
+    ``<output_dir>/checkpoint/global_policy.json`` ('' = not written)."""
+    restore_checkpoint: bool = False
+    """Start with that memory (the launcher sets it when it respawns the node: a restarted
+    policy must not send visited ROIs again, nor overwrite the decision records)."""
 
     def __post_init__(self):
         if self.policy not in POLICIES:

@@ -23,6 +23,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
+from scanbot_common.core.policy_memory import JsonCheckpoint, float_rows
 from scanbot_common.core.select_protocol import (
     GLOBAL_NO_QUALITY_MAP,
     GLOBAL_NOT_READY,
@@ -99,7 +100,49 @@ class GlobalPolicyNode(Node):
         self.create_service(Trigger, "~/select", self._on_select)
         add_reset_service(self, self.reset_scan)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.memory_file = JsonCheckpoint(c.output_dir, "global_policy.json")
+        if c.restore_checkpoint:
+            self._restore()
         self.get_logger().info(f"global policy '{c.policy}' ready on {self.get_name()}/select")
+
+    # ------------------------------------------------------------------ checkpoint
+
+    def checkpoint(self) -> bool:
+        """Write the node's memory (after every decision); False when there is no
+        ``output_dir`` or the write failed (logged, the node goes on)."""
+        try:
+            return self.memory_file.write({
+                "policy": self.cfg.policy, "selected": self.selected,
+                "decisions": self.decisions, "failed": [list(f) for f in self.failed],
+                "memory": self.policy.memory(),
+            })  # fmt: skip
+        except (OSError, ValueError) as exc:
+            self.get_logger().error(f"checkpoint failed: {exc}", throttle_duration_sec=30.0)
+            return False
+
+    def _restore(self) -> None:
+        """Resume the memory of the run directory's checkpoint, if there is a usable one."""
+        try:
+            data = self.memory_file.read()
+            if data is None:
+                return
+            if data.get("policy") != self.cfg.policy:
+                raise ValueError(f"written by policy {data.get('policy')!r}, this node runs "
+                                 f"{self.cfg.policy!r}")  # fmt: skip
+            failed = float_rows(data, "failed", 2)
+            counts = [data.get(k) for k in ("selected", "decisions")]
+            if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in counts):
+                raise ValueError(f"selected / decisions must be counts ≥ 0, got {counts}")
+            self.policy.restore_memory(data.get("memory"))
+        except (OSError, ValueError, TypeError) as exc:
+            self.get_logger().warning(f"checkpoint {self.memory_file.path} not restored: {exc}; "
+                                      "starting with no memory")  # fmt: skip
+            self.policy.reset(self.cfg.seed)
+            return
+        self.failed = failed
+        self.selected, self.decisions = counts
+        self.get_logger().info(f"restored the policy's memory from {self.memory_file.path} "
+                               f"({self.decisions} decisions, {len(failed)} failed goals)")  # fmt: skip
 
     def reset_scan(self) -> str:
         """``~/reset``: the next scan of the run — the policy reset with its seed (visited ROIs,
@@ -110,6 +153,7 @@ class GlobalPolicyNode(Node):
         self.failed = []
         self.selected = 0
         self.last = "idle"
+        self.checkpoint()  # the reset memory, with the decision count that goes on
         return f"policy '{self.cfg.policy}' reset"
 
     def _now_s(self) -> float:
@@ -180,6 +224,7 @@ class GlobalPolicyNode(Node):
                                        f"{goal.xy_m[1]:.2f}) from ({x:.2f}, {y:.2f}): "
                                        f"{response.message}")  # fmt: skip
             self._record(obs, response, visited)
+            self.checkpoint()
         self.last = response.message
         return response
 

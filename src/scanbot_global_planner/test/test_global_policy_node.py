@@ -160,3 +160,95 @@ def test_learned_policy_node_answers_from_the_published_maps(rclpy_context):
     ex.shutdown()
     node.destroy_node()
     peer.destroy_node()
+
+
+def _ready_node(rclpy_context, overrides, occ):
+    """A global_policy node with ``overrides`` fed the grid ``occ`` (0.1 m cells at the
+    origin) and a pose at (2, 2) by a peer; (node, peer, executor, select client, results)."""
+    node = GlobalPolicyNode(context=rclpy_context, parameter_overrides=overrides)
+    peer = rclpy.create_node("peer", context=rclpy_context)
+    grid_pub = peer.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
+    pose_pub = peer.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
+    res_pub = peer.create_publisher(String, "/scanbot/navigation_result", qos.COMMAND)
+    client = peer.create_client(Trigger, "/global_policy/select")
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(peer)
+    assert client.wait_for_service(timeout_sec=10.0)
+    grid_pub.publish(cv.grid_to_occupancy(GridMap(occ, 0.1, (0.0, 0.0))))
+    end = time.monotonic() + 10
+    while (node.grid is None or node.pose is None) and time.monotonic() < end:
+        pose_pub.publish(
+            cv.transform_to_odometry(se2_to_matrix(2.0, 2.0, 0.0), "map", "base_link")
+        )
+        ex.spin_once(timeout_sec=0.05)
+    return node, peer, ex, client, res_pub
+
+
+def test_a_respawned_node_resumes_its_memory_and_decision_records(rclpy_context, tmp_path):
+    """A restarted frontier node (restore_checkpoint, as the launcher adds on a respawn) goes
+    on where the dead one stopped: the visited ROI and the failed goal are not offered again,
+    the decision records are not overwritten; a fresh start ignores the checkpoint."""
+    occ = np.zeros((40, 40), np.int8)
+    occ[:, :2] = -1  # a frontier along the left edge
+    occ[:2, 20:] = -1  # and one along the bottom
+    records = tmp_path / "decisions"
+    base = [Parameter("output_dir", value=str(tmp_path)),
+            Parameter("decisions_dir", value=str(records))]  # fmt: skip
+    node, peer, ex, client, res_pub = _ready_node(rclpy_context, base, occ)
+    first = json.loads(_call(ex, client).message)
+    res_pub.publish(String(data=json.dumps(
+        {"source": "roi", "status": "unreachable", "goal_xy": [first["x"], first["y"]]})))  # fmt: skip
+    end = time.monotonic() + 5
+    while not node.failed and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    second = json.loads(_call(ex, client).message)
+    assert (second["x"], second["y"]) != (first["x"], first["y"])
+    want = _call(ex, client)  # what the node would answer next
+    ex.shutdown()
+    node.destroy_node()
+    peer.destroy_node()
+    saved = json.loads((tmp_path / "checkpoint" / "global_policy.json").read_text())
+    assert saved["decisions"] == 3 and saved["failed"] == [[first["x"], first["y"]]]
+    assert len(saved["memory"]["visited"]) == 2 + int(want.success)
+
+    # restart: restore the checkpoint as it was after the second decision
+    saved["decisions"], saved["selected"] = 2, 2
+    saved["memory"]["visited"] = saved["memory"]["visited"][:2]
+    (tmp_path / "checkpoint" / "global_policy.json").write_text(json.dumps(saved))
+    restart = [*base, Parameter("restore_checkpoint", value=True)]
+    node, peer, ex, client, _ = _ready_node(rclpy_context, restart, occ)
+    assert node.failed == [(first["x"], first["y"])] and node.decisions == 2
+    got = _call(ex, client)
+    assert (got.success, got.message) == (want.success, want.message)
+    assert sorted(p.name for p in records.iterdir()) == ["0000.npz", "0001.npz", "0002.npz"]
+    ex.shutdown()
+    node.destroy_node()
+    peer.destroy_node()
+
+    # a fresh start (no restore) begins again: the first ROI is offered first
+    node, peer, ex, client, _ = _ready_node(rclpy_context, base, occ)
+    assert json.loads(_call(ex, client).message)["x"] == first["x"]
+    ex.shutdown()
+    node.destroy_node()
+    peer.destroy_node()
+
+
+def test_a_malformed_or_foreign_checkpoint_is_refused(rclpy_context, tmp_path):
+    ck = tmp_path / "checkpoint" / "global_policy.json"
+    ck.parent.mkdir()
+    restart = [Parameter("output_dir", value=str(tmp_path)),
+               Parameter("restore_checkpoint", value=True)]  # fmt: skip
+    good = {"policy": "frontier", "selected": 1, "decisions": 1, "failed": [],
+            "memory": {"visited": [[1.0, 2.0]]}}  # fmt: skip
+    for bad in ("[]", json.dumps({**good, "policy": "random"}),
+                json.dumps({**good, "decisions": -1}), json.dumps({**good, "failed": [[1.0]]}),
+                json.dumps({**good, "memory": {"visited": [[1.0, "x"]]}})):  # fmt: skip
+        ck.write_text(bad)
+        node = GlobalPolicyNode(context=rclpy_context, parameter_overrides=restart)
+        assert node.policy.visited == [] and node.decisions == 0 and node.failed == []
+        node.destroy_node()
+    ck.write_text(json.dumps(good))
+    node = GlobalPolicyNode(context=rclpy_context, parameter_overrides=restart)
+    assert node.policy.visited == [(1.0, 2.0)] and node.decisions == 1
+    node.destroy_node()

@@ -222,3 +222,38 @@ def test_a_network_with_more_features_starts_as_the_one_it_is_initialised_from(e
     # a scorer of another shape cannot be initialised from it
     with pytest.raises(ValueError, match="scorer"):
         init_from(RankNet(NetConfig(scorer_hidden=64)), old)
+
+
+def test_policy_memory_round_trips_for_every_global_policy():
+    """What the global_policy node checkpoints for a respawn: restored, the policy answers the
+    next observation as the original would; malformed memory is refused by name."""
+    import json
+
+    from scanbot_global_planner.core.frontier import FrontierPolicy
+    from scanbot_global_planner.core.random_roi import RandomRoiPolicy
+
+    f = FrontierPolicy()
+    f.visited = [(1.0, 2.0), (3.0, 4.5)]
+    g = FrontierPolicy()
+    g.restore_memory(json.loads(json.dumps(f.memory())))
+    assert g.visited == f.visited
+    r = RandomRoiPolicy(seed=7)
+    r.rng.uniform(size=5)
+    s = RandomRoiPolicy(seed=0)
+    s.restore_memory(json.loads(json.dumps(r.memory())))
+    assert s.rng.uniform() == r.rng.uniform()
+    torch.manual_seed(0)
+    a = LearnedPolicy(RankNet(NetConfig()), LearnedConfig(), seed=3)
+    a.visited, a.previous_goal = [(1.0, 1.0)], (1.0, 1.0)
+    a.h = torch.randn_like(a.h)
+    torch.rand(3, generator=a.rng)
+    b = LearnedPolicy(a.net, LearnedConfig(), seed=0)
+    b.restore_memory(json.loads(json.dumps(a.memory())))
+    assert b.visited == a.visited and b.previous_goal == a.previous_goal
+    assert torch.equal(b.h, a.h)
+    assert torch.equal(torch.rand(4, generator=b.rng), torch.rand(4, generator=a.rng))
+    for bad, name in (({"visited": [[1.0]]}, "visited"), ({"rng": {}}, "rng")):
+        with pytest.raises(ValueError, match=name):
+            (f if name == "visited" else s).restore_memory(bad)
+    with pytest.raises(ValueError, match="h"):
+        b.restore_memory({**a.memory(), "h": [0.0] * 3})

@@ -10,6 +10,8 @@ local_policy:
     nbv_goal_topic: /scanbot/nbv_goal
     markers_topic: /scanbot/markers
     pose_timeout_s: 2.0
+    output_dir: ""            # run dir: the memory of taken views -> checkpoint/local_policy.json ("" = none)
+    restore_checkpoint: false # start from that memory (the launcher sets it on a respawn)
     greedy.k_objects: 3
     greedy.n_views: 8
     greedy.roi_radius_m: 4.0

@@ -23,6 +23,13 @@ class LocalPolicyNodeConfig:
     nbv_goal_topic: str = "/scanbot/nbv_goal"
     markers_topic: str = "/scanbot/markers"
     pose_timeout_s: float = 2.0
+    output_dir: str = ""
+    """The run directory: after every decision the policy's memory (the views taken so far,
+    which the greedy policy never takes again, and the learned one's view history) is written
+    atomically to ``<output_dir>/checkpoint/local_policy.json`` ('' = not written)."""
+    restore_checkpoint: bool = False
+    """Start with that memory (the launcher sets it when it respawns the node: a restarted
+    policy must not send the views it had already sent)."""
 
     def __post_init__(self):
         if self.policy not in POLICIES:

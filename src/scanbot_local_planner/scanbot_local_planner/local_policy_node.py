@@ -27,6 +27,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from scanbot_common import conversions as cv
 from scanbot_common import qos
+from scanbot_common.core.policy_memory import JsonCheckpoint
 from scanbot_common.core.select_protocol import LOCAL_NOT_READY, LOCAL_POSE_STALE
 from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix
 from scanbot_common.node_utils import (
@@ -87,15 +88,52 @@ class LocalPolicyNode(Node):
         self.create_service(Trigger, "~/select", self._on_select)
         add_reset_service(self, self.reset_scan)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.memory_file = JsonCheckpoint(c.output_dir, "local_policy.json")
+        if c.restore_checkpoint:
+            self._restore()
+
+    # ------------------------------------------------------------------ checkpoint
+
+    def checkpoint(self) -> bool:
+        """Write the policy's memory (a few hundred bytes: after every decision); False when
+        there is no ``output_dir`` or the write failed (logged, the node goes on)."""
+        try:
+            return self.memory_file.write({"policy": self.cfg.policy, "selected": self.selected,
+                                           "memory": self.policy.memory()})  # fmt: skip
+        except (OSError, ValueError) as exc:
+            self.get_logger().error(f"checkpoint failed: {exc}", throttle_duration_sec=30.0)
+            return False
+
+    def _restore(self) -> None:
+        """Resume the memory of the run directory's checkpoint, if there is a usable one."""
+        try:
+            data = self.memory_file.read()
+            if data is None:
+                return
+            if data.get("policy") != self.cfg.policy:
+                raise ValueError(f"written by policy {data.get('policy')!r}, this node runs "
+                                 f"{self.cfg.policy!r}")  # fmt: skip
+            self.policy.restore_memory(data.get("memory"))
+            self.selected = int(data.get("selected", 0))
+        except (OSError, ValueError, TypeError) as exc:
+            self.get_logger().warning(f"checkpoint {self.memory_file.path} not restored: {exc}; "
+                                      "starting with no memory of taken views")  # fmt: skip
+            self.policy.reset(0)
+            self.selected = 0
+            return
+        self.get_logger().info(f"restored the policy's memory from {self.memory_file.path} "
+                               f"({self.selected} views selected before)")  # fmt: skip
 
     def reset_scan(self) -> str:
-        """``~/reset``: the next scan of the run — the policy's memory of taken views cleared,
-        the map, object map, pose and ROI forgotten until new ones come."""
+        """``~/reset``: the next scan of the run — the policy's memory of taken views cleared
+        (and its checkpoint deleted), the map, object map, pose and ROI forgotten until new
+        ones come."""
         self.policy.reset(0)  # both policies are deterministic: only their memory is cleared
         self.grid = self.pose = self.pose_time_s = self.roi = None
         self.objects = ObjectMapView(np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0))
         self.selected = 0
         self.last = "idle"
+        self.memory_file.delete()
         return f"policy '{self.cfg.policy}' reset"
 
     def _now_s(self) -> float:
@@ -159,6 +197,7 @@ class LocalPolicyNode(Node):
                 self.goal_pub.publish(cv.transform_to_pose_stamped(
                     se2_to_matrix(x, y, yaw), self.cfg.map_frame, stamp))  # fmt: skip
                 self.selected += 1
+                self.checkpoint()
                 response.success = True
                 response.message = json.dumps({"x": x, "y": y, "yaw": yaw,
                                                "objects": list(d.selected_objects), **d.info})  # fmt: skip

@@ -1,5 +1,6 @@
 """Greedy NBV on a box seen from one side: selection, feasibility, gain, STOP."""
 
+import json
 import math
 
 import numpy as np
@@ -117,3 +118,26 @@ def test_a_view_is_not_taken_twice():
     assert any(c.why_infeasible == "taken before" for c in second.candidates)
     policy.reset(0)
     assert policy.select(obs).view == first
+
+
+def test_a_restored_memory_keeps_a_view_from_being_taken_twice():
+    """A restarted node restores ``memory()``: the new instance goes on as the old one would
+    have (the kill table's restarted greedy planner re-sent views it had already sent)."""
+    obs = LocalObservation(_map_seen_from_front(), _free_grid(), (0.0, 0.0, 0.0), (2.3, 0.0))
+    old = GreedyNbvPolicy()
+    first = old.select(obs).view
+    saved = json.loads(json.dumps(old.memory()))  # what the node writes and reads back
+    expected = old.select(obs).view
+    new = GreedyNbvPolicy()
+    new.restore_memory(saved)
+    assert new.select(obs).view == expected != first
+    assert GreedyNbvPolicy().select(obs).view == first  # without the memory: sent again
+
+
+@pytest.mark.parametrize("memory", [None, {}, {"taken": "x"}, {"taken": [[1.0, 2.0]]},
+                                    {"taken": [[1.0, float("nan"), 0.0]]},
+                                    {"taken": [[1.0, True, 0.0]]}])  # fmt: skip
+def test_a_malformed_memory_is_refused_by_name(memory):
+    policy = GreedyNbvPolicy()
+    with pytest.raises(ValueError, match="taken"):
+        policy.restore_memory(memory)

@@ -247,3 +247,20 @@ def test_reset_gives_the_same_noisy_start_state_whatever_ran_before():
         assert np.array_equal(b.object_map.keys[: b.object_map.size], keys_a)
     finally:
         e.close()
+
+
+def test_learned_policy_memory_round_trips_history_and_taken_views():
+    """What the node checkpoints for a respawn: the view history the observation stacks and
+    the core's taken views, restored exactly; a malformed history is refused by name."""
+    import json
+
+    from scanbot_local_planner.core.learned_nbv import LearnedNbvConfig, LearnedNbvPolicy, LocalNet
+
+    a = LearnedNbvPolicy(LocalNet(), LearnedNbvConfig())
+    a.history = [(1.0, 2.0, 0.5), (1.5, 2.0, -0.5)]
+    a.core.taken = list(a.history)
+    b = LearnedNbvPolicy(LocalNet(), LearnedNbvConfig())
+    b.restore_memory(json.loads(json.dumps(a.memory())))
+    assert b.history == a.history and b.core.taken == a.core.taken
+    with pytest.raises(ValueError, match="history"):
+        b.restore_memory({"history": [[1.0]], "taken": []})

@@ -178,3 +178,98 @@ def test_learned_policy_node_answers_like_the_core(rclpy_context, tmp_path):
     ex.shutdown()
     node.destroy_node()
     peer.destroy_node()
+
+
+def _selecting_node(rclpy_context, overrides):
+    """A local_policy node with ``overrides`` and a peer feeding it the box scene of the tests
+    above; returns (node, peer, executor, select client) once the node has every input."""
+    node = LocalPolicyNode(context=rclpy_context, parameter_overrides=overrides)
+    peer = rclpy.create_node("peer", context=rclpy_context)
+    grid_pub = peer.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
+    obj_pub = peer.create_publisher(PointCloud2, "/scanbot/object_map", qos.LATCHED)
+    pose_pub = peer.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
+    roi_pub = peer.create_publisher(PoseStamped, "/scanbot/roi_goal", qos.COMMAND)
+    client = peer.create_client(Trigger, "/local_policy/select")
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(peer)
+    assert client.wait_for_service(timeout_sec=10.0)
+    occ = np.zeros((200, 200), np.int8)
+    grid = GridMap(occ, 0.05, (-5.0, -5.0))
+    rc = grid.world_to_cell(np.array([[2.0, -0.3], [2.6, 0.3]]))
+    occ[rc[0, 0] : rc[1, 0] + 1, rc[0, 1] : rc[1, 1] + 1] = 100
+    grid_pub.publish(cv.grid_to_occupancy(grid))
+    obj_pub.publish(_object_cloud())
+    end = time.monotonic() + 10
+    while (
+        node.grid is None or node.objects.size == 0 or node.roi is None
+    ) and time.monotonic() < end:
+        pose_pub.publish(
+            cv.transform_to_odometry(se2_to_matrix(0.0, 0.0, 0.0), "map", "base_link")
+        )
+        roi_pub.publish(cv.transform_to_pose_stamped(se2_to_matrix(2.3, 0.0, 0.0), "map"))
+        ex.spin_once(timeout_sec=0.05)
+    return node, peer, ex, client
+
+
+def _close(node, peer, ex):
+    ex.shutdown()
+    node.destroy_node()
+    peer.destroy_node()
+
+
+def _view(resp):
+    assert resp.success, resp.message
+    v = json.loads(resp.message)
+    return (v["x"], v["y"], v["yaw"])
+
+
+def test_a_respawned_node_resumes_its_memory_of_taken_views(rclpy_context, tmp_path):
+    """Found by the kill table: a restarted greedy planner re-sent views it had already sent.
+    The node writes its memory after every decision; restore_checkpoint (what the launcher
+    adds on a respawn) brings it back, so the restarted node answers what the dead one would
+    have; ~/reset deletes it."""
+    from rclpy.parameter import Parameter
+
+    run = Parameter("output_dir", value=str(tmp_path))
+    node, peer, ex, client = _selecting_node(rclpy_context, [run])
+    first, second = _view(_call(ex, client)), _view(_call(ex, client))
+    assert first != second
+    _close(node, peer, ex)
+    saved = json.loads((tmp_path / "checkpoint" / "local_policy.json").read_text())
+    assert saved["policy"] == "greedy" and saved["selected"] == 2
+    assert [tuple(v) for v in saved["memory"]["taken"]] == [first, second]
+
+    # a fresh start (no restore_checkpoint) ignores it: the first view is sent again
+    node, peer, ex, client = _selecting_node(rclpy_context, [run])
+    assert _view(_call(ex, client)) == first
+    _close(node, peer, ex)
+    (tmp_path / "checkpoint" / "local_policy.json").write_text(json.dumps(saved))
+
+    restart = [run, Parameter("restore_checkpoint", value=True)]
+    node, peer, ex, client = _selecting_node(rclpy_context, restart)
+    assert node.selected == 2
+    third = _view(_call(ex, client))
+    assert third not in (first, second)
+    reset = peer.create_client(Trigger, "/local_policy/reset")
+    assert reset.wait_for_service(timeout_sec=10.0)
+    assert _call(ex, reset).success
+    assert not (tmp_path / "checkpoint" / "local_policy.json").exists()
+    _close(node, peer, ex)
+
+
+def test_a_malformed_or_foreign_checkpoint_is_refused_and_the_node_starts_clean(
+    rclpy_context, tmp_path
+):
+    from rclpy.parameter import Parameter
+
+    ck = tmp_path / "checkpoint" / "local_policy.json"
+    ck.parent.mkdir()
+    restart = [Parameter("output_dir", value=str(tmp_path)),
+               Parameter("restore_checkpoint", value=True)]  # fmt: skip
+    for text in ("{not json", json.dumps({"policy": "learned", "memory": {"taken": []}}),
+                 json.dumps({"policy": "greedy", "memory": {"taken": [[0, "a", 0]]}})):  # fmt: skip
+        ck.write_text(text)
+        node = LocalPolicyNode(context=rclpy_context, parameter_overrides=restart)
+        assert node.policy.memory() == {"taken": []} and node.selected == 0
+        node.destroy_node()

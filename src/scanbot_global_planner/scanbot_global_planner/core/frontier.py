@@ -25,6 +25,7 @@ import numpy as np
 from scipy import ndimage
 
 from scanbot_common.core.grid import GridMap
+from scanbot_common.core.policy_memory import float_rows
 from scanbot_global_planner.core.interface import (
     GlobalObservation,
     RoiGoal,
@@ -235,6 +236,14 @@ class FrontierPolicy:
     def reset(self, seed: int) -> None:  # deterministic: only the memory is cleared
         del seed
         self.visited = []
+
+    def memory(self) -> dict:
+        """The state between decisions (the ROIs sent so far), JSON-able: what a respawned
+        node restores (:mod:`scanbot_common.core.policy_memory`)."""
+        return {"visited": [list(v) for v in self.visited]}
+
+    def restore_memory(self, memory: dict) -> None:
+        self.visited = float_rows(memory, "visited", 2)
 
     def select(self, obs: GlobalObservation) -> RoiGoal | None:
         frontiers, relaxed = find_frontiers_or_fallback(obs, self.cfg, tuple(self.visited))

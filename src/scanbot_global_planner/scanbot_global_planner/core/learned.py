@@ -30,6 +30,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from scanbot_common.core import model_files
+from scanbot_common.core.policy_memory import float_rows, optional_row
 from scanbot_global_planner.core.candidates import (
     FEATURES,
     CandidateConfig,
@@ -311,6 +312,32 @@ class LearnedPolicy:
         self.previous_goal = None
         self.h = self.net.initial_state()
         self.rng = torch.Generator().manual_seed(int(seed))
+
+    def memory(self) -> dict:
+        """The state between decisions, JSON-able: the ROIs sent, the previous goal (an input),
+        the GRU's recurrent state and the sampling generator's state."""
+        return {
+            "visited": [list(v) for v in self.visited],
+            "previous_goal": None if self.previous_goal is None else list(self.previous_goal),
+            "h": self.h.detach().cpu().reshape(-1).tolist(),
+            "rng": self.rng.get_state().tolist(),
+        }
+
+    def restore_memory(self, memory: dict) -> None:
+        visited = float_rows(memory, "visited", 2)
+        previous = optional_row(memory, "previous_goal", 2)
+        h0 = self.net.initial_state()
+        h = float_rows({"h": [memory.get("h")]}, "h", h0.numel())[0]
+        rng = memory.get("rng")
+        if not (isinstance(rng, list) and all(isinstance(b, int) and 0 <= b < 256 for b in rng)):
+            raise ValueError("policy memory: 'rng' must be a list of bytes")
+        gen = torch.Generator()
+        try:
+            gen.set_state(torch.tensor(rng, dtype=torch.uint8))
+        except RuntimeError as exc:
+            raise ValueError(f"policy memory: 'rng' is not a generator state: {exc}") from exc
+        self.visited, self.previous_goal, self.rng = visited, previous, gen
+        self.h = torch.tensor(h, dtype=h0.dtype).reshape(h0.shape)
 
     def prepare(self, obs: GlobalObservation) -> GlobalObservation:
         """The observation as the training environment gives it: the policy input and the

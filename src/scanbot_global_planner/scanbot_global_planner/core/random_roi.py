@@ -47,6 +47,21 @@ class RandomRoiPolicy:
     def reset(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
 
+    def memory(self) -> dict:
+        """The generator's state (JSON-able): a respawned node draws on where it stopped."""
+        return {"rng": self.rng.bit_generator.state}
+
+    def restore_memory(self, memory: dict) -> None:
+        state = memory.get("rng") if isinstance(memory, dict) else None
+        if not isinstance(state, dict) or state.get("bit_generator") != "PCG64":
+            raise ValueError("policy memory: 'rng' must be a PCG64 generator state")
+        rng = np.random.default_rng()
+        try:
+            rng.bit_generator.state = state
+        except (TypeError, KeyError) as exc:
+            raise ValueError(f"policy memory: 'rng' is not a usable PCG64 state: {exc}") from exc
+        self.rng = rng
+
     def select(self, obs: GlobalObservation) -> RoiGoal | None:
         grid = obs.occupancy
         x0, y0, _ = obs.pose_xy_yaw

@@ -30,6 +30,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from scanbot_common.core.policy_memory import float_rows
 from scanbot_local_planner.core.interface import (
     Candidate,
     LocalObservation,
@@ -174,6 +175,16 @@ class GreedyNbvPolicy:
     def reset(self, seed: int) -> None:  # deterministic: only the memory is cleared
         del seed
         self.taken = []
+
+    def memory(self) -> dict:
+        """The policy's whole state between decisions (the views taken so far), JSON-able: what
+        a restarted node needs to go on where the dead one stopped (``restore_memory``)."""
+        return {"taken": [list(v) for v in self.taken]}
+
+    def restore_memory(self, memory: dict) -> None:
+        """Set the state saved by :meth:`memory`; ValueError (naming the field) when it is
+        not a list of finite (x, y, yaw) views."""
+        self.taken = float_rows(memory, "taken", 3)
 
     def _taken_before(self, x: float, y: float, yaw: float) -> bool:
         c = self.cfg

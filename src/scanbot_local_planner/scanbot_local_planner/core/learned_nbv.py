@@ -34,6 +34,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from scanbot_common.core import model_files
+from scanbot_common.core.policy_memory import float_rows
 from scanbot_local_planner.core.greedy_nbv import GreedyNbvConfig, GreedyNbvPolicy
 from scanbot_local_planner.core.interface import (
     Candidate,
@@ -210,6 +211,15 @@ class LearnedNbvPolicy:
         del seed
         self.history = []
         self.core.reset(0)
+
+    def memory(self) -> dict:
+        """The state between decisions (the chosen views the observation stacks, and the
+        greedy core's taken views), JSON-able, as :meth:`GreedyNbvPolicy.memory`."""
+        return {"history": [list(v) for v in self.history], **self.core.memory()}
+
+    def restore_memory(self, memory: dict) -> None:
+        self.history = float_rows(memory, "history", 3)
+        self.core.restore_memory(memory)
 
     def tensors(self, obs: LocalObservation) -> tuple[LocalTensors, object]:
         obs = LocalObservation(rounded_view(obs.object_map), obs.occupancy,
