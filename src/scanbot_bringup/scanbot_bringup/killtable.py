@@ -29,11 +29,13 @@ RESPAWNED = ("slam_fusion", "quality_map", "navigator", "global_policy", "local_
              "recorder")  # fmt: skip
 #: per node, (the node whose log line shows the killed one resumed, that line's text): the
 #: perception nodes restore their checkpoints, a respawned recorder goes on in <bag>.<n>, the
-#: mission re-sends its goal to a respawned navigator; the planners keep no state but their
-#: latched inputs (and the frontier's memory of visited ROIs, which a restart loses)
+#: mission re-sends its goal to a respawned navigator; the planners restore their memory of
+#: what they chose before (taken views, visited ROIs: scanbot_common.core.policy_memory)
 RESTORED_MARK = {
     "slam_fusion": ("slam_fusion", "restored the TSDF, object map and pose"),
     "quality_map": ("quality_map", "restored the quality map"),
+    "global_policy": ("global_policy", "restored the policy's memory"),
+    "local_policy": ("local_policy", "restored the policy's memory"),
     "recorder": ("recorder", "/bag."),
     "navigator": ("mission", "published again"),
 }

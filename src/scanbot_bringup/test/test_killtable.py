@@ -72,7 +72,18 @@ def test_the_log_says_what_the_restart_did():
         "restored": True,
         "goals_reissued": 1,
     }
-    assert parse_log(log, "local_policy") == {"respawned": False, "goals_reissued": 1}
+    assert parse_log(log, "local_policy") == {
+        "respawned": False,
+        "restored": False,
+        "goals_reissued": 1,
+    }
+    planner = "\n".join([
+        "[launcher] respawned local_policy (pid 9, restart 1/3)",
+        "[local_policy] [INFO] restored the policy's memory from runs/x/checkpoint/"
+        "local_policy.json (3 views selected before)",
+    ])  # fmt: skip
+    assert parse_log(planner, "local_policy")["restored"] is True
+    assert parse_log(planner, "global_policy")["restored"] is False
     assert parse_log(log.split("\n")[0], "quality_map")["goals_reissued"] == 0, (
         "not a mission line"
     )
