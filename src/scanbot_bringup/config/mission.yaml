@@ -14,6 +14,8 @@ mission:
     look_around_steps: 3
     startup_timeout_s: 120.0
     input_wait_s: 10.0
+    service_timeout_s: 30.0    # a planner select unanswered this long (all retries): scan aborted (global) / ROI ends (local)
+    service_retry_s: 5.0       # an unanswered select is sent again after this long (a respawned planner never got it)
     goal_timeout_s: 300.0
     progress_period_s: 2.0
     mission.max_rois: 100

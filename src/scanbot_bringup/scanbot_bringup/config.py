@@ -49,6 +49,15 @@ class MissionNodeConfig:
     """A planner that answers "no grid/pose yet" or "pose is stale" is asked again for this
     long (wall time) before the answer counts as no goal."""
     progress_period_s: float = 2.0
+    service_timeout_s: float = 30.0
+    """A planner's ``select`` that has not answered after this long (wall time, every retry
+    included) ends the scan as aborted, naming the planner (a global policy) or ends the ROI
+    (a local policy) — never as "no goal left"."""
+    service_retry_s: float = 5.0
+    """A ``select`` request without an answer after this long is sent again: a planner that was
+    restarted meanwhile (the launcher's respawn) never received it, and the client would wait
+    for an answer that cannot come (found by the kill table: the scan ended 30 s later with
+    "no goal left")."""
 
     def __post_init__(self):
         if self.scans < 1:
@@ -60,6 +69,7 @@ class MissionNodeConfig:
                                      "name (/a/b: letters, digits, _ and /)")  # fmt: skip
         if self.look_around_steps < 0:
             raise ValueError("look_around_steps: must be ≥ 0")
-        for n in ("startup_timeout_s", "goal_timeout_s", "progress_period_s", "input_wait_s"):
+        for n in ("startup_timeout_s", "goal_timeout_s", "progress_period_s", "input_wait_s",
+                  "service_timeout_s", "service_retry_s"):  # fmt: skip
             if not getattr(self, n) > 0:
                 raise ValueError(f"{n}: must be > 0")

@@ -34,6 +34,7 @@ from scanbot_bringup.core.mission import (
     CommandKind,
     Mission,
     MissionConfig,
+    Termination,
     parse_navigation_result,
 )
 from scanbot_common import conversions as cv
@@ -83,6 +84,7 @@ class MissionNode(Node):
         self.mission = Mission(self.mission_cfg)
         self.scan += 1
         self.reissued = 0
+        self.retried_calls = 0  # planner requests sent again (no answer: a restarted server)
 
     def forget_inputs(self) -> None:
         """Pose, map, distance and results start again (after the graph's reset): poses and
@@ -151,7 +153,8 @@ class MissionNode(Node):
             "rois": s.rois, "nbvs": s.nbvs, "failed_goals": s.failed_goals,
             "distance_m": round(self.distance_m, 3), "explored_m2": round(self.explored_m2, 2),
             "time_s": round(self.scan_time_s(), 2), "rejected_inputs": self.rejected,
-            "reissued_goals": self.reissued, "scan": self.scan, "scans": self.cfg.scans,
+            "reissued_goals": self.reissued, "retried_calls": self.retried_calls,
+            "scan": self.scan, "scans": self.cfg.scans,
         }  # fmt: skip
 
     def publish_state(self) -> None:
@@ -197,11 +200,26 @@ class MissionRunner:
         return False
 
     def call(self, client) -> Trigger.Response | None:
-        fut = client.call_async(Trigger.Request())
-        end = time.monotonic() + 30.0
-        while not fut.done() and time.monotonic() < end:
-            self.spin()
-        return fut.result() if fut.done() else None
+        """The service's answer, None after ``service_timeout_s``. The request waits for a
+        server, and is sent again when ``service_retry_s`` pass without an answer: a server
+        that was restarted meanwhile never received it (its predecessor died with it)."""
+        n = self.node
+        end = time.monotonic() + n.cfg.service_timeout_s
+        while time.monotonic() < end and rclpy.ok(context=n.context):
+            if not client.service_is_ready():
+                self.spin(0.05)
+                continue
+            fut = client.call_async(Trigger.Request())
+            retry = min(end, time.monotonic() + n.cfg.service_retry_s)
+            while not fut.done() and time.monotonic() < retry:
+                self.spin()
+            if fut.done():
+                return fut.result()
+            client.remove_pending_request(fut)
+            n.retried_calls += 1
+            n.get_logger().warning(f"{client.service_name}: no answer after "
+                                   f"{n.cfg.service_retry_s:.1f} s; asking again")  # fmt: skip
+        return None
 
     def select(self, client, name: str) -> Trigger.Response | None:
         """A planner's select answer; a refusal for inputs it has not received yet is asked
@@ -352,10 +370,15 @@ class MissionRunner:
                 mark = len(n.results)
                 resp = self.select(n.global_cli, "global policy")
                 goal = None
-                if resp is not None and resp.success:
+                if resp is None:  # a planner that never answers is a fault, not "no goal left"
+                    why = f"global policy did not answer in {n.cfg.service_timeout_s:.0f} s"
+                    n.get_logger().error(why)
+                    cmd = n.mission.abort(why)
+                    continue
+                if resp.success:
                     g = json.loads(resp.message)
                     goal = (g["x"], g["y"])
-                elif resp is not None:
+                else:
                     n.get_logger().info(f"global policy: {resp.message}")
                 cmd = n.mission.on_roi(goal)
             elif cmd.kind is CommandKind.REQUEST_NBV:
@@ -363,7 +386,10 @@ class MissionRunner:
                 mark = len(n.results)
                 if n.cfg.use_local_policy:
                     resp = self.select(n.local_cli, "local policy")
-                    if resp is not None and resp.success:
+                    if resp is None:
+                        n.get_logger().error(f"local policy did not answer in "
+                                             f"{n.cfg.service_timeout_s:.0f} s; this ROI ends")  # fmt: skip
+                    elif resp.success:
                         v = json.loads(resp.message)
                         view = (v["x"], v["y"], v["yaw"])
                 cmd = n.mission.on_nbv(view)
@@ -389,7 +415,8 @@ class MissionRunner:
             n.destroy_client(cli)
         for _ in range(10):  # let the latched final state go out
             self.spin(0.05)
-        return 0
+        # a scan a planner fault ended (its outputs are saved above) is not a completed one
+        return 1 if n.mission.termination is Termination.ABORTED else 0
 
 
 def main(args=None) -> None:

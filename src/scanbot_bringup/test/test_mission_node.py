@@ -23,7 +23,7 @@ from scanbot_common.core.transforms import se2_to_matrix
 class Graph:
     """Answers the mission like the planner and navigator nodes would."""
 
-    def __init__(self, ctx, roi_answers):
+    def __init__(self, ctx, roi_answers, restart_planner_after_s=None):
         self.node = rclpy.create_node("graph", context=ctx)
         self.answers = list(roi_answers)
         self.calls = 0
@@ -33,12 +33,23 @@ class Graph:
         self.result_pub = n.create_publisher(String, "/scanbot/navigation_result", qos.COMMAND)
         self.pose_pub = n.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
         self.grid_pub = n.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
-        n.create_service(Trigger, "/global_policy/select", self._select)
+        self.dead = None
+        if restart_planner_after_s is None:
+            n.create_service(Trigger, "/global_policy/select", self._select)
+        else:  # a planner that takes requests and never answers (dead), then its respawn
+            self.dead = rclpy.create_node("dead_planner", context=ctx)  # never spun
+            self.dead.create_service(Trigger, "/global_policy/select", self._select)
+            self._respawn = n.create_timer(restart_planner_after_s, self._restart)
         n.create_service(Trigger, "/test/save", self._save)
         n.create_subscription(String, "/scanbot/mission",
                               lambda m: self.states.append(json.loads(m.data)), qos.LATCHED)  # fmt: skip
         n.create_timer(0.1, self._publish_pose)
         self.grid_pub.publish(cv.grid_to_occupancy(GridMap(np.zeros((20, 20), np.int8), 0.1)))
+
+    def _restart(self):
+        self._respawn.cancel()
+        self.dead.destroy_node()
+        self.node.create_service(Trigger, "/global_policy/select", self._select)
 
     def _publish_pose(self):
         self.pose_pub.publish(cv.transform_to_odometry(se2_to_matrix(1.0, 1.0, 0.0), "map",
@@ -243,3 +254,27 @@ def test_service_names_are_checked_when_the_node_starts():
     with pytest.raises(ValueError, match="scans"):
         MissionNodeConfig(scans=0)
     assert MissionNodeConfig(scans=3).reset_services[0] == "/navigator/reset"
+
+
+def test_a_request_the_restarted_planner_never_got_is_sent_again(rclpy_context):
+    """Found by the kill table: the global policy was killed and respawned while the mission
+    asked it for the next ROI; the request went to the dead instance, no answer came, and after
+    30 s the scan ended "no goal left" at 16.7 m (SC −42 %). A request without an answer after
+    service_retry_s is sent again and reaches the new instance."""
+    graph = Graph(rclpy_context, [(1.5, 1.0, "succeeded")], restart_planner_after_s=1.5)
+    node = _mission(rclpy_context, service_retry_s=0.5, service_timeout_s=15.0)
+    t0 = time.monotonic()
+    assert _run(node, graph) == 0
+    assert time.monotonic() - t0 < 12.0
+    assert node.retried_calls >= 2 and graph.states[-1]["retried_calls"] == node.retried_calls
+    assert node.mission.stats.rois == 1 and node.mission.termination.value == "no_reachable_goal"
+
+
+def test_a_planner_that_never_answers_aborts_the_scan_naming_it(rclpy_context):
+    graph = Graph(rclpy_context, [], restart_planner_after_s=1000.0)  # dead all along
+    node = _mission(rclpy_context, service_retry_s=0.5, service_timeout_s=2.0)
+    assert _run(node, graph) == 1, "an aborted scan exits non-zero"
+    assert graph.saved == 1, "what was scanned is still saved"
+    assert node.mission.termination.value == "aborted"
+    assert "global policy did not answer in 2 s" in node.mission.detail
+    assert node.retried_calls >= 3

@@ -66,8 +66,37 @@ def _min_dist(tsdf, weight, keys, active, res, vs, thr, lut, lut_off, lut_shape,
                                     d2 = dx * dx + dy * dy + dz * dz
                                     if d2 < out[j]:
                                         out[j] = d2
-    for j in range(len(out)):
-        out[j] = np.sqrt(out[j]) if out[j] < cap * cap else np.inf
+
+
+_OFF, _M = 1 << 20, 1 << 21  # block coordinates within ±2^20 blocks packed in one int64
+
+
+def _codes(keys: np.ndarray) -> np.ndarray:
+    k = np.asarray(keys, np.int64).reshape(-1, 3) + _OFF
+    return (k[:, 0] * _M + k[:, 1]) * _M + k[:, 2]
+
+
+def _decode(codes: np.ndarray) -> np.ndarray:
+    z = codes % _M
+    y = (codes // _M) % _M
+    x = codes // (_M * _M)
+    return np.stack([x, y, z], axis=1) - _OFF
+
+
+def _offset_codes(offsets) -> np.ndarray:
+    o = np.asarray(offsets, np.int64)
+    return (o[:, 0] * _M + o[:, 1]) * _M + o[:, 2]
+
+
+_UNIT_BACK = _offset_codes([[0, 0, 0], [-1, 0, 0], [0, -1, 0], [0, 0, -1]])
+_NEIGHBOURS = _offset_codes(
+    [[x, y, z] for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1)]
+)
+
+
+def _dilate(codes: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """The unique codes of every block ``codes`` + each offset (offsets in code space)."""
+    return np.unique((codes[:, None] + offsets[None, :]).reshape(-1))
 
 
 class SurfaceCoverage:
@@ -92,28 +121,83 @@ class SurfaceCoverage:
         self.zs = np.ascontiguousarray(p[self.order, 2])
         self.cell_start = np.searchsorted(c[self.order], np.arange(self.gw * self.gh + 1))
         self.cell_start = self.cell_start.astype(np.int64)
+        self._cache = None  # (grid uid, block size, frames, squared distances) of the last call
+        self._blocks = None  # (block size, sorted block codes of the samples, their order)
 
-    def nearest(self, tsdf_fusion) -> np.ndarray:
+    def nearest(self, tsdf_fusion, full: bool = False) -> np.ndarray:
         """(N,) distance (m) from each GT sample to the TSDF surface of ``tsdf_fusion``
         (a :class:`scanbot_perception.core.tsdf.TSDFFusion`), inf when farther than
-        ``max_eps_m`` or when nothing was integrated."""
-        out = np.full(len(self.points), np.inf)
+        ``max_eps_m`` or when nothing was integrated.
+
+        Incremental: the squared distances of the last call on the same grid are kept, and
+        only the samples near the blocks integrated since
+        (:meth:`~scanbot_perception.core.tsdf.TSDFFusion.blocks_changed_since`) are computed
+        again — from scratch, over the surface of the blocks around them — so the result is
+        exactly that of a full pass (``full=True``; a test compares them frame by frame).
+        Sampling the metrics every metre of an extra-large house visited every voxel of the
+        whole map each time: 77 % of an episode's CPU (bench/bench_sc_index.py)."""
         if tsdf_fusion.frames == 0:
-            return out
+            return np.full(len(self.points), np.inf)
         tsdf, weight, keys, active = tsdf_fusion.voxel_arrays()
         if len(active) == 0:
-            return out
+            return np.full(len(self.points), np.inf)
+        cfg = tsdf_fusion.cfg
+        res, vs = int(cfg.block_resolution), float(cfg.voxel_size_m)
         lo = keys.min(0)
         shape = keys.max(0) - lo + 1
         lut = np.full(tuple(shape), -1, np.int64)
         lut[tuple((keys - lo).T)] = active
-        out[:] = self.cell * self.cell * 4.0  # squared "far" marker, above cap²
-        cfg = tsdf_fusion.cfg
-        _min_dist(tsdf, weight, keys, active, int(cfg.block_resolution),
-                  float(cfg.voxel_size_m), float(cfg.weight_threshold), lut, lo,
-                  np.asarray(shape, np.int64), self.points, self.cell_start, self.order, self.zs,
-                  self.ox, self.oy, self.cell, self.gw, self.gh, self.max_eps_m, out)  # fmt: skip
-        return out
+        far = self.cell * self.cell * 4.0  # squared "far" marker, above cap²
+        block_m = res * vs
+        c = self._cache
+        if (full or c is None or c[0] != tsdf_fusion.uid or c[1] != block_m
+                or c[2] > tsdf_fusion.frames or block_m <= self.max_eps_m):  # fmt: skip
+            d2 = np.full(len(self.points), far)
+            src_keys, src_bufs = keys, active
+        else:
+            d2 = c[3]
+            changed = tsdf_fusion.blocks_changed_since(c[2])
+            if len(changed) == 0:
+                return self._finish(d2)
+            # a crossing between a voxel and its +x/+y/+z neighbour belongs to the voxel's
+            # block: the points of a changed block's -x/-y/-z neighbours change too
+            moved = _dilate(_codes(changed), _UNIT_BACK)
+            # samples within max_eps_m (< a block) of those points lie in them or next to them
+            near = _dilate(moved, _NEIGHBOURS)
+            d2[self._samples_in(near, block_m)] = far
+            # ... and the points within max_eps_m of those samples, in the blocks next to them
+            src = _decode(_dilate(near, _NEIGHBOURS)) - lo
+            inside = ((src >= 0) & (src < shape)).all(axis=1)
+            src = src[inside]
+            bufs = lut[tuple(src.T)]
+            ok = bufs >= 0
+            src_keys = np.ascontiguousarray(src[ok] + lo, np.int64)
+            src_bufs = np.ascontiguousarray(bufs[ok], np.int64)
+        _min_dist(tsdf, weight, src_keys, src_bufs, res, vs, float(cfg.weight_threshold), lut,
+                  lo, np.asarray(shape, np.int64), self.points, self.cell_start, self.order,
+                  self.zs, self.ox, self.oy, self.cell, self.gw, self.gh, self.max_eps_m,
+                  d2)  # fmt: skip
+        self._cache = (tsdf_fusion.uid, block_m, tsdf_fusion.frames, d2)
+        return self._finish(d2)
+
+    def _finish(self, d2: np.ndarray) -> np.ndarray:
+        cap2 = self.max_eps_m * self.max_eps_m
+        return np.where(d2 < cap2, np.sqrt(np.minimum(d2, cap2)), np.inf)
+
+    def _samples_in(self, block_codes: np.ndarray, block_m: float) -> np.ndarray:
+        """Indices of the GT samples whose block (``block_m`` cubes) is one of ``block_codes``."""
+        if self._blocks is None or self._blocks[0] != block_m:
+            codes = _codes(np.floor(self.points / block_m).astype(np.int64))
+            order = np.argsort(codes, kind="stable")
+            self._blocks = (block_m, codes[order], order)
+        _, sorted_codes, order = self._blocks
+        a = np.searchsorted(sorted_codes, block_codes, "left")
+        b = np.searchsorted(sorted_codes, block_codes, "right")
+        n = b - a
+        if n.sum() == 0:
+            return np.zeros(0, np.int64)
+        starts = np.repeat(a - np.cumsum(n) + n, n)  # a run a..b-1 per block, concatenated
+        return order[starts + np.arange(n.sum())]
 
     def completeness(self, tsdf_fusion, weights_m2: np.ndarray, epsilons_m) -> dict[float, float]:
         """SC for each ε (≤ ``max_eps_m``): Σ w·[distance ≤ ε] / Σ w."""

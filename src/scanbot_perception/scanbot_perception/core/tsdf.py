@@ -134,6 +134,10 @@ class TSDFFusion:
         #: tracking turns it on; off, nothing accumulates)
         self.record_touched = False
         self._touched: list[np.ndarray] = []
+        #: per hashmap buffer index, the frame count right after the block's last integration
+        #: (:meth:`blocks_changed_since`; a rehash moves the buffers: then every block counts
+        #: as changed)
+        self._gen = np.zeros(0, np.int64)
         self._intr_key = None
         self._intr_tensor = None
 
@@ -185,9 +189,29 @@ class TSDFFusion:
             blocks, img, K, extrinsic, 1.0, cfg.max_depth_m, cfg.trunc_voxel_multiplier
         )
         self.frames += 1
+        hm = self.vbg.hashmap()
+        capacity = int(hm.capacity())
+        if capacity != len(self._gen):  # the first frame, or a rehash moved the buffers
+            self._gen = np.full(capacity, self.frames, np.int64)
+        else:
+            buf, found = hm.find(blocks)
+            self._gen[buf.numpy().astype(np.int64)[found.numpy()]] = self.frames
         if self.record_touched:
             self._touched.append(blocks.numpy().astype(np.int64))
         return int(blocks.shape[0])
+
+    def blocks_changed_since(self, frames: int) -> np.ndarray:
+        """(K, 3) int64 keys of the allocated blocks whose voxels changed after the grid had
+        integrated ``frames`` frames (every allocated block for ``frames`` < 0; a rehash of
+        the block hashmap, or a restored grid, reports every block). For readers that keep
+        their own state per grid (:class:`scanbot_bringup.core.sc_index.SurfaceCoverage`);
+        unlike :meth:`take_touched_blocks` any number of readers can ask."""
+        hm = self.vbg.hashmap()
+        active = hm.active_buf_indices().numpy().astype(np.int64)
+        if len(self._gen) != int(hm.capacity()):  # not integrated since it was loaded
+            self._gen = np.full(int(hm.capacity()), self.frames, np.int64)
+        sel = active[self._gen[active] > frames]
+        return hm.key_tensor().numpy()[sel].astype(np.int64).reshape(-1, 3)
 
     def save(self, path) -> None:
         """The voxel block grid as Open3D's ``.npz`` (``load`` restores it)."""
