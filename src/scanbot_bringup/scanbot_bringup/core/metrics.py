@@ -125,11 +125,14 @@ def object_scores(
         q = np.where(hit, oq_s[pos], 0.0)
     else:
         hit, q = np.zeros(len(gpk), bool), np.zeros(len(gpk))
-    per_oc, per_oq = {}, {}
-    for inst in np.unique(gi):
-        m = gi == inst
-        per_oc[int(inst)] = float(hit[m].mean())
-        per_oq[int(inst)] = float(q[m].mean())
+    # per instance in one pass (a mask per instance was O(instances × voxels) at every metric
+    # sample: tenths of a second on an extra-large house)
+    insts, idx = np.unique(gi, return_inverse=True)
+    n = np.bincount(idx, minlength=len(insts))
+    hits = np.bincount(idx, weights=hit, minlength=len(insts))
+    qsum = np.bincount(idx, weights=q, minlength=len(insts))
+    per_oc = {int(i): float(h / c) for i, h, c in zip(insts, hits, n, strict=True)}
+    per_oq = {int(i): float(v / c) for i, v, c in zip(insts, qsum, n, strict=True)}
     return ObjectScores(float(hit.mean()), float(q.mean()), per_oc, per_oq)
 
 
