@@ -1,9 +1,13 @@
 """Estimated-pose episodes against the ground-truth-pose episodes of the same method and
 scenes: per-scene ratios of final SC@5 and OC (issue #15's ≥ 0.9× bar), with 95 % bootstrap
-CIs of the mean ratio. Usage:
+CIs of the mean ratio. ``--breakdown`` adds, per scene, what the loss is made of: the ratio
+at equal distance (the estimated-pose SC against the ground-truth episode's SC at the distance
+the estimated one ended at — an episode that stops early loses what it did not drive), and
+the position error split into its slow part (a 41-frame, ≈ 10 s moving average: drift, a
+warped map) and the rest (frame-to-frame jitter). Usage:
 
     python scripts/pose_mode_ratio.py --est runs/slam_model_eval --gt runs/baselines \
-        [--method frontier] [--pose slam_model] [--sensor realistic]
+        [--method frontier] [--pose slam_model] [--sensor realistic] [--breakdown]
 """
 
 from __future__ import annotations
@@ -25,11 +29,27 @@ def ratios(est_dir: Path, gt_dir: Path, method: str, pose: str, sensor: str) -> 
             continue
         g = json.loads(g_path.read_text())
         a, b = e["final"], g["final"]
+        gd = [c["distance_m"] for c in g["curve"]]
+        gs = [c["sc"]["0.05"] for c in g["curve"]]
         out.setdefault(split, []).append({
             "seed": seed, "sc": a["sc"]["0.05"], "sc_gt": b["sc"]["0.05"],
-            "oc": a["oc"], "oc_gt": b["oc"],
+            "oc": a["oc"], "oc_gt": b["oc"], "distance_m": a["distance_m"],
+            "distance_gt_m": b["distance_m"], "termination": e["termination"],
+            "sc_gt_at_distance": float(np.interp(a["distance_m"], gd, gs)),
+            **pose_error(e),
         })  # fmt: skip
     return out
+
+
+def pose_error(e: dict, window: int = 41) -> dict:
+    """Position RMSE of an episode's estimated trajectory, and of its slow and fast parts."""
+    from scipy.ndimage import uniform_filter1d
+
+    est, gt = np.asarray(e["trajectory_est"]), np.asarray(e["trajectory_gt"])
+    err = est[:, :2] - gt[:, :2]
+    slow = uniform_filter1d(err, window, axis=0, mode="nearest")
+    rms = lambda x: float(np.sqrt((x**2).sum(axis=1).mean()))  # noqa: E731
+    return {"rmse_m": rms(err), "rmse_slow_m": rms(slow), "rmse_fast_m": rms(err - slow)}
 
 
 def boot_ci(x: np.ndarray, n: int = 10000, seed: int = 0) -> tuple[float, float]:
@@ -45,6 +65,7 @@ def main(argv=None) -> int:
     ap.add_argument("--method", default="frontier")
     ap.add_argument("--pose", default="slam_model")
     ap.add_argument("--sensor", default="realistic")
+    ap.add_argument("--breakdown", action="store_true", help="per scene: what the loss is")
     a = ap.parse_args(argv)
     res = ratios(a.est, a.gt, a.method, a.pose, a.sensor)
     if not res:
@@ -67,6 +88,21 @@ def main(argv=None) -> int:
             f"{m_oc[0]:.3f} / {m_oc[1]:.3f} | {oc.mean():.2f} [{o_lo:.2f}, {o_hi:.2f}] | "
             f"{int((oc >= 0.9).sum())}/{len(rows)} |"
         )
+    if a.breakdown:
+        print("\n| split | seed | SC ratio | at equal distance | distance m (gt) | ended | "
+              "position RMSE m | slow part | fast part |")  # fmt: skip
+        print("|---|---|---|---|---|---|---|---|---|")
+        for split, rows in res.items():
+            for r in rows:
+                print(f"| {split} | {r['seed']} | {r['sc'] / r['sc_gt']:.2f} | "
+                      f"{r['sc'] / r['sc_gt_at_distance']:.2f} | {r['distance_m']:.1f} "
+                      f"({r['distance_gt_m']:.1f}) | {r['termination']} | {r['rmse_m']:.3f} | "
+                      f"{r['rmse_slow_m']:.3f} | {r['rmse_fast_m']:.3f} |")  # fmt: skip
+            eq = np.mean([r["sc"] / r["sc_gt_at_distance"] for r in rows])
+            print(f"| {split} | mean | {np.mean([r['sc'] / r['sc_gt'] for r in rows]):.2f} | "
+                  f"{eq:.2f} | | | {np.mean([r['rmse_m'] for r in rows]):.3f} | "
+                  f"{np.mean([r['rmse_slow_m'] for r in rows]):.3f} | "
+                  f"{np.mean([r['rmse_fast_m'] for r in rows]):.3f} |")  # fmt: skip
     return 0
 
 
