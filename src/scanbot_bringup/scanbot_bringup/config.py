@@ -54,7 +54,8 @@ class MissionNodeConfig:
     included) ends the scan as aborted, naming the planner (a global policy) or ends the ROI
     (a local policy) — never as "no goal left"."""
     service_retry_s: float = 5.0
-    """A ``select`` request without an answer after this long is sent again: a planner that was
+    """A planner's ``select`` request without an answer after this long is sent again (the
+    save and reset services are asked once): a planner that was
     restarted meanwhile (the launcher's respawn) never received it, and the client would wait
     for an answer that cannot come (found by the kill table: the scan ended 30 s later with
     "no goal left")."""

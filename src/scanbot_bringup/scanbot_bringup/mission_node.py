@@ -199,10 +199,13 @@ class MissionRunner:
             self.spin(0.1)
         return False
 
-    def call(self, client) -> Trigger.Response | None:
+    def call(self, client, resend: bool = False) -> Trigger.Response | None:
         """The service's answer, None after ``service_timeout_s``. The request waits for a
-        server, and is sent again when ``service_retry_s`` pass without an answer: a server
-        that was restarted meanwhile never received it (its predecessor died with it)."""
+        server; with ``resend`` (the planners' ``select``: quick answers, a repeat costs a
+        decision) it is sent again when ``service_retry_s`` pass without an answer — a server
+        that was restarted meanwhile never received it (its predecessor died with it). The
+        save and reset services are asked once: a save can take longer than the retry
+        period, and a repeat would save again."""
         n = self.node
         end = time.monotonic() + n.cfg.service_timeout_s
         while time.monotonic() < end and rclpy.ok(context=n.context):
@@ -210,7 +213,7 @@ class MissionRunner:
                 self.spin(0.05)
                 continue
             fut = client.call_async(Trigger.Request())
-            retry = min(end, time.monotonic() + n.cfg.service_retry_s)
+            retry = min(end, time.monotonic() + n.cfg.service_retry_s) if resend else end
             while not fut.done() and time.monotonic() < retry:
                 self.spin()
             if fut.done():
@@ -227,7 +230,7 @@ class MissionRunner:
         n = self.node
         end = time.monotonic() + n.cfg.input_wait_s
         while True:
-            resp = self.call(client)
+            resp = self.call(client, resend=True)
             if resp is None or not is_not_ready(resp.success, resp.message):
                 return resp
             if time.monotonic() >= end or not rclpy.ok(context=n.context):

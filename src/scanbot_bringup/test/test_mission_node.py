@@ -28,6 +28,7 @@ class Graph:
         self.answers = list(roi_answers)
         self.calls = 0
         self.saved = 0
+        self.save_s = 0.0
         self.states: list[dict] = []
         n = self.node
         self.result_pub = n.create_publisher(String, "/scanbot/navigation_result", qos.COMMAND)
@@ -73,6 +74,7 @@ class Graph:
 
     def _save(self, request, response):
         self.saved += 1
+        time.sleep(self.save_s)  # a mesh export takes a while
         response.success, response.message = True, "saved"
         return response
 
@@ -278,3 +280,13 @@ def test_a_planner_that_never_answers_aborts_the_scan_naming_it(rclpy_context):
     assert node.mission.termination.value == "aborted"
     assert "global policy did not answer in 2 s" in node.mission.detail
     assert node.retried_calls >= 3
+
+
+def test_a_slow_save_is_asked_once_not_resent(rclpy_context):
+    """Found by the kill table's rerun: the select retry also re-sent the end-of-scan save
+    every 5 s while the mesh export ran, and the graph saved again and again."""
+    graph = Graph(rclpy_context, [(1.5, 1.0, "succeeded")])
+    graph.save_s = 1.5
+    node = _mission(rclpy_context, service_retry_s=0.3, service_timeout_s=10.0)
+    assert _run(node, graph) == 0
+    assert graph.saved == 1 and node.retried_calls == 0
