@@ -177,6 +177,9 @@ class GroundTruth:
         self.observability = observability or gt.ObservabilityModel()
         #: GT object voxels some reachable camera pose can see: the OC/OQ denominator
         self.observable = gt.observable_object_voxels(scene, self.voxels, self.observability)
+        #: OC/OQ against these voxels, the GT side prepared once
+        self.objects = metrics.ObjectScorer(self.voxels.centers, self.voxels.instance,
+                                            self.voxels.voxel_size_m, self.observable)  # fmt: skip
 
     @property
     def observable_share(self) -> float:
@@ -343,11 +346,7 @@ class Episode:
             self.tsdf, self.gt.samples.weights_m2, metrics.SC_EPSILONS_M
         )
         om = self.objects
-        obj = metrics.object_scores(
-            self.gt.voxels.centers, self.gt.voxels.instance, om.centres(),
-            om.instance[: om.size], om.quality[: om.size], self.gt.voxels.voxel_size_m,
-            observable=self.gt.observable,
-        )  # fmt: skip
+        obj = self.gt.objects.score(om.centres(), om.instance[: om.size], om.quality[: om.size])
         return {
             "distance_m": self.distance_m,
             "rotation_rad": self.rotation_rad,

@@ -98,42 +98,64 @@ def object_scores(
     attributed to the same instance; OQ adds the voxel's best observation quality q ∈ [0, 1].
     An instance with no observable voxel is left out of the per-instance dicts.
     """
-    gk = voxel_keys(gt_centres_m, voxel_size_m)
-    gi = np.asarray(gt_instance, dtype=np.int64).reshape(-1)
-    if len(gk) != len(gi) or len(gi) == 0:
-        raise ValueError("gt_centres_m/gt_instance: need equal non-zero lengths")
-    if observable is not None:
-        keep = np.asarray(observable, bool).reshape(-1)
-        if len(keep) != len(gi):
-            raise ValueError(f"observable: {len(keep)} entries for {len(gi)} GT voxels")
-        if not keep.any():
-            raise ValueError("observable: no GT voxel is observable")
-        gk, gi = gk[keep], gi[keep]
-    ok = np.asarray(obs_instance).reshape(-1)
-    oq = np.asarray(obs_quality, dtype=np.float64).reshape(-1)
-    oc_keys = voxel_keys(obs_centres_m, voxel_size_m) if len(ok) else np.zeros((0, 3), np.int64)
-    if not (len(oc_keys) == len(ok) == len(oq)):
-        raise ValueError("obs_*: need equal lengths")
-    if len(oq) and (oq.min() < 0 or oq.max() > 1 + 1e-6):
-        raise ValueError("obs_quality: must lie in [0, 1]")
-    gpk, opk = _pack(gk), _pack(oc_keys)
-    order = np.argsort(opk, kind="stable")
-    opk, ok_s, oq_s = opk[order], ok[order].astype(np.int64), oq[order]
-    pos = np.minimum(np.searchsorted(opk, gpk), max(len(opk) - 1, 0))
-    if len(opk):
-        hit = (opk[pos] == gpk) & (ok_s[pos] == gi)
-        q = np.where(hit, oq_s[pos], 0.0)
-    else:
-        hit, q = np.zeros(len(gpk), bool), np.zeros(len(gpk))
-    # per instance in one pass (a mask per instance was O(instances × voxels) at every metric
-    # sample: tenths of a second on an extra-large house)
-    insts, idx = np.unique(gi, return_inverse=True)
-    n = np.bincount(idx, minlength=len(insts))
-    hits = np.bincount(idx, weights=hit, minlength=len(insts))
-    qsum = np.bincount(idx, weights=q, minlength=len(insts))
-    per_oc = {int(i): float(h / c) for i, h, c in zip(insts, hits, n, strict=True)}
-    per_oq = {int(i): float(v / c) for i, v, c in zip(insts, qsum, n, strict=True)}
-    return ObjectScores(float(hit.mean()), float(q.mean()), per_oc, per_oq)
+    return ObjectScorer(gt_centres_m, gt_instance, voxel_size_m, observable).score(
+        obs_centres_m, obs_instance, obs_quality
+    )
+
+
+class ObjectScorer:
+    """:func:`object_scores` with the GT side (voxel keys, the observable mask, the instance
+    index) prepared once: an episode scores its object map against the same GT at every
+    metric sample."""
+
+    def __init__(self, gt_centres_m: np.ndarray, gt_instance: np.ndarray,
+                 voxel_size_m: float = 0.02, observable: np.ndarray | None = None):  # fmt: skip
+        gk = voxel_keys(gt_centres_m, voxel_size_m)
+        gi = np.asarray(gt_instance, dtype=np.int64).reshape(-1)
+        if len(gk) != len(gi) or len(gi) == 0:
+            raise ValueError("gt_centres_m/gt_instance: need equal non-zero lengths")
+        if observable is not None:
+            keep = np.asarray(observable, bool).reshape(-1)
+            if len(keep) != len(gi):
+                raise ValueError(f"observable: {len(keep)} entries for {len(gi)} GT voxels")
+            if not keep.any():
+                raise ValueError("observable: no GT voxel is observable")
+            gk, gi = gk[keep], gi[keep]
+        self.voxel_size_m = voxel_size_m
+        self.gi, self.gpk = gi, _pack(gk)
+        self.insts, self.idx = np.unique(gi, return_inverse=True)
+        self.count = np.bincount(self.idx, minlength=len(self.insts))
+
+    def score(self, obs_centres_m: np.ndarray, obs_instance: np.ndarray,
+              obs_quality: np.ndarray) -> ObjectScores:  # fmt: skip
+        ok = np.asarray(obs_instance).reshape(-1)
+        oq = np.asarray(obs_quality, dtype=np.float64).reshape(-1)
+        oc_keys = (voxel_keys(obs_centres_m, self.voxel_size_m) if len(ok)
+                   else np.zeros((0, 3), np.int64))  # fmt: skip
+        if not (len(oc_keys) == len(ok) == len(oq)):
+            raise ValueError("obs_*: need equal lengths")
+        if len(oq) and (oq.min() < 0 or oq.max() > 1 + 1e-6):
+            raise ValueError("obs_quality: must lie in [0, 1]")
+        gpk, gi, opk = self.gpk, self.gi, _pack(oc_keys)
+        order = np.argsort(opk, kind="stable")
+        opk, ok_s, oq_s = opk[order], ok[order].astype(np.int64), oq[order]
+        pos = np.minimum(np.searchsorted(opk, gpk), max(len(opk) - 1, 0))
+        if len(opk):
+            hit = (opk[pos] == gpk) & (ok_s[pos] == gi)
+            q = np.where(hit, oq_s[pos], 0.0)
+        else:
+            hit, q = np.zeros(len(gpk), bool), np.zeros(len(gpk))
+        # per instance in one pass (a mask per instance was O(instances × voxels) at every
+        # metric sample: tenths of a second on an extra-large house)
+        hits = np.bincount(self.idx, weights=hit, minlength=len(self.insts))
+        qsum = np.bincount(self.idx, weights=q, minlength=len(self.insts))
+        per_oc = {
+            int(i): float(h / c) for i, h, c in zip(self.insts, hits, self.count, strict=True)
+        }
+        per_oq = {
+            int(i): float(v / c) for i, v, c in zip(self.insts, qsum, self.count, strict=True)
+        }
+        return ObjectScores(float(hit.mean()), float(q.mean()), per_oc, per_oq)
 
 
 _BITS = 21
