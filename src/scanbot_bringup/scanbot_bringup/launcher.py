@@ -134,7 +134,9 @@ class Launcher:
             cmd = [*cmd, "-p", "restore_checkpoint:=true"]
         popen = subprocess.Popen(
             cmd,
-            env=self.env,
+            # a restart talks over UDP only: the dead process's shared-memory port can leave
+            # its successor deaf (scanbot_common/fastdds_profile_udp.xml)
+            env=dds.respawn_environment(self.env) if restart else self.env,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,

@@ -208,7 +208,9 @@ import pathlib, sys, time
 counter = pathlib.Path(sys.argv[1])  # the node's own argument, before --ros-args
 n = int(counter.read_text()) if counter.exists() else 0
 counter.write_text(str(n + 1))
-print(f"flaky start {n} restore={'restore_checkpoint:=true' in sys.argv}", flush=True)
+import os
+profile = os.path.basename(os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", ""))
+print(f"flaky start {n} restore={'restore_checkpoint:=true' in sys.argv} {profile}", flush=True)
 if n < 2:
     time.sleep(0.2)
     sys.exit(9)  # the first two runs die
@@ -236,6 +238,9 @@ def test_a_respawn_node_is_restarted_with_back_off_and_the_run_goes_on(prefix, t
     assert "respawned flaky" in log and "[flaky] flaky start 2" in log
     # the first start is plain; each restart asks the node to resume from its checkpoint
     assert "flaky start 0 restore=False" in log and "flaky start 2 restore=True" in log
+    # ... and talks over UDP only (a killed process's shared-memory port can leave it deaf)
+    assert "flaky start 0 restore=False fastdds_profile.xml" in log
+    assert "flaky start 2 restore=True fastdds_profile_udp.xml" in log
     assert time.monotonic() - t0 >= 0.9  # the back-off was waited: 0.2 + 0.3 + 0.2 + 0.6
 
 

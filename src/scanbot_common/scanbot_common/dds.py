@@ -28,6 +28,24 @@ def profile_path() -> Path:
     return path
 
 
+def udp_profile_path() -> Path:
+    """Path of the shipped UDP-only profile, for a respawned node (fastdds_profile_udp.xml)."""
+    path = Path(__file__).with_name("fastdds_profile_udp.xml")
+    if not path.is_file():
+        raise FileNotFoundError(f"Fast DDS profile missing: {path}")
+    return path
+
+
+def respawn_environment(env: Mapping[str, str]) -> dict[str, str]:
+    """``env`` for a node restarted after it died: the shipped shared-memory profile replaced
+    by the UDP-only one (a killed process's shared-memory port can leave its successor deaf:
+    fastdds_profile_udp.xml says why). A profile the user chose is kept."""
+    out = dict(env)
+    if out.get(PROFILE_VAR) == str(profile_path()):
+        out[PROFILE_VAR] = str(udp_profile_path())
+    return out
+
+
 def node_environment(
     domain_id: int | None = None,
     discovery_range: str = "LOCALHOST",

@@ -34,3 +34,19 @@ def test_node_environment_fields():
 def test_node_environment_rejects_bad_values(kwargs):
     with pytest.raises(ValueError):
         dds.node_environment(base={}, **kwargs)
+
+
+def test_a_respawned_node_gets_the_udp_only_profile():
+    root = ET.parse(dds.udp_profile_path()).getroot()
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    assert [e.text for e in root.iterfind(".//f:transport_descriptor/f:type", ns)] == ["UDPv4"]
+    assert root.find(".//f:useBuiltinTransports", ns).text == "false"
+    env = dds.node_environment(domain_id=5, base={"PATH": "/bin"})
+    again = dds.respawn_environment(env)
+    assert again[dds.PROFILE_VAR] == str(dds.udp_profile_path())
+    assert {k: v for k, v in again.items() if k != dds.PROFILE_VAR} == {
+        k: v for k, v in env.items() if k != dds.PROFILE_VAR
+    }
+    assert env[dds.PROFILE_VAR] == str(dds.profile_path()), "the original is not changed"
+    mine = {**env, dds.PROFILE_VAR: "/etc/my_profile.xml"}
+    assert dds.respawn_environment(mine)[dds.PROFILE_VAR] == "/etc/my_profile.xml"
