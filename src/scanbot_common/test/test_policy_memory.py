@@ -15,8 +15,12 @@ def test_round_trip_and_disabled(tmp_path):
     assert json.loads((tmp_path / "checkpoint" / "p.json").read_text()) == {"a": [[1.0, 2.0]]}
     assert ck.read() == {"a": [[1.0, 2.0]]}
     assert [p.name for p in (tmp_path / "checkpoint").iterdir()] == ["p.json"]  # no temp left
+    ck.write({"policy": "greedy", "memory": {}})
+    assert ck.read_for("greedy") == {"policy": "greedy", "memory": {}}
+    with pytest.raises(ValueError, match="'greedy', this node runs 'learned'"):
+        ck.read_for("learned")
     ck.delete()
-    assert ck.read() is None
+    assert ck.read() is None and ck.read_for("greedy") is None
     off = JsonCheckpoint("", "p.json")
     assert off.path is None and not off.write({"a": 1}) and off.read() is None
     off.delete()

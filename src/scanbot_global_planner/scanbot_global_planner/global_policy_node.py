@@ -123,12 +123,9 @@ class GlobalPolicyNode(Node):
     def _restore(self) -> None:
         """Resume the memory of the run directory's checkpoint, if there is a usable one."""
         try:
-            data = self.memory_file.read()
+            data = self.memory_file.read_for(self.cfg.policy)
             if data is None:
                 return
-            if data.get("policy") != self.cfg.policy:
-                raise ValueError(f"written by policy {data.get('policy')!r}, this node runs "
-                                 f"{self.cfg.policy!r}")  # fmt: skip
             failed = float_rows(data, "failed", 2)
             counts = [data.get(k) for k in ("selected", "decisions")]
             if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in counts):

@@ -107,12 +107,9 @@ class LocalPolicyNode(Node):
     def _restore(self) -> None:
         """Resume the memory of the run directory's checkpoint, if there is a usable one."""
         try:
-            data = self.memory_file.read()
+            data = self.memory_file.read_for(self.cfg.policy)
             if data is None:
                 return
-            if data.get("policy") != self.cfg.policy:
-                raise ValueError(f"written by policy {data.get('policy')!r}, this node runs "
-                                 f"{self.cfg.policy!r}")  # fmt: skip
             self.policy.restore_memory(data.get("memory"))
             self.selected = int(data.get("selected", 0))
         except (OSError, ValueError, TypeError) as exc:

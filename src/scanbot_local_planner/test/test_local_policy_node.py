@@ -136,35 +136,10 @@ def test_learned_policy_node_answers_like_the_core(rclpy_context, tmp_path):
 
     torch.manual_seed(0)
     save_model(tmp_path / "m", LocalNet(), LearnedNbvConfig(min_gain_voxels=0.0))
-    node = LocalPolicyNode(context=rclpy_context, parameter_overrides=[
+    node, peer, ex, client = _selecting_node(rclpy_context, [
         Parameter("policy", value="learned"), Parameter("model_path", value=str(tmp_path / "m"))])  # fmt: skip
     assert isinstance(node.policy, LearnedNbvPolicy)
-    peer = rclpy.create_node("peer", context=rclpy_context)
-    grid_pub = peer.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
-    obj_pub = peer.create_publisher(PointCloud2, "/scanbot/object_map", qos.LATCHED)
-    pose_pub = peer.create_publisher(Odometry, "/scanbot/pose", qos.COMMAND)
-    roi_pub = peer.create_publisher(PoseStamped, "/scanbot/roi_goal", qos.COMMAND)
-    client = peer.create_client(Trigger, "/local_policy/select")
-    ex = SingleThreadedExecutor(context=rclpy_context)
-    ex.add_node(node)
-    ex.add_node(peer)
-    assert client.wait_for_service(timeout_sec=10.0)
-    occ = np.zeros((200, 200), np.int8)
-    grid = GridMap(occ, 0.05, (-5.0, -5.0))
-    rc = grid.world_to_cell(np.array([[2.0, -0.3], [2.6, 0.3]]))
-    occ[rc[0, 0] : rc[1, 0] + 1, rc[0, 1] : rc[1, 1] + 1] = 100
-    grid_pub.publish(cv.grid_to_occupancy(grid))
-    cloud = _object_cloud()
-    obj_pub.publish(cloud)
-    end = time.monotonic() + 10
-    while (
-        node.grid is None or node.objects.size == 0 or node.roi is None
-    ) and time.monotonic() < end:
-        pose_pub.publish(
-            cv.transform_to_odometry(se2_to_matrix(0.0, 0.0, 0.0), "map", "base_link")
-        )
-        roi_pub.publish(cv.transform_to_pose_stamped(se2_to_matrix(2.3, 0.0, 0.0), "map"))
-        ex.spin_once(timeout_sec=0.05)
+    cloud, grid = _object_cloud(), node.grid
     resp = _call(ex, client)
     core = LearnedNbvPolicy.from_dir(tmp_path / "m")
     want = core.select(LocalObservation(object_map_from_cloud(cloud), grid, (0.0, 0.0, 0.0),

@@ -77,6 +77,16 @@ class JsonCheckpoint:
             raise ValueError(f"{self.path}: not a JSON object")
         return data
 
+    def read_for(self, policy: str) -> dict | None:
+        """:meth:`read`, and ValueError unless the state was written by ``policy`` (a node
+        restarted with another policy must not take its predecessor's memory)."""
+        data = self.read()
+        if data is not None and data.get("policy") != policy:
+            raise ValueError(
+                f"written by policy {data.get('policy')!r}, this node runs {policy!r}"
+            )
+        return data
+
     def delete(self) -> None:
         if self.path is not None:
             self.path.unlink(missing_ok=True)
