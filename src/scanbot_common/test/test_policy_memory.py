@@ -42,6 +42,9 @@ def test_refuses_non_objects_nan_and_symlinks(tmp_path):
     with pytest.raises(ValueError, match="symlink"):
         ck.write({"a": 1})
     assert not (tmp_path / "elsewhere.json").exists()
+    errors = []
+    assert not ck.try_write({"a": 1}, errors.append)  # the symlink again: refused, reported
+    assert len(errors) == 1 and "not written" in errors[0] and "symlink" in errors[0]
     with pytest.raises(ValueError, match="plain name"):
         JsonCheckpoint(str(tmp_path), "../x.json")
 

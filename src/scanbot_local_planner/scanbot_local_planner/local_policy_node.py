@@ -97,12 +97,9 @@ class LocalPolicyNode(Node):
     def checkpoint(self) -> bool:
         """Write the policy's memory (a few hundred bytes: after every decision); False when
         there is no ``output_dir`` or the write failed (logged, the node goes on)."""
-        try:
-            return self.memory_file.write({"policy": self.cfg.policy, "selected": self.selected,
-                                           "memory": self.policy.memory()})  # fmt: skip
-        except (OSError, ValueError) as exc:
-            self.get_logger().error(f"checkpoint failed: {exc}", throttle_duration_sec=30.0)
-            return False
+        return self.memory_file.try_write(
+            {"policy": self.cfg.policy, "selected": self.selected, "memory": self.policy.memory()},
+            lambda m: self.get_logger().error(m, throttle_duration_sec=30.0))  # fmt: skip
 
     def _restore(self) -> None:
         """Resume the memory of the run directory's checkpoint, if there is a usable one."""

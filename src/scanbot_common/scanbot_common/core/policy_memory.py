@@ -68,6 +68,15 @@ class JsonCheckpoint:
             tmp.write_text(text)
         return True
 
+    def try_write(self, state: dict, on_error) -> bool:
+        """:meth:`write` for a node that must go on when the disk does not: a failure is passed
+        to ``on_error(message)`` (the node's logger) and False returned."""
+        try:
+            return self.write(state)
+        except (OSError, ValueError) as exc:
+            on_error(f"checkpoint {self.path} not written: {exc}")
+            return False
+
     def read(self) -> dict | None:
         """The state, None when disabled or absent; ValueError when it is not a JSON object."""
         if self.path is None or not self.path.is_file():
