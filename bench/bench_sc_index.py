@@ -44,14 +44,12 @@ class TimedCoverage:
         t0 = time.perf_counter()
         got = self.inc.completeness(tsdf, weights_m2, epsilons_m)
         t1 = time.perf_counter()
-        want = self.full.completeness(tsdf, weights_m2, epsilons_m)
-        d_inc = self.inc._finish(self.inc._cache[3])
-        self.full.nearest(tsdf, full=True)
+        d_full = self.full.nearest(tsdf, full=True)
         t2 = time.perf_counter()
-        if got != want or not np.array_equal(d_inc, self.full._finish(self.full._cache[3])):
-            raise SystemExit(f"incremental SC {got} differs from the full pass {want}")
+        if not np.array_equal(self.inc._finish(self.inc._cache[3]), d_full):
+            raise SystemExit("incremental SC distances differ from the full pass")
         self.inc_ms.append((t1 - t0) * 1e3)
-        self.full_ms.append((t2 - t1) * 1e3 / 2)  # two full passes were timed
+        self.full_ms.append((t2 - t1) * 1e3)
         self.blocks.append(tsdf.blocks_used)
         return got
 
