@@ -79,6 +79,29 @@ def test_a_frame_with_every_return_at_or_beyond_max_depth_integrates_nothing():
     assert fusion.integrate(near, INTR, T) > 0 and fusion.frames == 1
 
 
+def test_tsdf_surface_sits_on_the_pixels_that_saw_it():
+    """Open3D's integration reads a voxel's pixel by truncating its projection; with the true
+    principal point the surface landed half a pixel right of / below the returns that made it
+    (0.45° at 128 px over 90°: the yaw bias every frame-to-model registration inherited,
+    found by scripts/diag_registration_bias.py). A cross of valid pixels, columns and rows
+    40–47 (their pixel centres span 39.5–47.5): its surface is centred on 43.5 in u and v."""
+    intr = CameraIntrinsics.from_fov(128, 128, 90.0)
+    fusion = TSDFFusion(TSDFConfig(voxel_size_m=0.02, block_count=4000))
+    depth = np.full((128, 128), np.nan, np.float32)
+    z = 2.013  # not on the voxel grid (a crossing exactly at a voxel centre is no crossing)
+    depth[:, 40:48] = z
+    depth[40:48, :] = z
+    fusion.integrate(depth, intr, np.eye(4))
+    pts = fusion.surface_points()
+    pts = pts[np.abs(pts[:, 2] - z) < 0.05]
+    u = pts[:, 0] / pts[:, 2] * intr.fx + intr.cx
+    v = pts[:, 1] / pts[:, 2] * intr.fy + intr.cy
+    column, row = (v < 35) | (v > 52), (u < 35) | (u > 52)  # the vertical / horizontal bar
+    assert column.sum() > 100 and row.sum() > 100
+    assert abs(u[column].mean() - 43.5) < 0.15
+    assert abs(v[row].mean() - 43.5) < 0.15
+
+
 def _observe(om, x):
     T = base_pose(x, 0.0, 0.0) @ MOUNT
     depth, ids = render(INTR, T, ROOM, [BOX])

@@ -250,10 +250,12 @@ def test_a_frame_the_gate_rejects_is_kept_out_of_the_maps(skip):
 
 @pytest.mark.parametrize("steps", [0, 3])
 def test_a_heading_lost_to_a_slipping_turn_is_found_by_the_yaw_search(steps):
-    """The wheels report a 0.8 rad turn, the base turned 0.45 rad: the registration from the
-    prediction is 0.35 rad off, beyond its basin. With the yaw search (±0.15 rad steps) it is
-    found again and, once registrations agree, the pose follows; without, the pose keeps the
-    odometry's heading."""
+    """The wheels report a 0.1 rad turn, the base turned 0.45 rad (a wheel dragged): the
+    registration from the prediction is 0.35 rad off, beyond its basin. With the yaw search
+    (±0.15 rad steps) it is found again and, once registrations agree, the pose follows;
+    without, the pose keeps the odometry's heading. (Until 2026-12-21 the wheels reported
+    0.8 rad: with the TSDF half a pixel off, that registration failed too; on the corrected
+    model it converges part of the way, so the basin is wider that side.)"""
     tsdf = _model([base_pose(-1.5, -1.0, a) for a in np.arange(0.0, 2 * np.pi, 0.5)])
     tracker = FrameToModelTracker(PoseConfig(mode="odometry_model"))
     cfg = PoseConfig(mode="odometry_model", model_yaw_search_steps=steps)
@@ -266,11 +268,11 @@ def test_a_heading_lost_to_a_slipping_turn_is_found_by_the_yaw_search(steps):
         calls.append(pred)
         return tracker.register(tsdf, _depth(truth), INTR, pred @ MOUNT)
 
-    first = register(base_pose(-1.5, -1.0, 0.8))
+    first = register(base_pose(-1.5, -1.0, 0.1))
     assert first.T_map_camera is None or first.fitness < cfg.model_min_fitness
     calls.clear()
     for _ in range(4):  # the base stands still: the same frame again
-        e = est.update_model(base_pose(-1.5, -1.0, 0.8), register)
+        e = est.update_model(base_pose(-1.5, -1.0, 0.1), register)
     yaw_err = abs(transforms.wrap_angle(se2_of(e.T_map_base)[2] - 0.45))
     if steps:
         assert yaw_err < 0.02, yaw_err

@@ -154,7 +154,16 @@ class TSDFFusion:
         key = (intr.fx, intr.fy, intr.cx, intr.cy)
         if key != self._intr_key:
             self._intr_key = key
-            self._intr_tensor = o3c.Tensor(intr.K, o3c.float64)
+            # Open3D's integration reads the pixel of a voxel's projection (u, v) by truncation,
+            # (int)u, not by rounding: with the true principal point every voxel reads the
+            # depth of the pixel up to one to its left / above, and the surface lands half a
+            # pixel off (0.45° at 128 px over 90°: a yaw every registration inherited, 1–3 cm
+            # of wall). Shifting the principal point by +0.5 px makes (int)(u + 0.5) the
+            # nearest pixel; a test pins it (test_tsdf: a band of valid columns is centred).
+            K = intr.K.copy()
+            K[0, 2] += 0.5
+            K[1, 2] += 0.5
+            self._intr_tensor = o3c.Tensor(K, o3c.float64)
         return self._intr_tensor
 
     def integrate(
