@@ -54,6 +54,7 @@ slam_fusion:
       model_correspondence_m: 0.15
       model_refresh_frames: 12
       model_refresh_m: 1.0
+      model_refresh_rad: 0.35
       model_min_fitness: 0.3
       model_depth_outlier_m: 0.07
       model_depth_huber_m: 0.02

@@ -105,9 +105,13 @@ class PoseConfig:
     #: Nearest model point searched this far from each frame point (metres).
     model_correspondence_m: float = 0.15
     #: The model (TSDF surface near the robot) is re-extracted after this many integrated
-    #: frames or this much travel (metres).
+    #: frames, this much travel (metres) or this much turning of the camera (rad). Without
+    #: the turn, a look-around on the spot registered its frames for 12 frames (~120°)
+    #: against a model that held none of what they newly saw: they failed, and the frames
+    #: fused at the odometry's heading built its turn error into the model (2026-12-21).
     model_refresh_frames: int = 12
     model_refresh_m: float = 1.0
+    model_refresh_rad: float = 0.35
     #: A registration with fewer of its points this close to the model (its fitness) is not
     #: used: odometry kept, frame flagged degraded.
     model_min_fitness: float = 0.3
@@ -161,7 +165,7 @@ class PoseConfig:
             raise ValueError(f"PoseConfig.mode: one of {POSE_MODES}, got {self.mode!r}")
         _positive(self, "model_depth_max_m", "model_iterations", "model_depth_outlier_m")
         _positive(self, "model_pixel_stride", "model_correspondence_m", "model_refresh_frames")
-        _positive(self, "model_refresh_m")
+        _positive(self, "model_refresh_m", "model_refresh_rad")
         _positive(self, "model_yaw_search_rad")
         if self.model_yaw_search_steps < 0:
             raise ValueError(f"PoseConfig.model_yaw_search_steps: must be ≥ 0, got "

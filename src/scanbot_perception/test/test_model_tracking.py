@@ -281,3 +281,25 @@ def test_a_heading_lost_to_a_slipping_turn_is_found_by_the_yaw_search(steps):
         assert yaw_err > 0.3 and len(calls) == 4
     with pytest.raises(ValueError, match="model_yaw_search"):
         PoseConfig(model_yaw_search_steps=-1)
+
+
+def test_a_turn_on_the_spot_refreshes_the_model():
+    """A look-around registers against a model that holds what the turn saw so far: the
+    model is re-read after model_refresh_rad of turning, not only after model_refresh_frames
+    frames or model_refresh_m of travel (without it the frames of a look-around failed to
+    register for ~120° and were fused at the odometry's heading)."""
+    tsdf = TSDFFusion(TSDFConfig(voxel_size_m=0.03, block_count=4000))
+    cfg = PoseConfig(mode="odometry_model", model_refresh_frames=100, model_refresh_rad=0.35)
+    tracker = FrameToModelTracker(cfg)
+    T0 = base_pose(-1.5, -1.0, 0.0)
+    tsdf.integrate(_depth(T0), INTR, T0 @ MOUNT)
+    tracker._refresh(tsdf, (-1.5, -1.0), 0.0)
+    n0 = len(tracker._model_pts)
+    T1 = base_pose(-1.5, -1.0, 1.2)  # a view of another part of the room
+    tsdf.integrate(_depth(T1), INTR, T1 @ MOUNT)
+    tracker._refresh(tsdf, (-1.5, -1.0), 0.2)  # turned less than model_refresh_rad: kept
+    assert len(tracker._model_pts) == n0
+    tracker._refresh(tsdf, (-1.5, -1.0), 0.4)
+    assert len(tracker._model_pts) > n0 * 1.2
+    with pytest.raises(ValueError, match="model_refresh_rad"):
+        PoseConfig(model_refresh_rad=0.0)

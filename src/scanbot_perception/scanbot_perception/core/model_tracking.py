@@ -72,17 +72,23 @@ class FrameToModelTracker:
         )  # the whole surface: points, normals, block codes
         self._tsdf_id = None
 
-    def _refresh(self, tsdf, center_xy) -> None:
+    def _refresh(self, tsdf, center_xy, heading: float | None = None) -> None:
         """Bring the model up to date: re-read the surface of the blocks integrated since the
         last refresh (and their neighbours, whose crossings and gradients they change), keep
-        the part near the robot, rebuild the KD-tree."""
+        the part near the robot, rebuild the KD-tree. Due after ``model_refresh_frames``
+        integrated frames, ``model_refresh_m`` of travel or (``heading``: the camera's, rad)
+        ``model_refresh_rad`` of turning."""
         c = self.cfg
         if self._model_at is not None and self._tsdf_id == tsdf.uid:
-            frames, x, y = self._model_at
+            frames, x, y, h = self._model_at
+            turned = (0.0 if heading is None or h is None
+                      else abs(transforms.wrap_angle(heading - h)))  # fmt: skip
             if (tsdf.frames - frames < c.model_refresh_frames
-                    and math.hypot(center_xy[0] - x, center_xy[1] - y) < c.model_refresh_m):  # fmt: skip
+                    and math.hypot(center_xy[0] - x, center_xy[1] - y) < c.model_refresh_m
+                    and turned < c.model_refresh_rad):  # fmt: skip
                 return
-        self._model_at = (tsdf.frames, float(center_xy[0]), float(center_xy[1]))
+        self._model_at = (tsdf.frames, float(center_xy[0]), float(center_xy[1]),
+                          None if heading is None else float(heading))  # fmt: skip
         touched = tsdf.take_touched_blocks()  # (before a first read: nothing recorded yet)
         if self._tsdf_id != tsdf.uid:  # a new (or restored) TSDF: read all of it
             self._tsdf_id = tsdf.uid
@@ -122,7 +128,9 @@ class FrameToModelTracker:
         cloud = depth_to_cloud(depth_m, intr, 0.1, c.model_depth_max_m, None, c.model_pixel_stride)
         if len(cloud.points) < 30:
             return Registration(None, 0.0, 0.0, "no_depth")
-        self._refresh(tsdf, T_map_camera_pred[:2, 3])
+        # the camera's heading: its optical axis (z) in the map's x-y plane
+        heading = math.atan2(T_map_camera_pred[1, 2], T_map_camera_pred[0, 2])
+        self._refresh(tsdf, T_map_camera_pred[:2, 3], heading)
         if self._tree is None:
             return Registration(None, 0.0, 0.0, "no_model")
         if normal_img is None:
