@@ -73,6 +73,24 @@ slam_fusion:
       model_yaw_search_steps: 0
       model_degraded_sigma_m: 0.05
       model_degraded_sigma_rad: 0.05
+      # loop closure over keyframes (odometry_model; docs/perception.md "Loop closure")
+      loop_closure: false
+      loop_keyframe_m: 0.3
+      loop_keyframe_rad: 0.26
+      loop_voxel_m: 0.05
+      loop_search_radius_m: 1.0
+      loop_search_rad: 0.6
+      loop_min_travel_m: 8.0
+      loop_submap_keyframes: 3
+      loop_max_tries: 2
+      loop_icp_distance_m: 0.08
+      loop_min_fitness: 0.5
+      loop_max_rmse_m: 0.03
+      loop_max_correction_m: 0.5
+      loop_max_correction_rad: 0.2
+      loop_min_correction_m: 0.03
+      loop_min_correction_rad: 0.01
+      loop_edge_weight: 1.0
     tsdf:
       voxel_size_m: 0.05
       block_resolution: 8

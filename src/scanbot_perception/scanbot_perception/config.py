@@ -159,6 +159,34 @@ class PoseConfig:
     #: /diagnostics and the episode's degraded_frames, whatever the frame's registration did.
     model_degraded_sigma_m: float = 0.05
     model_degraded_sigma_rad: float = 0.05
+    # ---- loop closure over keyframes, mode "odometry_model" (core/loop_closure.py;
+    # docs/perception.md "Loop closure"). Off by default until it is measured to help.
+    loop_closure: bool = False
+    #: A keyframe every this much travel (metres) or turning (rad) of the tracked pose.
+    loop_keyframe_m: float = 0.3
+    loop_keyframe_rad: float = 0.26
+    #: Keyframe points are downsampled to this voxel (metres) for registration.
+    loop_voxel_m: float = 0.05
+    #: Old keyframes within this distance (metres) and heading difference (rad) of the newest,
+    #: taken at least loop_min_travel_m of travel before it, are loop candidates.
+    loop_search_radius_m: float = 1.0
+    loop_search_rad: float = 0.6
+    loop_min_travel_m: float = 8.0
+    #: The candidate's submap: it and this many keyframes on each side.
+    loop_submap_keyframes: int = 3
+    #: Candidates tried per new keyframe (nearest first).
+    loop_max_tries: int = 2
+    #: Point-to-plane ICP correspondence distance (metres); the verification's bounds.
+    loop_icp_distance_m: float = 0.08
+    loop_min_fitness: float = 0.5
+    loop_max_rmse_m: float = 0.03
+    loop_max_correction_m: float = 0.5
+    loop_max_correction_rad: float = 0.2
+    #: A verified loop implying less correction than this is not worth re-integrating.
+    loop_min_correction_m: float = 0.03
+    loop_min_correction_rad: float = 0.01
+    #: Loop edges' information × this against the keyframe-to-keyframe edges.
+    loop_edge_weight: float = 1.0
 
     def __post_init__(self):
         if self.mode not in POSE_MODES:
@@ -166,6 +194,30 @@ class PoseConfig:
         _positive(self, "model_depth_max_m", "model_iterations", "model_depth_outlier_m")
         _positive(self, "model_pixel_stride", "model_correspondence_m", "model_refresh_frames")
         _positive(self, "model_refresh_m", "model_refresh_rad")
+        _positive(
+            self,
+            "loop_keyframe_m",
+            "loop_keyframe_rad",
+            "loop_voxel_m",
+            "loop_search_radius_m",
+            "loop_search_rad",
+            "loop_icp_distance_m",
+            "loop_max_rmse_m",
+            "loop_max_correction_m",
+            "loop_max_correction_rad",
+            "loop_edge_weight",
+            "loop_max_tries",
+        )
+        _non_negative(
+            self,
+            "loop_min_travel_m",
+            "loop_submap_keyframes",
+            "loop_min_correction_m",
+            "loop_min_correction_rad",
+        )
+        if not 0.0 <= self.loop_min_fitness <= 1.0:
+            raise ValueError(f"PoseConfig.loop_min_fitness: must be in [0, 1], got "
+                             f"{self.loop_min_fitness}")  # fmt: skip
         _positive(self, "model_yaw_search_rad")
         if self.model_yaw_search_steps < 0:
             raise ValueError(f"PoseConfig.model_yaw_search_steps: must be ≥ 0, got "

@@ -148,6 +148,7 @@ class SlamFusionNode(Node):
         self._pending_since_ns = 0
         self.frames = 0
         self.degraded = 0
+        self.loop_closures = 0
         self.last_reason = ""
         self.trajectory: list[tuple[int, np.ndarray]] = []
         self._published_frames = self._published_object_frames = -1
@@ -265,6 +266,12 @@ class SlamFusionNode(Node):
             return
         self.pipeline.tsdf = self.tsdf = tsdf
         self.pipeline.objects = self.objects = objects
+        if self.pipeline.loop is not None:
+            # the keyframes of the restored map are not in the checkpoint: a closure would
+            # re-integrate only what came after the restart, so none is tried this scan
+            self.pipeline.loop = None
+            self.get_logger().warning("loop closure off for the rest of this scan: the "
+                                      "restored map has no keyframes")  # fmt: skip
         self.frames, self.degraded, self.trajectory = frames, degraded, traj
         self.scan = scan
         self.last_depth_ns = None if last < 0 else last
@@ -424,6 +431,11 @@ class SlamFusionNode(Node):
         self.frames += 1
         self.degraded += int(est.degraded)
         self.last_reason = est.reason
+        if out.loop_closed:
+            self.loop_closures += 1
+            self.get_logger().info(
+                f"loop closed ({self.loop_closures}): {len(self.pipeline.loop.keyframes)} "
+                "keyframes re-integrated (the quality map node is not corrected)")  # fmt: skip
         self.trajectory.append((stamp, est.T_map_base))
         pose = cv.transform_to_odometry(est.T_map_base, self.cfg.map_frame, self.cfg.base_frame,
                                         stamp)  # fmt: skip
@@ -493,6 +505,7 @@ class SlamFusionNode(Node):
             "tsdf_capacity_used": f"{self.tsdf.capacity_used:.3f}",
             "object_voxels": len(self.objects),
             "camera_info": self.intrinsics is not None,
+            "loop_closures": self.loop_closures,
         }
         warn = self.tsdf.capacity_used > 0.9 or self.intrinsics is None
         msg = "running" if self.frames else "waiting for depth, camera_info and odometry"

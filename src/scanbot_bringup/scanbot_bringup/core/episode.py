@@ -88,6 +88,9 @@ class EpisodeConfig:
     panoramas)."""
     tsdf_voxel_m: float = 0.03
     tsdf_block_count: int = 30000
+    loop_closure: bool = False
+    """Pose mode 'slam_model': loop closure over keyframes with map re-integration
+    (``PoseConfig.loop_closure``; docs/perception.md, "Loop closure")."""
     world: WorldConfig = field(default_factory=WorldConfig)
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     frontier: FrontierConfig = field(default_factory=FrontierConfig)
@@ -205,7 +208,8 @@ class Episode:
         start = scene.start
         self.fusion = Fusion(cfg.pose_mode, self.T_base_camera, (start.x_m, start.y_m),
                              scene.categories(), cfg.tsdf_voxel_m, cfg.tsdf_block_count,
-                             map_size_m=map_size_for_scene(scene))  # fmt: skip
+                             map_size_m=map_size_for_scene(scene),
+                             loop_closure=cfg.loop_closure)  # fmt: skip
         self.tsdf, self.objects, self.qmap = (
             self.fusion.tsdf,
             self.fusion.objects,
@@ -406,6 +410,7 @@ class Episode:
             "rois": s.rois, "nbvs": s.nbvs, "failed_goals": s.failed_goals,
             "replans": sum(r.get("replans", 0) for r in self.nav_results),
             "frames": self.fusion.frames, "degraded_frames": self.fusion.degraded_frames,
+            "loop_closures": self.fusion.loop_closures,
             "collisions": self.world.collisions, "frozen_frames": self.frozen_frames,
             "slip_bursts": self.world.slips,
             "distance_to_threshold_m": ttt[0], "time_to_threshold_s": ttt[1],

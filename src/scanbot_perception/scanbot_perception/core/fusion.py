@@ -45,13 +45,14 @@ class Fusion:
         tsdf_voxel_m: float = 0.03,
         tsdf_block_count: int = 30000,
         map_size_m: float | None = None,
+        loop_closure: bool = False,
     ):
         if pose_mode not in PIPELINE_POSE_MODE:
             raise ValueError(f"pose_mode: one of {tuple(PIPELINE_POSE_MODE)}, got {pose_mode!r}")
         self.pose_mode = pose_mode
         self.pipeline = PerceptionPipeline(
             T_base_camera,
-            PoseConfig(mode=PIPELINE_POSE_MODE[pose_mode]),
+            PoseConfig(mode=PIPELINE_POSE_MODE[pose_mode], loop_closure=loop_closure),
             TSDFConfig(voxel_size_m=tsdf_voxel_m, block_count=tsdf_block_count),
         )
         self.tsdf, self.objects = self.pipeline.tsdf, self.pipeline.objects
@@ -59,6 +60,7 @@ class Fusion:
         self.qmap = QualityMap(qcfg, start_xy_m)
         self.qmap.set_categories(categories)
         self.T_map_base = None
+        self.loop_closures = 0
 
     @property
     def frames(self) -> int:
@@ -88,6 +90,12 @@ class Fusion:
         T = T_map_base if self.pose_mode == "gt" else T_odom_base
         out = self.pipeline.process(depth_m, intr, T, instance_ids)
         self.T_map_base = out.estimate.T_map_base
+        if out.loop_closed:  # the keyframes moved: the quality map is rebuilt from them
+            self.qmap.clear()
+            for pts, inst, Tk in self.pipeline.keyframe_clouds():
+                self.qmap.update(pts, inst, tuple(Tk[:2, 3]), math.atan2(Tk[1, 0], Tk[0, 0]))
+            self.loop_closures += 1
+            return out.estimate  # (this frame is the newest keyframe: already in)
         T = self.T_map_base
         self.qmap.update(
             out.points_map, out.instances, tuple(T[:2, 3]), math.atan2(T[1, 0], T[0, 0])

@@ -76,6 +76,10 @@ class ObjectMap:
         self.quality = np.zeros(cap, np.float32)
         self.hits = np.zeros(cap, np.int32)
 
+    def clear(self) -> None:
+        """Every voxel dropped, in place (re-integration after a loop closure)."""
+        self.__init__(self.cfg)
+
     def __len__(self) -> int:
         return self.size
 

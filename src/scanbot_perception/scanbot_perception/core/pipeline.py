@@ -10,13 +10,15 @@ cloud ``CloudConfig.min/max_depth_m`` (and ``pixel_stride``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from scanbot_common.core import transforms
 from scanbot_common.core.camera import CameraIntrinsics
 from scanbot_perception.config import CloudConfig, ObjectMapConfig, PoseConfig, TSDFConfig
 from scanbot_perception.core.cloud import depth_normals, depth_to_cloud, transform_points
+from scanbot_perception.core.loop_closure import KeyframeGraph
 from scanbot_perception.core.model_tracking import FrameToModelTracker
 from scanbot_perception.core.object_map import ObjectMap
 from scanbot_perception.core.pose import CORRECTION_TOO_LARGE, PoseEstimate, PoseEstimator
@@ -34,6 +36,11 @@ class FrameOutput:
     fused: bool = True
     """False when the frame was kept out of every map (its pose disagreed with the model:
     ``PoseConfig.model_skip_gated_frames``); ``points_map`` is then empty."""
+    loop_closed: bool = False
+    """True when this frame closed a loop: the keyframe poses were corrected and the TSDF and
+    the object map re-integrated from the keyframes (``estimate`` is the corrected pose); a
+    quality map fed with these frames should be rebuilt from :meth:`PerceptionPipeline.
+    keyframe_clouds`."""
 
 
 class PerceptionPipeline:
@@ -59,6 +66,12 @@ class PerceptionPipeline:
         self.objects = ObjectMap(object_cfg or ObjectMapConfig())
         self.frames = 0
         self.degraded_frames = 0
+        #: keyframes and the pose graph (mode 'odometry_model' with ``loop_closure``)
+        self.loop = (KeyframeGraph(self.pose_cfg)
+                     if self.pose_cfg.loop_closure and self.pose_cfg.mode == "odometry_model"
+                     else None)  # fmt: skip
+        self.travel_m = 0.0
+        self._last_xy: np.ndarray | None = None
 
     def object_points(
         self,
@@ -106,6 +119,10 @@ class PerceptionPipeline:
                 T_pose, icp.points, normal_img[icp.pixels[:, 0], icp.pixels[:, 1]]
             )
         T_map_camera = est.T_map_base @ self.T_base_camera
+        xy = est.T_map_base[:2, 3].copy()
+        if self._last_xy is not None:
+            self.travel_m += float(np.hypot(*(xy - self._last_xy)))
+        self._last_xy = xy
         self.frames += 1
         self.degraded_frames += int(est.degraded)
         if (self.pose_cfg.mode == "odometry_model" and self.pose_cfg.model_skip_gated_frames
@@ -117,9 +134,62 @@ class PerceptionPipeline:
         self.tsdf.integrate(depth_m, intr, T_map_camera)
         self.objects.update(*self.object_points(depth_m, intr, instance_ids, normal_img),
                             T_map_camera)  # fmt: skip
+        if self.loop is not None and self.loop.due(est.T_map_base):
+            est, closed = self._keyframe(est, depth_m, intr, instance_ids, normal_img)
+            if closed:
+                T_map_camera = est.T_map_base @ self.T_base_camera
+                pts, inst = self._frame_cloud(depth_m, intr, instance_ids, T_map_camera)
+                return FrameOutput(est, T_map_camera, pts, inst, loop_closed=True)
+        pts, inst = self._frame_cloud(depth_m, intr, instance_ids, T_map_camera)
+        return FrameOutput(est, T_map_camera, pts, inst)
+
+    def _frame_cloud(self, depth_m, intr, instance_ids, T_map_camera):
         cc = self.cloud_cfg
         fc = depth_to_cloud(
             depth_m, intr, cc.min_depth_m, cc.max_depth_m, instance_ids, cc.pixel_stride
         )
-        return FrameOutput(est, T_map_camera, transform_points(T_map_camera, fc.points),
-                           fc.instance)  # fmt: skip
+        return transform_points(T_map_camera, fc.points), fc.instance
+
+    # ------------------------------------------------------------------ loop closure
+
+    def _keyframe(self, est: PoseEstimate, depth_m, intr, instance_ids, normal_img):
+        """The frame as a keyframe; a verified loop worth closing corrects the graph, the
+        current pose and the maps. (estimate, closed)."""
+        pc = self.pose_cfg
+        cloud = depth_to_cloud(depth_m, intr, pc.min_range_m, pc.model_depth_max_m)
+        nrm = normal_img[cloud.pixels[:, 0], cloud.pixels[:, 1]]
+        R, t = self.T_base_camera[:3, :3], self.T_base_camera[:3, 3]
+        ids = None if instance_ids is None else np.asarray(instance_ids)
+        self.loop.add(self.frames, est.T_map_base, cloud.points @ R.T + t, nrm @ R.T,
+                      self.travel_m, depth_m, ids, intr)  # fmt: skip
+        lc = self.loop.detect()
+        if lc is None or not self.loop.worth_closing(lc):
+            return est, False
+        before = self.loop.keyframes[-1].T_map_base.copy()
+        self.loop.optimise(lc)
+        fix = self.loop.keyframes[-1].T_map_base @ transforms.invert(before)
+        T = fix @ est.T_map_base
+        self.estimator.T_map_base = T
+        self._last_xy = T[:2, 3].copy()
+        self.reintegrate()
+        return replace(est, T_map_base=T), True
+
+    def reintegrate(self) -> None:
+        """The TSDF and the object map rebuilt from the keyframes at their (corrected) poses."""
+        self.tsdf.clear()
+        self.objects.clear()
+        for kf in self.loop.keyframes:
+            depth = kf.depth.astype(np.float32)
+            T_map_camera = kf.T_map_base @ self.T_base_camera
+            self.tsdf.integrate(depth, kf.intrinsics, T_map_camera)
+            self.objects.update(*self.object_points(depth, kf.intrinsics, kf.instances),
+                                T_map_camera)  # fmt: skip
+
+    def keyframe_clouds(self):
+        """(points_map, instances, T_map_base) of every keyframe's frame cloud at its current
+        pose: what a quality map is rebuilt from after a loop closure."""
+        for kf in self.loop.keyframes:
+            T_map_camera = kf.T_map_base @ self.T_base_camera
+            pts, inst = self._frame_cloud(kf.depth.astype(np.float32), kf.intrinsics,
+                                          kf.instances, T_map_camera)  # fmt: skip
+            yield pts, inst, kf.T_map_base

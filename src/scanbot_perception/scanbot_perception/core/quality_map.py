@@ -162,6 +162,13 @@ class QualityMap:
         self._lookup = np.zeros(1, dtype=np.int64)  # instance id → channel, −1 none
         self.set_categories({})
 
+    def clear(self) -> None:
+        """Back to the empty map in place — same size, origin and categories (re-integration
+        after a loop closure)."""
+        lut, half = self._lookup, self.cfg.map_size_m / 2.0
+        self.__init__(self.cfg, (self.origin_xy_m[0] + half, self.origin_xy_m[1] + half))
+        self._lookup = lut
+
     # ------------------------------------------------------------------ geometry
 
     def grid(self) -> GridMap:

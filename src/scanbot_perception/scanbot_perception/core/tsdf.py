@@ -141,6 +141,13 @@ class TSDFFusion:
         self._intr_key = None
         self._intr_tensor = None
 
+    def clear(self) -> None:
+        """Empty the grid in place (a new ``uid``: whoever caches its surface re-reads it), for
+        re-integration after a loop closure; the object stays the one everyone holds."""
+        record = self.record_touched
+        self.__init__(self.cfg)
+        self.record_touched = record
+
     @property
     def blocks_used(self) -> int:
         return int(self.vbg.hashmap().size())
