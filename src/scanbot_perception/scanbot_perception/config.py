@@ -129,6 +129,11 @@ class PoseConfig:
     odom_sigma_per_m: float = 0.03
     odom_yaw_sigma_per_rad: float = 0.07
     odom_yaw_sigma_per_m: float = 0.01
+    #: > 0: the filter also estimates the odometry's turn-scale error s (the wheels report
+    #: (1 + s) × every turn) from the registrations, prior σ this, and divides it out of every
+    #: increment; it may wander by odom_turn_scale_walk per radian turned. 0 = off.
+    odom_turn_scale_sigma: float = 0.0
+    odom_turn_scale_walk: float = 0.001
     #: A registration whose Mahalanobis distance² from the prediction exceeds this is an
     #: outlier (χ², 3 degrees of freedom: 11.34 = 99 %).
     model_gate_chi2: float = 11.34
@@ -194,6 +199,7 @@ class PoseConfig:
         _positive(self, "model_depth_max_m", "model_iterations", "model_depth_outlier_m")
         _positive(self, "model_pixel_stride", "model_correspondence_m", "model_refresh_frames")
         _positive(self, "model_refresh_m", "model_refresh_rad")
+        _non_negative(self, "odom_turn_scale_sigma", "odom_turn_scale_walk")
         _positive(
             self,
             "loop_keyframe_m",

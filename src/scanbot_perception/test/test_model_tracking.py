@@ -303,3 +303,43 @@ def test_a_turn_on_the_spot_refreshes_the_model():
     assert len(tracker._model_pts) > n0 * 1.2
     with pytest.raises(ValueError, match="model_refresh_rad"):
         PoseConfig(model_refresh_rad=0.0)
+
+
+def _look_arounds(cfg, scale=1.03, turns=3, seed=0):
+    """``turns`` 360° look-arounds on the spot, 0.1 rad a frame; the wheels report ``scale`` ×
+    every turn; registrations report the true heading with 0.3° of noise. Returns (the
+    estimator, the heading error of a *prediction* across the last turn's frames (rad))."""
+    from scanbot_perception.core.model_tracking import Registration
+
+    rng = np.random.default_rng(seed)
+    est = PoseEstimator(cfg, MOUNT)
+    est.update_model(base_pose(0, 0, 0), lambda pred: None)
+    yaw = yaw_odo = 0.0
+    pred_err = []
+    for _ in range(int(turns * 2 * np.pi / 0.1)):
+        yaw += 0.1
+        yaw_odo += 0.1 * scale
+        noisy = base_pose(0, 0, yaw + rng.normal(0, math.radians(0.3)))
+        seen = []
+
+        def register(pred, t=noisy, seen=seen):
+            seen.append(se2_of(pred)[2])
+            return Registration(t @ MOUNT, 0.9, 0.9)
+
+        est.update_model(base_pose(0, 0, yaw_odo), register)
+        pred_err.append(abs(transforms.wrap_angle(seen[0] - yaw)))
+    return est, float(np.mean(pred_err[-int(2 * np.pi / 0.1) :]))
+
+
+def test_the_filter_learns_the_wheels_turn_scale_error():
+    """With the fourth state the filter learns the wheels' 3 % turn-scale error from the
+    registrations and divides it out: the last look-around's predictions are closer to the
+    truth than without it (the prediction is what a frame without a registration keeps)."""
+    est, err = _look_arounds(PoseConfig(mode="odometry_model", odom_turn_scale_sigma=0.03))
+    assert abs(est.filter.turn_scale - 0.03) < 0.006, est.filter.turn_scale
+    _, err_off = _look_arounds(PoseConfig(mode="odometry_model"))
+    assert err < 0.5 * err_off, (err, err_off)
+    off = PoseEstimator(PoseConfig(mode="odometry_model"), MOUNT).filter
+    assert off.n == 3 and off.P.shape == (3, 3)
+    with pytest.raises(ValueError, match="odom_turn_scale_sigma"):
+        PoseConfig(odom_turn_scale_sigma=-0.1)

@@ -194,6 +194,11 @@ def _encode(keys: np.ndarray) -> np.ndarray:
     return (k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2]
 
 
+def _tilt(T: np.ndarray) -> np.ndarray:
+    """The rotation of ``T`` (4 × 4) with its yaw taken out (roll and pitch: ~identity)."""
+    return transforms.se2_to_matrix(0.0, 0.0, -yaw_of(T))[:3, :3] @ T[:3, :3]
+
+
 def se2_of(T: np.ndarray) -> np.ndarray:
     return np.array([T[0, 3], T[1, 3], yaw_of(T)])
 
@@ -208,22 +213,49 @@ def with_se2(T: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 class PlanarFilter:
     """Kalman filter on the robot's (x, y, yaw) in the map frame: odometry predicts, model
-    registrations correct. ``P`` is the 3 × 3 covariance (m², m·rad, rad²)."""
+    registrations correct. ``P`` is the 3 × 3 covariance (m², m·rad, rad²) — 4 × 4 with the
+    odometry's **turn-scale error** ``s`` as a fourth state when ``odom_turn_scale_sigma`` > 0:
+    the wheels report (1 + s) × every turn (a Fetch's, and the realistic sensor's, systematic
+    error), the filter learns ``s`` from the registrations during turns and divides it out of
+    each increment (:meth:`correct`), as an IMU filter learns a gyro's bias."""
 
     def __init__(self, cfg: PoseConfig):
         self.cfg = cfg
-        self.P = np.zeros((3, 3))
+        self.n = 4 if cfg.odom_turn_scale_sigma > 0 else 3
+        self.P = np.zeros((self.n, self.n))
+        if self.n == 4:
+            self.P[3, 3] = cfg.odom_turn_scale_sigma**2
+        self.turn_scale = 0.0
+        """The estimated turn-scale error s (0 without the fourth state)."""
         self.last_rejected: np.ndarray | None = None
         """The innovation (x, y, yaw) of the last registration if the gate rejected it."""
 
+    def correct(self, increment: np.ndarray) -> np.ndarray:
+        """The odometry increment (odom→base motion, 4 × 4) with the estimated turn-scale error
+        divided out of its yaw (unchanged without the fourth state)."""
+        if self.n == 3 or self.turn_scale == 0.0:
+            return increment
+        out = increment.copy()
+        dth = yaw_of(increment) / (1.0 + self.turn_scale)
+        out[:3, :3] = transforms.se2_to_matrix(0.0, 0.0, dth)[:3, :3] @ _tilt(increment)
+        return out
+
     def predict(self, increment: np.ndarray) -> None:
-        """Grow the covariance by one odometry increment (odom→base motion, 4 × 4)."""
+        """Grow the covariance by one odometry increment (odom→base motion, 4 × 4, as the
+        wheels reported it)."""
         c = self.cfg
         ds = float(np.linalg.norm(increment[:2, 3]))
-        dth = abs(yaw_of(increment))
+        dth_raw = yaw_of(increment)
+        dth = abs(dth_raw)
         q_t = c.odom_sigma_per_m * ds + 1e-4
         q_r = c.odom_yaw_sigma_per_rad * dth + c.odom_yaw_sigma_per_m * ds + 1e-4
-        self.P = self.P + np.diag([q_t**2, q_t**2, q_r**2])
+        if self.n == 3:
+            self.P = self.P + np.diag([q_t**2, q_t**2, q_r**2])
+            return
+        F = np.eye(4)
+        F[2, 3] = -dth_raw / (1.0 + self.turn_scale) ** 2  # yaw = yaw + dθ / (1 + s)
+        Q = np.diag([q_t**2, q_t**2, q_r**2, (c.odom_turn_scale_walk * dth + 1e-6) ** 2])
+        self.P = F @ self.P @ F.T + Q
 
     def measurement_covariance(self, yaw: float, weak_base: np.ndarray | None) -> np.ndarray:
         """R in the map frame: the registration's σ, with a direction the structure leaves
@@ -250,7 +282,7 @@ class PlanarFilter:
         xp, xm = se2_of(T_pred), se2_of(T_meas)
         nu = xm - xp
         nu[2] = transforms.wrap_angle(nu[2])
-        S = self.P + self.measurement_covariance(xp[2], weak_base)
+        S = self.P[:3, :3] + self.measurement_covariance(xp[2], weak_base)
         d2 = float(nu @ np.linalg.solve(S, nu))
         if not math.isfinite(d2) or d2 > self.cfg.model_gate_chi2:
             previous, self.last_rejected = self.last_rejected, nu if math.isfinite(d2) else None
@@ -261,14 +293,20 @@ class PlanarFilter:
                     rot = transforms.se2_to_matrix(0.0, 0.0, xp[2])[:2, :2]
                     axis = rot @ np.asarray(weak_base[:2], float)
                     v[:2] -= (v[:2] @ axis) * axis
-                self.P = self.P + self.cfg.model_reject_inflation * np.outer(v, v)
+                self.P[:3, :3] = self.P[:3, :3] + self.cfg.model_reject_inflation * np.outer(v, v)
                 self.P = 0.5 * (self.P + self.P.T)
             return T_pred, d2, False
         self.last_rejected = None
-        K = self.P @ np.linalg.inv(S)
-        x = xp + K @ nu
+        K = self.P[:, :3] @ np.linalg.inv(S)  # (n, 3): H = [I₃ 0]
+        dx = K @ nu
+        x = xp + dx[:3]
         x[2] = transforms.wrap_angle(x[2])
-        self.P = (np.eye(3) - K) @ self.P
+        if self.n == 4:
+            lim = 4.0 * self.cfg.odom_turn_scale_sigma
+            self.turn_scale = float(np.clip(self.turn_scale + dx[3], -lim, lim))
+        H = np.zeros((3, self.n))
+        H[:, :3] = np.eye(3)
+        self.P = (np.eye(self.n) - K @ H) @ self.P
         self.P = 0.5 * (self.P + self.P.T)
         return with_se2(T_pred, x), d2, True
 

@@ -254,7 +254,7 @@ class PoseEstimator:
             return self._accept(PoseEstimate(T_odom_base.copy(), False, FIRST_FRAME, False))
         inc = transforms.invert(self._T_odom_base_prev) @ T_odom_base
         self._T_odom_base_prev = T_odom_base.copy()
-        pred = self.T_map_base @ inc
+        pred = self.T_map_base @ self.filter.correct(inc)
         self.filter.predict(inc)
         weak = None
         if points_cam is not None:
