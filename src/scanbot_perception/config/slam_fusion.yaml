@@ -62,9 +62,9 @@ slam_fusion:
       model_sigma_xy_m: 0.02
       model_sigma_yaw_rad: 0.01
       odom_sigma_per_m: 0.03
-      odom_yaw_sigma_per_rad: 0.07
+      odom_yaw_sigma_per_rad: 0.15
       odom_yaw_sigma_per_m: 0.01
-      odom_turn_scale_sigma: 0.0
+      odom_turn_scale_sigma: 0.03
       odom_turn_scale_walk: 0.001
       model_gate_chi2: 11.34
       model_reject_inflation: 1.0

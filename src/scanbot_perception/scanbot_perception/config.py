@@ -125,14 +125,16 @@ class PoseConfig:
     model_sigma_yaw_rad: float = 0.01
     #: Wheel-odometry noise the filter assumes: translation σ per metre driven, yaw σ per
     #: radian turned and per metre driven (the realistic sensor's 2 %/5 % random plus 1 %/2 %
-    #: systematic errors, rounded up).
+    #: systematic errors, rounded up; the yaw one raised from 0.07 to 0.15 on 2026-12-21: the
+    #: systematic part is correlated from frame to frame, which a white-noise filter counts
+    #: too small — chosen with the turn-scale state on validation houses, docs/perception.md).
     odom_sigma_per_m: float = 0.03
-    odom_yaw_sigma_per_rad: float = 0.07
+    odom_yaw_sigma_per_rad: float = 0.15
     odom_yaw_sigma_per_m: float = 0.01
     #: > 0: the filter also estimates the odometry's turn-scale error s (the wheels report
     #: (1 + s) × every turn) from the registrations, prior σ this, and divides it out of every
     #: increment; it may wander by odom_turn_scale_walk per radian turned. 0 = off.
-    odom_turn_scale_sigma: float = 0.0
+    odom_turn_scale_sigma: float = 0.03
     odom_turn_scale_walk: float = 0.001
     #: A registration whose Mahalanobis distance² from the prediction exceeds this is an
     #: outlier (χ², 3 degrees of freedom: 11.34 = 99 %).

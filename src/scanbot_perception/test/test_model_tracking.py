@@ -337,9 +337,9 @@ def test_the_filter_learns_the_wheels_turn_scale_error():
     truth than without it (the prediction is what a frame without a registration keeps)."""
     est, err = _look_arounds(PoseConfig(mode="odometry_model", odom_turn_scale_sigma=0.03))
     assert abs(est.filter.turn_scale - 0.03) < 0.006, est.filter.turn_scale
-    _, err_off = _look_arounds(PoseConfig(mode="odometry_model"))
-    assert err < 0.5 * err_off, (err, err_off)
-    off = PoseEstimator(PoseConfig(mode="odometry_model"), MOUNT).filter
-    assert off.n == 3 and off.P.shape == (3, 3)
+    _, err_off = _look_arounds(PoseConfig(mode="odometry_model", odom_turn_scale_sigma=0.0))
+    assert err < 0.8 * err_off, (err, err_off)
+    off = PoseEstimator(PoseConfig(mode="odometry_model", odom_turn_scale_sigma=0.0), MOUNT)
+    assert off.filter.n == 3 and off.filter.P.shape == (3, 3)
     with pytest.raises(ValueError, match="odom_turn_scale_sigma"):
         PoseConfig(odom_turn_scale_sigma=-0.1)

@@ -249,7 +249,7 @@ class PlanarFilter:
         dth = abs(dth_raw)
         q_t = c.odom_sigma_per_m * ds + 1e-4
         q_r = c.odom_yaw_sigma_per_rad * dth + c.odom_yaw_sigma_per_m * ds + 1e-4
-        if self.n == 3:
+        if self.P.shape[0] == 3:
             self.P = self.P + np.diag([q_t**2, q_t**2, q_r**2])
             return
         F = np.eye(4)
@@ -301,12 +301,13 @@ class PlanarFilter:
         dx = K @ nu
         x = xp + dx[:3]
         x[2] = transforms.wrap_angle(x[2])
-        if self.n == 4:
+        n = self.P.shape[0]  # (a caller may have set a 3 × 3 P: then the 3 states only)
+        if n == 4:
             lim = 4.0 * self.cfg.odom_turn_scale_sigma
             self.turn_scale = float(np.clip(self.turn_scale + dx[3], -lim, lim))
-        H = np.zeros((3, self.n))
+        H = np.zeros((3, n))
         H[:, :3] = np.eye(3)
-        self.P = (np.eye(self.n) - K @ H) @ self.P
+        self.P = (np.eye(n) - K @ H) @ self.P
         self.P = 0.5 * (self.P + self.P.T)
         return with_se2(T_pred, x), d2, True
 
