@@ -135,7 +135,8 @@ def main(argv=None) -> int:
     p.add_argument(
         "--pose-modes",
         default="gt",
-        help="comma-separated: gt, slam (KISS-ICP), slam_model (frame-to-model)",
+        help="comma-separated: gt, slam (KISS-ICP), slam_model (frame-to-model), slam_loop "
+        "(frame-to-model with loop closure)",
     )
     p.add_argument(
         "--sensors",

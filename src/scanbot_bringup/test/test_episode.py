@@ -41,10 +41,12 @@ def test_short_episodes_are_deterministic_for_their_seed():
     assert len(json_ready["trajectory_gt"]) == len(a.trajectory_gt)
 
 
-def test_a_short_frame_to_model_slam_episode_tracks_the_drive():
-    res = run_episode(EpisodeConfig(split="small", seed=SEED, pose_mode="slam_model",
+@pytest.mark.parametrize("mode", ["slam_model", "slam_loop"])
+def test_a_short_frame_to_model_slam_episode_tracks_the_drive(mode):
+    res = run_episode(EpisodeConfig(split="small", seed=SEED, pose_mode=mode,
                                     max_distance_m=4.0))  # fmt: skip
-    assert res.config["pose_mode"] == "slam_model" and res.stats["frames"] > 20
+    assert res.config["pose_mode"] == mode and res.stats["frames"] > 20
+    assert res.stats["loop_closures"] == 0  # (4 m: nothing old enough to close a loop with)
     gt, est = res.trajectory_gt, res.trajectory_est
     assert len(gt) == len(est) and not np.array_equal(gt, est)  # estimated, not copied
     err = np.hypot(*(np.asarray(gt)[:, :2] - np.asarray(est)[:, :2]).T)

@@ -45,7 +45,7 @@ from scanbot_sim_bridge.core.world import SimWorld
 
 GLOBAL_POLICIES = ("frontier", "random", "oracle", "learned")
 LOCAL_POLICIES = ("greedy", "learned", "none")
-POSE_MODES = ("gt", "slam", "slam_model")
+POSE_MODES = ("gt", "slam", "slam_model", "slam_loop")
 #: Sensor models of an episode: the named presets of the simulator, or 'custom' (``world`` as
 #: given).
 SENSORS = (*SENSOR_NAMES, "custom")
@@ -88,9 +88,6 @@ class EpisodeConfig:
     panoramas)."""
     tsdf_voxel_m: float = 0.03
     tsdf_block_count: int = 30000
-    loop_closure: bool = False
-    """Pose mode 'slam_model': loop closure over keyframes with map re-integration
-    (``PoseConfig.loop_closure``; docs/perception.md, "Loop closure")."""
     world: WorldConfig = field(default_factory=WorldConfig)
     navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
     frontier: FrontierConfig = field(default_factory=FrontierConfig)
@@ -208,8 +205,7 @@ class Episode:
         start = scene.start
         self.fusion = Fusion(cfg.pose_mode, self.T_base_camera, (start.x_m, start.y_m),
                              scene.categories(), cfg.tsdf_voxel_m, cfg.tsdf_block_count,
-                             map_size_m=map_size_for_scene(scene),
-                             loop_closure=cfg.loop_closure)  # fmt: skip
+                             map_size_m=map_size_for_scene(scene))  # fmt: skip
         self.tsdf, self.objects, self.qmap = (
             self.fusion.tsdf,
             self.fusion.objects,

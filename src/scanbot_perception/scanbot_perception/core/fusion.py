@@ -20,8 +20,10 @@ from scanbot_perception.core.quality_map import QualityMap
 __all__ = ["PIPELINE_POSE_MODE", "Fusion", "is_slam"]
 
 #: The evaluation's pose modes and the perception pipeline's: ground truth, KISS-ICP on
-#: odometry, frame-to-model tracking against the TSDF fused with odometry.
-PIPELINE_POSE_MODE = {"gt": "external", "slam": "odometry_icp", "slam_model": "odometry_model"}
+#: odometry, frame-to-model tracking against the TSDF fused with odometry, and the same with
+#: loop closure over keyframes (``PoseConfig.loop_closure``).
+PIPELINE_POSE_MODE = {"gt": "external", "slam": "odometry_icp", "slam_model": "odometry_model",
+                      "slam_loop": "odometry_model"}  # fmt: skip
 
 
 def is_slam(pose_mode: str) -> bool:
@@ -30,8 +32,9 @@ def is_slam(pose_mode: str) -> bool:
 
 
 class Fusion:
-    """``pose_mode``: 'gt' (trust the given T_map_base), 'slam' (KISS-ICP on odometry) or
-    'slam_model' (frame-to-model tracking, Kalman-fused with odometry).
+    """``pose_mode``: 'gt' (trust the given T_map_base), 'slam' (KISS-ICP on odometry),
+    'slam_model' (frame-to-model tracking, Kalman-fused with odometry) or 'slam_loop' (that
+    with loop closure; ``loop_closure`` turns it on in 'slam_model' too).
 
     ``map_size_m``: the quality map's side (a 12 m multiple, e.g. ``map_size_for_scene(scene)``);
     None = the default 36 m."""
@@ -52,7 +55,10 @@ class Fusion:
         self.pose_mode = pose_mode
         self.pipeline = PerceptionPipeline(
             T_base_camera,
-            PoseConfig(mode=PIPELINE_POSE_MODE[pose_mode], loop_closure=loop_closure),
+            PoseConfig(
+                mode=PIPELINE_POSE_MODE[pose_mode],
+                loop_closure=loop_closure or pose_mode == "slam_loop",
+            ),
             TSDFConfig(voxel_size_m=tsdf_voxel_m, block_count=tsdf_block_count),
         )
         self.tsdf, self.objects = self.pipeline.tsdf, self.pipeline.objects
