@@ -93,6 +93,7 @@ slam_fusion:
       loop_min_correction_m: 0.03
       loop_min_correction_rad: 0.01
       loop_edge_weight: 1.0
+      loop_keep_frames: true
     tsdf:
       voxel_size_m: 0.05
       block_resolution: 8

@@ -194,6 +194,10 @@ class PoseConfig:
     loop_min_correction_rad: float = 0.01
     #: Loop edges' information × this against the keyframe-to-keyframe edges.
     loop_edge_weight: float = 1.0
+    #: Keep every fused frame's depth and ids (float16 / uint16: ~64 KB at 128 × 128), anchored
+    #: to its keyframe, so a closure re-integrates the maps from all of them; False = from the
+    #: keyframes alone (less memory, the frames between keyframes lost to the rebuilt maps).
+    loop_keep_frames: bool = True
 
     def __post_init__(self):
         if self.mode not in POSE_MODES:

@@ -130,8 +130,8 @@ def test_planar_and_config_checks():
 def test_the_pipeline_keeps_keyframes_and_reintegrates_its_maps_in_place():
     """Mode 'odometry_model' with loop_closure: keyframes with their images; re-integration
     rebuilds the TSDF and object map in place (the objects everyone holds stay the same, the
-    TSDF's uid changes so cached surfaces are re-read) and keyframe_clouds gives the quality
-    map's input at the keyframes' poses."""
+    TSDF's uid changes so cached surfaces are re-read) and stored_clouds gives the quality
+    map's input at the frames' poses."""
     from synthetic import render
     from test_pose import BOXES, INTR, ROOM
 
@@ -146,14 +146,30 @@ def test_the_pipeline_keeps_keyframes_and_reintegrates_its_maps_in_place():
         depth, ids = render(INTR, T @ MOUNT, ROOM, BOXES, 6.0)
         out = pipe.process(depth, INTR, T, ids)
         assert not out.loop_closed
+    last = out.estimate.T_map_base
     n = len(pipe.loop.keyframes)
-    assert 4 <= n <= 8 and all(kf.depth is not None for kf in pipe.loop.keyframes)
+    assert 4 <= n <= 8 and len(pipe._stored) == 8  # keyframes every 0.26 rad; all 8 frames kept
     uid, voxels = tsdf.uid, len(objects)
+    # a keyframe moved: the frames anchored to it move with it
+    k = pipe._stored[-1][0]
     pipe.reintegrate()
     assert pipe.tsdf is tsdf and pipe.objects is objects and tsdf.uid != uid
-    # (from half the frames here: keyframes every 0.26 rad, frames every 0.2 rad)
-    assert tsdf.frames == n and len(objects) > 0.5 * voxels
-    clouds = list(pipe.keyframe_clouds())
-    assert len(clouds) == n and all(len(p) == len(i) for p, i, _ in clouds)
+    # every frame back at its pose (float16 depth moves a few 2 cm voxels)
+    assert tsdf.frames == 8 and abs(len(objects) - voxels) < 0.1 * voxels
+    clouds = list(pipe.stored_clouds())
+    assert len(clouds) == 8 and all(len(p) == len(i) for p, i, _ in clouds)
+    np.testing.assert_allclose(clouds[-1][2], last, atol=1e-9)
+    shift = transforms.se2_to_matrix(0.5, 0.0, 0.0)
+    pipe.loop.keyframes[k].T_map_base = shift @ pipe.loop.keyframes[k].T_map_base
+    np.testing.assert_allclose(list(pipe.stored_frames())[-1][3],
+                               shift @ last, atol=1e-9)  # fmt: skip
+    # keyframes only: the frames between them are not kept
+    few = PerceptionPipeline(MOUNT, PoseConfig(mode="odometry_model", loop_closure=True,
+                                               loop_keep_frames=False),
+                             TSDFConfig(voxel_size_m=0.05, block_count=4000))  # fmt: skip
+    for a in np.arange(0.0, 1.6, 0.2):
+        T = base_pose(-1.5, -1.0, a)
+        few.process(render(INTR, T @ MOUNT, ROOM, BOXES, 6.0)[0], INTR, T)
+    assert len(few._stored) == len(few.loop.keyframes) < 8
     off = PerceptionPipeline(MOUNT, PoseConfig(mode="odometry_model"))
     assert off.loop is None

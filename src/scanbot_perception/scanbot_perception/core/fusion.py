@@ -98,7 +98,7 @@ class Fusion:
         self.T_map_base = out.estimate.T_map_base
         if out.loop_closed:  # the keyframes moved: the quality map is rebuilt from them
             self.qmap.clear()
-            for pts, inst, Tk in self.pipeline.keyframe_clouds():
+            for pts, inst, Tk in self.pipeline.stored_clouds():
                 self.qmap.update(pts, inst, tuple(Tk[:2, 3]), math.atan2(Tk[1, 0], Tk[0, 0]))
             self.loop_closures += 1
             return out.estimate  # (this frame is the newest keyframe: already in)

@@ -7,9 +7,10 @@ the disagreement between that registration and the tracked pose is the drift acc
 between the two visits. :class:`KeyframeGraph` keeps
 
 - **keyframes** every ``loop_keyframe_m`` of travel or ``loop_keyframe_rad`` of turning: the
-  tracked base pose, the frame's points and normals in the base frame (voxel-downsampled, for
-  registration) and, for re-integrating the maps after a correction, the depth and instance
-  images (float16 / int32);
+  tracked base pose and the frame's points and normals in the base frame (voxel-downsampled,
+  for registration); the caller keeps the frames' images for re-integration, each anchored to
+  a keyframe (:class:`~scanbot_perception.core.pipeline.PerceptionPipeline` keeps every fused
+  frame's, so a correction moves each with its keyframe);
 - **place recognition by the pose graph's own prediction**: the newest keyframe is compared
   with keyframes within ``loop_search_radius_m`` and ``loop_search_rad`` of it that were taken
   at least ``loop_min_travel_m`` of travel earlier (a revisit, not the recent past);
@@ -28,7 +29,7 @@ between the two visits. :class:`KeyframeGraph` keeps
 The graph is optimised when a verified loop implies more than ``loop_min_correction_m`` /
 ``_rad`` of correction; :meth:`KeyframeGraph.optimise` returns the keyframes' corrected poses
 and the caller re-integrates its maps from the stored keyframe images
-(:meth:`~scanbot_perception.core.pipeline.PerceptionPipeline.close_loop`). Pure numpy /
+(:meth:`~scanbot_perception.core.pipeline.PerceptionPipeline.reintegrate`). Pure numpy /
 Open3D, no ROS.
 """
 
@@ -57,7 +58,7 @@ class Keyframe:
     travel_m: float
     """The odometer (metres driven) when it was taken."""
     depth: np.ndarray | None = None
-    """(H, W) float16 metres (NaN invalid): the frame, for re-integration."""
+    """(H, W) float16 metres (NaN invalid): the frame's depth, if the caller keeps it here."""
     instances: np.ndarray | None = None
     intrinsics: object = None
     """The frame's :class:`~scanbot_common.core.camera.CameraIntrinsics`."""

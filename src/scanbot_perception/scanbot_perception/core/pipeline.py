@@ -40,7 +40,7 @@ class FrameOutput:
     """True when this frame closed a loop: the keyframe poses were corrected and the TSDF and
     the object map re-integrated from the keyframes (``estimate`` is the corrected pose); a
     quality map fed with these frames should be rebuilt from :meth:`PerceptionPipeline.
-    keyframe_clouds`."""
+    stored_clouds`."""
 
 
 class PerceptionPipeline:
@@ -72,6 +72,10 @@ class PerceptionPipeline:
                      else None)  # fmt: skip
         self.travel_m = 0.0
         self._last_xy: np.ndarray | None = None
+        #: every fused frame, for re-integration after a closure: (keyframe index, its pose in
+        #: that keyframe's base frame, depth float16, instance ids, intrinsics) — a frame moves
+        #: with the keyframe it is anchored to (only keyframes' with ``loop_keep_frames`` off)
+        self._stored: list[tuple] = []
 
     def object_points(
         self,
@@ -134,8 +138,8 @@ class PerceptionPipeline:
         self.tsdf.integrate(depth_m, intr, T_map_camera)
         self.objects.update(*self.object_points(depth_m, intr, instance_ids, normal_img),
                             T_map_camera)  # fmt: skip
-        if self.loop is not None and self.loop.due(est.T_map_base):
-            est, closed = self._keyframe(est, depth_m, intr, instance_ids, normal_img)
+        if self.loop is not None:
+            est, closed = self._loop_step(est, depth_m, intr, instance_ids, normal_img)
             if closed:
                 T_map_camera = est.T_map_base @ self.T_base_camera
                 pts, inst = self._frame_cloud(depth_m, intr, instance_ids, T_map_camera)
@@ -152,16 +156,27 @@ class PerceptionPipeline:
 
     # ------------------------------------------------------------------ loop closure
 
-    def _keyframe(self, est: PoseEstimate, depth_m, intr, instance_ids, normal_img):
-        """The frame as a keyframe; a verified loop worth closing corrects the graph, the
-        current pose and the maps. (estimate, closed)."""
+    def _loop_step(self, est: PoseEstimate, depth_m, intr, instance_ids, normal_img):
+        """A fused frame: stored for re-integration (anchored to the newest keyframe), made
+        a keyframe when due; a verified loop worth closing corrects the graph, the current
+        pose and the maps. (estimate, closed)."""
         pc = self.pose_cfg
-        cloud = depth_to_cloud(depth_m, intr, pc.min_range_m, pc.model_depth_max_m)
-        nrm = normal_img[cloud.pixels[:, 0], cloud.pixels[:, 1]]
-        R, t = self.T_base_camera[:3, :3], self.T_base_camera[:3, 3]
-        ids = None if instance_ids is None else np.asarray(instance_ids)
-        self.loop.add(self.frames, est.T_map_base, cloud.points @ R.T + t, nrm @ R.T,
-                      self.travel_m, depth_m, ids, intr)  # fmt: skip
+        due = self.loop.due(est.T_map_base)
+        if due:
+            cloud = depth_to_cloud(depth_m, intr, pc.min_range_m, pc.model_depth_max_m)
+            nrm = normal_img[cloud.pixels[:, 0], cloud.pixels[:, 1]]
+            R, t = self.T_base_camera[:3, :3], self.T_base_camera[:3, 3]
+            self.loop.add(self.frames, est.T_map_base, cloud.points @ R.T + t, nrm @ R.T,
+                          self.travel_m)  # fmt: skip
+        if due or pc.loop_keep_frames:
+            k = len(self.loop.keyframes) - 1
+            rel = transforms.invert(self.loop.keyframes[k].T_map_base) @ est.T_map_base
+            ids = None if instance_ids is None else np.asarray(instance_ids)
+            if ids is not None and ids.size and ids.min() >= 0 and ids.max() < 65536:
+                ids = ids.astype(np.uint16)  # half the memory of the usual int32
+            self._stored.append((k, rel, np.asarray(depth_m, np.float16), ids, intr))
+        if not due:
+            return est, False
         lc = self.loop.detect()
         if lc is None or not self.loop.worth_closing(lc):
             return est, False
@@ -174,22 +189,25 @@ class PerceptionPipeline:
         self.reintegrate()
         return replace(est, T_map_base=T), True
 
+    def stored_frames(self):
+        """(depth float32, instance ids, intrinsics, T_map_base) of every stored frame at its
+        current pose: its keyframe's (corrected) pose composed with its pose relative to it."""
+        for k, rel, depth, ids, intr in self._stored:
+            yield depth.astype(np.float32), ids, intr, self.loop.keyframes[k].T_map_base @ rel
+
     def reintegrate(self) -> None:
-        """The TSDF and the object map rebuilt from the keyframes at their (corrected) poses."""
+        """The TSDF and the object map rebuilt from the stored frames at their corrected
+        poses."""
         self.tsdf.clear()
         self.objects.clear()
-        for kf in self.loop.keyframes:
-            depth = kf.depth.astype(np.float32)
-            T_map_camera = kf.T_map_base @ self.T_base_camera
-            self.tsdf.integrate(depth, kf.intrinsics, T_map_camera)
-            self.objects.update(*self.object_points(depth, kf.intrinsics, kf.instances),
-                                T_map_camera)  # fmt: skip
+        for depth, ids, intr, T in self.stored_frames():
+            T_map_camera = T @ self.T_base_camera
+            self.tsdf.integrate(depth, intr, T_map_camera)
+            self.objects.update(*self.object_points(depth, intr, ids), T_map_camera)
 
-    def keyframe_clouds(self):
-        """(points_map, instances, T_map_base) of every keyframe's frame cloud at its current
+    def stored_clouds(self):
+        """(points_map, instances, T_map_base) of every stored frame's cloud at its current
         pose: what a quality map is rebuilt from after a loop closure."""
-        for kf in self.loop.keyframes:
-            T_map_camera = kf.T_map_base @ self.T_base_camera
-            pts, inst = self._frame_cloud(kf.depth.astype(np.float32), kf.intrinsics,
-                                          kf.instances, T_map_camera)  # fmt: skip
-            yield pts, inst, kf.T_map_base
+        for depth, ids, intr, T in self.stored_frames():
+            pts, inst = self._frame_cloud(depth, intr, ids, T @ self.T_base_camera)
+            yield pts, inst, T
