@@ -148,7 +148,6 @@ class SlamFusionNode(Node):
         self._pending_since_ns = 0
         self.frames = 0
         self.degraded = 0
-        self.loop_closures = 0
         self.last_reason = ""
         self.trajectory: list[tuple[int, np.ndarray]] = []
         self._published_frames = self._published_object_frames = -1
@@ -432,10 +431,10 @@ class SlamFusionNode(Node):
         self.degraded += int(est.degraded)
         self.last_reason = est.reason
         if out.loop_closed:
-            self.loop_closures += 1
             self.get_logger().info(
-                f"loop closed ({self.loop_closures}): {len(self.pipeline.loop.keyframes)} "
-                "keyframes re-integrated (the quality map node is not corrected)")  # fmt: skip
+                f"loop closed ({self.pipeline.loop_closures}): the TSDF and object map "
+                f"re-integrated from {self.pipeline.stored_count} frames (the quality map node "
+                "is not corrected)")  # fmt: skip
         self.trajectory.append((stamp, est.T_map_base))
         pose = cv.transform_to_odometry(est.T_map_base, self.cfg.map_frame, self.cfg.base_frame,
                                         stamp)  # fmt: skip
@@ -505,7 +504,7 @@ class SlamFusionNode(Node):
             "tsdf_capacity_used": f"{self.tsdf.capacity_used:.3f}",
             "object_voxels": len(self.objects),
             "camera_info": self.intrinsics is not None,
-            "loop_closures": self.loop_closures,
+            "loop_closures": self.pipeline.loop_closures,
         }
         warn = self.tsdf.capacity_used > 0.9 or self.intrinsics is None
         msg = "running" if self.frames else "waiting for depth, camera_info and odometry"

@@ -66,7 +66,10 @@ class Fusion:
         self.qmap = QualityMap(qcfg, start_xy_m)
         self.qmap.set_categories(categories)
         self.T_map_base = None
-        self.loop_closures = 0
+
+    @property
+    def loop_closures(self) -> int:
+        return self.pipeline.loop_closures
 
     @property
     def frames(self) -> int:
@@ -96,12 +99,11 @@ class Fusion:
         T = T_map_base if self.pose_mode == "gt" else T_odom_base
         out = self.pipeline.process(depth_m, intr, T, instance_ids)
         self.T_map_base = out.estimate.T_map_base
-        if out.loop_closed:  # the keyframes moved: the quality map is rebuilt from them
+        if out.loop_closed:  # the keyframes moved: the quality map is rebuilt from the frames
             self.qmap.clear()
             for pts, inst, Tk in self.pipeline.stored_clouds():
                 self.qmap.update(pts, inst, tuple(Tk[:2, 3]), math.atan2(Tk[1, 0], Tk[0, 0]))
-            self.loop_closures += 1
-            return out.estimate  # (this frame is the newest keyframe: already in)
+            return out.estimate  # (this frame is the newest stored one: already in)
         T = self.T_map_base
         self.qmap.update(
             out.points_map, out.instances, tuple(T[:2, 3]), math.atan2(T[1, 0], T[0, 0])

@@ -57,11 +57,6 @@ class Keyframe:
     normals: np.ndarray
     travel_m: float
     """The odometer (metres driven) when it was taken."""
-    depth: np.ndarray | None = None
-    """(H, W) float16 metres (NaN invalid): the frame's depth, if the caller keeps it here."""
-    instances: np.ndarray | None = None
-    intrinsics: object = None
-    """The frame's :class:`~scanbot_common.core.camera.CameraIntrinsics`."""
 
 
 @dataclass(frozen=True)
@@ -119,8 +114,7 @@ class KeyframeGraph:
         return d_m >= self.cfg.loop_keyframe_m or d_rad >= self.cfg.loop_keyframe_rad
 
     def add(self, frame: int, T_map_base: np.ndarray, points_base: np.ndarray,
-            normals_base: np.ndarray, travel_m: float, depth: np.ndarray | None = None,
-            instances: np.ndarray | None = None, intrinsics=None) -> Keyframe:  # fmt: skip
+            normals_base: np.ndarray, travel_m: float) -> Keyframe:  # fmt: skip
         """A new keyframe (call when :meth:`due`): its points are downsampled to
         ``loop_voxel_m`` (normals re-estimated where the input's are missing)."""
         c = self.cfg
@@ -129,10 +123,7 @@ class KeyframeGraph:
         ok = np.isfinite(pts).all(axis=1) & np.isfinite(nrm).all(axis=1)
         pc = _cloud(pts[ok], nrm[ok]).voxel_down_sample(c.loop_voxel_m)
         kf = Keyframe(frame, np.asarray(T_map_base, float).copy(), np.asarray(pc.points),
-                      np.asarray(pc.normals), float(travel_m),
-                      None if depth is None else np.asarray(depth, np.float16),
-                      None if instances is None else np.asarray(instances, np.int32),
-                      intrinsics)  # fmt: skip
+                      np.asarray(pc.normals), float(travel_m))  # fmt: skip
         if self.keyframes:
             prev = self.keyframes[-1]
             T_prev_new = transforms.invert(prev.T_map_base) @ kf.T_map_base
@@ -266,14 +257,6 @@ class KeyframeGraph:
             kf.T_map_base[2, 3] = z
         self.closures += 1
         return out
-
-    def memory_bytes(self) -> int:
-        n = 0
-        for kf in self.keyframes:
-            n += kf.points.nbytes + kf.normals.nbytes
-            n += 0 if kf.depth is None else kf.depth.nbytes
-            n += 0 if kf.instances is None else kf.instances.nbytes
-        return n
 
 
 __all__ = ["Keyframe", "KeyframeGraph", "LoopClosure", "planar"]

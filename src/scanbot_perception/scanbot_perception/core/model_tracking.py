@@ -221,14 +221,19 @@ class PlanarFilter:
 
     def __init__(self, cfg: PoseConfig):
         self.cfg = cfg
-        self.n = 4 if cfg.odom_turn_scale_sigma > 0 else 3
-        self.P = np.zeros((self.n, self.n))
-        if self.n == 4:
+        n = 4 if cfg.odom_turn_scale_sigma > 0 else 3
+        self.P = np.zeros((n, n))
+        if n == 4:
             self.P[3, 3] = cfg.odom_turn_scale_sigma**2
         self.turn_scale = 0.0
         """The estimated turn-scale error s (0 without the fourth state)."""
         self.last_rejected: np.ndarray | None = None
         """The innovation (x, y, yaw) of the last registration if the gate rejected it."""
+
+    @property
+    def n(self) -> int:
+        """States: 3 (x, y, yaw), 4 with the turn-scale error."""
+        return self.P.shape[0]
 
     def correct(self, increment: np.ndarray) -> np.ndarray:
         """The odometry increment (odom→base motion, 4 × 4) with the estimated turn-scale error
@@ -249,7 +254,7 @@ class PlanarFilter:
         dth = abs(dth_raw)
         q_t = c.odom_sigma_per_m * ds + 1e-4
         q_r = c.odom_yaw_sigma_per_rad * dth + c.odom_yaw_sigma_per_m * ds + 1e-4
-        if self.P.shape[0] == 3:
+        if self.n == 3:
             self.P = self.P + np.diag([q_t**2, q_t**2, q_r**2])
             return
         F = np.eye(4)
@@ -301,7 +306,7 @@ class PlanarFilter:
         dx = K @ nu
         x = xp + dx[:3]
         x[2] = transforms.wrap_angle(x[2])
-        n = self.P.shape[0]  # (a caller may have set a 3 × 3 P: then the 3 states only)
+        n = self.n
         if n == 4:
             lim = 4.0 * self.cfg.odom_turn_scale_sigma
             self.turn_scale = float(np.clip(self.turn_scale + dx[3], -lim, lim))

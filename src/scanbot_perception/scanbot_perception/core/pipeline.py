@@ -189,6 +189,16 @@ class PerceptionPipeline:
         self.reintegrate()
         return replace(est, T_map_base=T), True
 
+    @property
+    def loop_closures(self) -> int:
+        """Loops closed (maps re-integrated) in this scan; 0 without loop closure."""
+        return 0 if self.loop is None else self.loop.closures
+
+    @property
+    def stored_count(self) -> int:
+        """Frames kept for re-integration."""
+        return len(self._stored)
+
     def stored_frames(self):
         """(depth float32, instance ids, intrinsics, T_map_base) of every stored frame at its
         current pose: its keyframe's (corrected) pose composed with its pose relative to it."""

@@ -166,7 +166,7 @@ class TSDFFusion:
             # depth of the pixel up to one to its left / above, and the surface lands half a
             # pixel off (0.45° at 128 px over 90°: a yaw every registration inherited, 1–3 cm
             # of wall). Shifting the principal point by +0.5 px makes (int)(u + 0.5) the
-            # nearest pixel; a test pins it (test_tsdf: a band of valid columns is centred).
+            # nearest pixel; test_fusion.py pins it (a cross of valid pixels is centred).
             K = intr.K.copy()
             K[0, 2] += 0.5
             K[1, 2] += 0.5
