@@ -11,6 +11,8 @@ scanbot soak [--scans 10 --fresh]     consecutive scans in one graph: resources 
 scanbot killtable [--nodes ...]       kill -9 of each node in turn mid-scan (docs/reliability.md)
 scanbot train local run|evaluate ...  DAgger training of the learned local policy, and its
                        Fig. 17 / 18 evaluation on held-out rooms (docs/local_policy.md)
+scanbot lifecycle NODE [get|configure|activate|deactivate|cleanup|shutdown]
+                       a managed node's lifecycle state, or a transition (docs/ros_graph.md)
 """
 
 from __future__ import annotations
@@ -112,6 +114,65 @@ def _compare(argv) -> int:
     return 0
 
 
+def _lifecycle(argv) -> int:
+    from scanbot_common.lifecycle_client import TRANSITIONS
+
+    p = argparse.ArgumentParser(
+        prog="scanbot lifecycle",
+        description="get or change a running managed node's lifecycle state over DDS (as "
+        "`ros2 lifecycle get|set`; the pip-installed ROS has no ros2 command)",
+    )
+    p.add_argument("node", help="the node's name: slam_fusion, quality_map, navigator, "
+                   "global_policy, local_policy")  # fmt: skip
+    p.add_argument("transition", nargs="?", default="get", choices=["get", *TRANSITIONS])
+    p.add_argument("--domain-id", type=int, default=0, help="the graph's ROS_DOMAIN_ID")
+    p.add_argument("--discovery", default="LOCALHOST", choices=["LOCALHOST", "SUBNET"],
+                   help="as the graph was launched with")  # fmt: skip
+    p.add_argument("--timeout-s", type=float, default=10.0)
+    a = p.parse_args(argv)
+    if not a.node.replace("_", "").isalnum():
+        p.error(f"node: a plain node name, got {a.node!r}")
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from scanbot_common import dds
+    from scanbot_common.lifecycle_client import lifecycle_state, lifecycle_transition
+
+    try:
+        dds.apply_to_current_process(domain_id=a.domain_id, discovery_range=a.discovery)
+    except ValueError as exc:
+        p.error(str(exc))
+    rclpy.init()
+    node = rclpy.create_node("scanbot_lifecycle_cli")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+
+    def spin_until(cond, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            ex.spin_once(timeout_sec=0.05)
+        return cond()
+
+    try:
+        if a.transition != "get":
+            ok = lifecycle_transition(node, a.node, a.transition, spin_until, a.timeout_s)
+            if not ok:
+                state = lifecycle_state(node, a.node, spin_until, a.timeout_s)
+                print(f"{a.node}: {a.transition} refused in state {state}", file=sys.stderr)
+                return 1
+        print(f"{a.node}: {lifecycle_state(node, a.node, spin_until, a.timeout_s)}")
+        return 0
+    except TimeoutError as exc:
+        print(f"{a.node}: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def _train(argv) -> int:
     if not argv or argv[0] not in ("global", "local"):
         print("usage: scanbot train global tables|run|ppo ... | scanbot train local run|evaluate "
@@ -129,7 +190,7 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     commands = {"evaluate": None, "scan": None, "replay": None, "launch": _launch,
                 "compare": _compare, "train": _train, "degraded": None,
-                "soak": None, "killtable": None}  # fmt: skip
+                "soak": None, "killtable": None, "lifecycle": _lifecycle}  # fmt: skip
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in commands:
         print(__doc__.strip(), file=sys.stderr)
         return 0 if argv and argv[0] in ("-h", "--help") else 2

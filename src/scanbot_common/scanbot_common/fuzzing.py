@@ -296,3 +296,56 @@ def attributes_state(node, *names):
             v = v.tobytes()
         out.append(repr(v))
     return tuple(out)
+
+
+#: the lifecycle transitions into ``finalized`` (terminal: left out so the fuzzing goes on)
+_SHUTDOWN_IDS = (5, 6, 7)
+_LIFECYCLE_STATES = ("unconfigured", "inactive", "active")
+
+
+def fuzz_lifecycle(h, node_name: str) -> int:
+    """Hypothesis-generated ``~/change_state`` requests (any transition id 0–255 but the
+    shutdowns, with a valid, empty or arbitrary label) to a managed node over DDS: every one
+    is answered, the node stays in one of its primary states, and its ``active`` flag agrees
+    with the state it reports. Ends with the node active again; returns the requests sent."""
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    change = h.driver.create_client(ChangeState, f"/{node_name}/change_state")
+    get = h.driver.create_client(GetState, f"/{node_name}/get_state")
+
+    def call(cli, req):
+        end = time.monotonic() + 10
+        while not cli.service_is_ready() and time.monotonic() < end:
+            h.ex.spin_once(timeout_sec=0.05)
+        fut = cli.call_async(req)
+        end = time.monotonic() + 10
+        while not fut.done() and time.monotonic() < end:
+            h.ex.spin_once(timeout_sec=0.01)
+        assert fut.done() and fut.result() is not None, f"{node_name}: no answer to {req}"
+        return fut.result()
+
+    labels = st.one_of(st.just(""), st.sampled_from(
+        ["configure", "activate", "deactivate", "cleanup", "bogus"]), st.text(max_size=12))  # fmt: skip
+    sent = []
+
+    @FUZZ
+    @given(st.integers(0, 255).filter(lambda i: i not in _SHUTDOWN_IDS),
+           labels.filter(lambda s: "shutdown" not in s))  # fmt: skip
+    def one(transition_id, label):
+        req = ChangeState.Request()
+        req.transition.id, req.transition.label = transition_id, label
+        call(change, req)
+        state = call(get, GetState.Request()).current_state.label
+        assert state in _LIFECYCLE_STATES, (transition_id, label, state)
+        assert h.node.active == (state == "active"), (transition_id, label, state)
+        sent.append(1)
+
+    one()
+    for name in ("configure", "activate"):  # back to active, whatever state it was left in
+        req = ChangeState.Request()
+        req.transition.label = name
+        call(change, req)
+    assert call(get, GetState.Request()).current_state.label == "active"
+    h.driver.destroy_client(change)
+    h.driver.destroy_client(get)
+    return len(sent)

@@ -19,6 +19,7 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 
 
@@ -166,6 +167,143 @@ def run_node(factory: Callable[[], Node], args=None) -> None:
                 close()
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+class ManagedNode(LifecycleNode):
+    """A ROS 2 managed (lifecycle) node: the standard ``~/change_state``, ``~/get_state``,
+    ``~/get_available_transitions`` services and ``~/transition_event`` topic, so a lifecycle
+    manager (Nav2's ``lifecycle_manager``, ``ros2 lifecycle set``) can pause and resume it.
+
+    The ScanBot meaning of the states (docs/reliability.md, "Managed nodes"):
+
+    - **active**: the node works as an unmanaged one would;
+    - **inactive** (``deactivate``): the node keeps its map and its latest inputs and answers
+      its services, but does no work — its work input (a depth frame, a frame cloud, a goal,
+      a ``select`` request) is dropped and counted in ``inactive_drops`` (``/diagnostics``),
+      and :meth:`on_inactive` stops what it drives (the navigator: the goal cancelled, the
+      base stopped); ``activate`` resumes;
+    - **unconfigured** (``cleanup``): the map and memory dropped, as ``~/reset`` does
+      (:meth:`on_cleanup_state`); ``configure`` then ``activate`` starts it again empty;
+    - **finalized** (``shutdown``): inactive for good (the process still has to exit).
+
+    ``autostart`` (a ROS parameter, default true) configures and activates the node as it
+    starts, so a graph without a lifecycle manager runs as before. A subclass calls
+    :meth:`start_lifecycle` at the end of its constructor; until then (and in every state but
+    active) :attr:`active` is False."""
+
+    def __init__(self, node_name: str, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._active = False
+        self.inactive_drops: Counter[str] = Counter()
+        # declared first: a subclass's on-set-parameters callback never sees it
+        self._autostart = self.declare_parameter(
+            "autostart", True, ParameterDescriptor(dynamic_typing=True, read_only=True)
+        ).value
+        if not isinstance(self._autostart, bool):
+            raise ValueError(f"parameter autostart: expected true/false, got {self._autostart!r}")
+        self._guard_change_state()
+
+    def _guard_change_state(self) -> None:
+        """rclpy (Jazzy 7.1.5) raises RCLError out of ``~/change_state`` for a transition the
+        current state does not have (``activate`` while unconfigured) — one wrong
+        ``ros2 lifecycle set`` would kill the node. Answered ``success: false`` instead, as
+        rclcpp does (test_navigator_node.py caught it)."""
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        srv = self._service_change_state
+        inner = srv.callback
+
+        def guarded(request, response):
+            try:
+                return inner(request, response)
+            except _rclpy.RCLError as exc:
+                self.get_logger().warning(
+                    f"lifecycle transition {request.transition.id} "
+                    f"({request.transition.label or 'by id'}) refused in state "
+                    f"{self.lifecycle_state}: {exc}"
+                )
+                response.success = False
+                return response
+
+        srv.callback = guarded
+
+    def start_lifecycle(self) -> None:
+        """Configure and activate now when ``autostart``; else wait unconfigured."""
+        if self._autostart:
+            self.trigger_configure()
+            self.trigger_activate()
+        else:
+            self.get_logger().info(
+                f"autostart false: {self.get_name()} waits unconfigured for a lifecycle manager"
+            )
+
+    @property
+    def active(self) -> bool:
+        """Whether the node is in the lifecycle's active state (its work is done)."""
+        return self._active
+
+    @property
+    def lifecycle_state(self) -> str:
+        """``unconfigured`` / ``inactive`` / ``active`` / ``finalized`` (or a transition)."""
+        return self._state_machine.current_state[1]
+
+    def drop_inactive(self, what: str) -> None:
+        """Count (and log, throttled) a work input dropped because the node is not active."""
+        self.inactive_drops[what] += 1
+        self.get_logger().info(
+            f"{self.lifecycle_state}: {what} dropped ({self.inactive_drops[what]} so far)",
+            throttle_duration_sec=5.0,
+        )
+
+    def on_inactive(self) -> None:
+        """Stop what the node drives (called on deactivate and shutdown); default: nothing."""
+
+    def on_cleanup_state(self) -> str:
+        """Drop the map and memory (called on cleanup); default: the node's ``reset_scan``."""
+        reset = getattr(self, "reset_scan", None)
+        return reset() if callable(reset) else "nothing to drop"
+
+    def _transition(self, name: str, fn: Callable[[], object]) -> TransitionCallbackReturn:
+        try:
+            out = fn()
+        except (OSError, ValueError, RuntimeError) as exc:
+            self.get_logger().error(f"lifecycle {name} failed: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        self.get_logger().info(f"lifecycle {name}" + (f": {out}" if isinstance(out, str) else ""))
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition("configure", lambda: None)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        ret = super().on_activate(state)  # lifecycle publishers, if any, enabled
+        if ret == TransitionCallbackReturn.SUCCESS:
+            self._active = True
+            self.get_logger().info("lifecycle activate")
+        return ret
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        ret = self._transition("deactivate", self.on_inactive)
+        return ret if ret != TransitionCallbackReturn.SUCCESS else super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._transition("cleanup", self.on_cleanup_state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        was_active, self._active = self._active, False
+        return self._transition("shutdown", self.on_inactive if was_active else lambda: None)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        return self._transition("error", self.on_inactive)
+
+    def lifecycle_diagnostics(self) -> dict:
+        """The lifecycle's keys for ``/diagnostics``."""
+        out = {"lifecycle_state": self.lifecycle_state,
+               "inactive_dropped": sum(self.inactive_drops.values())}  # fmt: skip
+        out.update({f"inactive_dropped.{k}": v for k, v in sorted(self.inactive_drops.items())})
+        return out
 
 
 class RejectCounter:

@@ -19,6 +19,10 @@ import pytest
 
 from scanbot_common import dds
 from scanbot_common.dds import allocate_domain_id  # noqa: F401 - re-exported for tests
+from scanbot_common.lifecycle_client import (  # noqa: F401 - re-exported for tests
+    lifecycle_state,
+    lifecycle_transition,
+)
 
 
 @pytest.fixture

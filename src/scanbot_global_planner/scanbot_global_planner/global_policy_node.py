@@ -16,7 +16,6 @@ import math
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rclpy.node import Node
 from std_msgs.msg import String, UInt8MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
@@ -25,6 +24,7 @@ from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.policy_memory import JsonCheckpoint, float_rows
 from scanbot_common.core.select_protocol import (
+    GLOBAL_INACTIVE,
     GLOBAL_NO_QUALITY_MAP,
     GLOBAL_NOT_READY,
     GLOBAL_POSE_STALE,
@@ -32,6 +32,7 @@ from scanbot_common.core.select_protocol import (
 from scanbot_common.core.transforms import matrix_to_se2
 from scanbot_common.node_utils import (
     JumpAwareTime,
+    ManagedNode,
     add_reset_service,
     declare_config,
     run_node,
@@ -63,7 +64,7 @@ def parse_failed_roi(text: str) -> tuple[float, float] | None:
     return float(g[0]), float(g[1])
 
 
-class GlobalPolicyNode(Node):
+class GlobalPolicyNode(ManagedNode):
     def __init__(self, **kwargs):
         super().__init__("global_policy", **kwargs)
         self.cfg = declare_config(self, GlobalPolicyNodeConfig)
@@ -104,6 +105,7 @@ class GlobalPolicyNode(Node):
         if c.restore_checkpoint:
             self._restore()
         self.get_logger().info(f"global policy '{c.policy}' ready on {self.get_name()}/select")
+        self.start_lifecycle()
 
     # ------------------------------------------------------------------ checkpoint
 
@@ -188,7 +190,10 @@ class GlobalPolicyNode(Node):
 
     def _on_select(self, request, response):
         del request
-        if self.grid is None or self.pose is None:
+        if not self.active:
+            self.drop_inactive("select")
+            response.success, response.message = False, GLOBAL_INACTIVE
+        elif self.grid is None or self.pose is None:
             response.success, response.message = False, GLOBAL_NOT_READY
         elif self._now_s() - self.pose_time_s > self.cfg.pose_timeout_s:
             response.success, response.message = False, GLOBAL_POSE_STALE
@@ -252,7 +257,7 @@ class GlobalPolicyNode(Node):
                               message=self.last[:200], hardware_id="scanbot")  # fmt: skip
         st.values = [KeyValue(key=k, value=str(v)) for k, v in {
             "policy": self.cfg.policy, "selected": self.selected, "failed_goals": len(self.failed),
-            "rejected_inputs": self.rejected, "have_map": self.grid is not None,
+            "rejected_inputs": self.rejected, **self.lifecycle_diagnostics(), "have_map": self.grid is not None,
         }.items()]  # fmt: skip
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()

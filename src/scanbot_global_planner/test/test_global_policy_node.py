@@ -252,3 +252,44 @@ def test_a_malformed_or_foreign_checkpoint_is_refused(rclpy_context, tmp_path):
     node = GlobalPolicyNode(context=rclpy_context, parameter_overrides=restart)
     assert node.policy.visited == [(1.0, 2.0)] and node.decisions == 1
     node.destroy_node()
+
+
+def test_a_deactivated_policy_answers_inactive_and_resumes_with_its_memory(rclpy_context,
+                                                                           tmp_path):  # fmt: skip
+    """The global policy is a managed node: deactivated (over DDS), ``select`` answers the
+    inactive refusal the mission asks again for, and decides nothing; activated, it goes on
+    with its memory (the visited ROI not offered again); cleanup forgets it (as ~/reset)."""
+    from scanbot_common.core.select_protocol import GLOBAL_INACTIVE, is_not_ready
+    from scanbot_common.testing import lifecycle_transition
+
+    occ = np.zeros((40, 40), np.int8)
+    occ[:, :2] = -1
+    occ[:2, 20:] = -1
+    node, peer, ex, client, _ = _ready_node(rclpy_context, [], occ)
+
+    def spin_until(cond, timeout=10.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            ex.spin_once(timeout_sec=0.05)
+        return cond()
+
+    try:
+        first = json.loads(_call(ex, client).message)
+        assert lifecycle_transition(peer, "global_policy", "deactivate", spin_until)
+        decisions = node.decisions
+        got = _call(ex, client)
+        assert (got.success, got.message) == (False, GLOBAL_INACTIVE)
+        assert is_not_ready(got.success, got.message)  # the mission asks again
+        assert node.decisions == decisions and node.inactive_drops["select"] == 1
+        assert lifecycle_transition(peer, "global_policy", "activate", spin_until)
+        second = json.loads(_call(ex, client).message)
+        assert (second["x"], second["y"]) != (first["x"], first["y"])  # memory kept
+        assert lifecycle_transition(peer, "global_policy", "deactivate", spin_until)
+        assert lifecycle_transition(peer, "global_policy", "cleanup", spin_until)
+        assert lifecycle_transition(peer, "global_policy", "configure", spin_until)
+        assert lifecycle_transition(peer, "global_policy", "activate", spin_until)
+        assert node.grid is None  # cleanup dropped the inputs too: the next grid is awaited
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        peer.destroy_node()

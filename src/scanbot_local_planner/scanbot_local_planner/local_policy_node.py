@@ -20,7 +20,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
@@ -28,10 +27,15 @@ from visualization_msgs.msg import Marker, MarkerArray
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.policy_memory import JsonCheckpoint
-from scanbot_common.core.select_protocol import LOCAL_NOT_READY, LOCAL_POSE_STALE
+from scanbot_common.core.select_protocol import (
+    LOCAL_INACTIVE,
+    LOCAL_NOT_READY,
+    LOCAL_POSE_STALE,
+)
 from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix
 from scanbot_common.node_utils import (
     JumpAwareTime,
+    ManagedNode,
     add_reset_service,
     declare_config,
     run_node,
@@ -57,7 +61,7 @@ def object_map_from_cloud(msg: PointCloud2) -> ObjectMapView:
     return ObjectMapView(centres, arr["instance"].astype(np.int64), q)
 
 
-class LocalPolicyNode(Node):
+class LocalPolicyNode(ManagedNode):
     def __init__(self, **kwargs):
         super().__init__("local_policy", **kwargs)
         self.cfg = declare_config(self, LocalPolicyNodeConfig)
@@ -91,6 +95,7 @@ class LocalPolicyNode(Node):
         self.memory_file = JsonCheckpoint(c.output_dir, "local_policy.json")
         if c.restore_checkpoint:
             self._restore()
+        self.start_lifecycle()
 
     # ------------------------------------------------------------------ checkpoint
 
@@ -174,7 +179,10 @@ class LocalPolicyNode(Node):
 
     def _on_select(self, request, response):
         del request
-        if self.grid is None or self.pose is None or self.roi is None:
+        if not self.active:
+            self.drop_inactive("select")
+            response.success, response.message = False, LOCAL_INACTIVE
+        elif self.grid is None or self.pose is None or self.roi is None:
             response.success, response.message = False, LOCAL_NOT_READY
         elif self._now_s() - self.pose_time_s > self.cfg.pose_timeout_s:
             response.success, response.message = False, LOCAL_POSE_STALE
@@ -229,7 +237,7 @@ class LocalPolicyNode(Node):
                               message=self.last[:200], hardware_id="scanbot")  # fmt: skip
         st.values = [KeyValue(key=k, value=str(v)) for k, v in {
             "policy": self.cfg.policy, "selected": self.selected, "object_voxels": self.objects.size,
-            "rejected_inputs": self.rejected,
+            "rejected_inputs": self.rejected, **self.lifecycle_diagnostics(),
         }.items()]  # fmt: skip
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -248,3 +248,32 @@ def test_a_malformed_or_foreign_checkpoint_is_refused_and_the_node_starts_clean(
         node = LocalPolicyNode(context=rclpy_context, parameter_overrides=restart)
         assert node.policy.memory() == {"taken": []} and node.selected == 0
         node.destroy_node()
+
+
+def test_a_deactivated_local_policy_answers_inactive_and_resumes(rclpy_context):
+    """The local policy is a managed node: deactivated (over DDS), ``select`` answers the
+    inactive refusal the mission asks again for (not a STOP the mission would act on) and
+    takes no view; activated, it answers from the inputs it kept."""
+    from scanbot_common.core.select_protocol import LOCAL_INACTIVE, is_not_ready
+    from scanbot_common.testing import lifecycle_state, lifecycle_transition
+
+    node, peer, ex, client = _selecting_node(rclpy_context, [])
+
+    def spin_until(cond, timeout=10.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            ex.spin_once(timeout_sec=0.05)
+        return cond()
+
+    try:
+        assert lifecycle_transition(peer, "local_policy", "deactivate", spin_until)
+        assert lifecycle_state(peer, "local_policy", spin_until) == "inactive"
+        got = _call(ex, client)
+        assert (got.success, got.message) == (False, LOCAL_INACTIVE)
+        assert is_not_ready(got.success, got.message)
+        assert node.selected == 0 and node.inactive_drops["select"] == 1
+        assert lifecycle_transition(peer, "local_policy", "activate", spin_until)
+        _view(_call(ex, client))
+        assert node.selected == 1
+    finally:
+        _close(node, peer, ex)

@@ -21,7 +21,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
@@ -36,6 +35,7 @@ from scanbot_common.conversions import (
 from scanbot_common.core.transforms import check_finite, matrix_to_se2, se2_to_matrix
 from scanbot_common.node_utils import (
     JumpAwareTime,
+    ManagedNode,
     RejectCounter,
     add_reset_service,
     run_node,
@@ -56,7 +56,7 @@ class _PendingGoal(NamedTuple):
     wall_s: float  # time.monotonic() when it arrived
 
 
-class NavigatorNode(Node):
+class NavigatorNode(ManagedNode):
     def __init__(self, **kwargs):
         super().__init__("navigator", **kwargs)
         defaults = NavigatorConfig().flat()
@@ -112,6 +112,7 @@ class NavigatorNode(Node):
             f"navigator: goals on {nc.roi_goal_topic}, {nc.nbv_goal_topic}; results on "
             f"{nc.result_topic}"
         )
+        self.start_lifecycle()
 
     # ---------------------------------------------------------------- helpers
     def _now_s(self) -> float:
@@ -130,6 +131,18 @@ class NavigatorNode(Node):
         self.cfg = new
         self.nav.reconfigure(new)
         return SetParametersResult(successful=True)
+
+    def on_inactive(self) -> None:
+        """Deactivated (or shut down): the goal — and a goal held for the first map — ends
+        with a result (``aborted: navigator inactive (lifecycle)``), the base is stopped; the
+        costmap and pose stay. Goals that come while inactive are rejected with a result."""
+        reason = "navigator inactive (lifecycle)"
+        p, self._pending = self._pending, None
+        if p is not None:
+            self._reject(p.source, reason, xy=(p.x, p.y), count=False)
+        self._publish_result(self.nav.cancel(reason, self._now_s()))
+        self.cmd_pub.publish(Twist())
+        self._stopped = True
 
     def reset_scan(self) -> str:
         """``~/reset``: the next scan of the run. The goal (and a held one) is dropped without a
@@ -215,6 +228,10 @@ class NavigatorNode(Node):
         self._set_pose(self._T_map_odom @ st.T)
 
     def _on_goal(self, msg: PoseStamped, source: str) -> None:
+        if not self.active:
+            self.drop_inactive(f"goal_{source}")  # counted there, not as a bad input
+            self._reject(source, f"navigator is {self.lifecycle_state} (lifecycle)", count=False)
+            return
         q = msg.pose.orientation
         try:
             if (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 0.0):  # "any heading" (a common idiom)
@@ -248,14 +265,17 @@ class NavigatorNode(Node):
             return
         self.get_logger().info(f"goal {decision.goal_id} from {source}: ({x:.2f}, {y:.2f})")
 
-    def _reject(self, source, reason, goal_id=None, xy=None) -> None:
-        self.rejects(f"goal_{source}", reason)  # counted, logged; the result says why too
+    def _reject(self, source, reason, goal_id=None, xy=None, count: bool = True) -> None:
+        if count:
+            self.rejects(f"goal_{source}", reason)  # counted, logged; the result says why too
         out = {"goal_id": goal_id, "source": source, "status": "rejected", "reason": reason,
                "goal_xy": None if xy is None else [float(v) for v in xy]}  # fmt: skip
         self._last_level = DiagnosticStatus.WARN
         self.result_pub.publish(String(data=json.dumps(out, allow_nan=False)))
 
     def _on_control(self) -> None:
+        if not self.active:
+            return  # on_inactive stopped the base and ended the goal
         now = self._now_s()
         wait = self.cfg.recovery.map_wait_s
         p = self._pending
@@ -324,6 +344,7 @@ class NavigatorNode(Node):
         st.update({f"rejected.{k}": v for k, v in sorted(self.rejects.counts.items())})
         st["pose_updates"] = self.pose_updates
         st["clock_jumps"] = self.time.jumps
+        st.update(self.lifecycle_diagnostics())
         if self.cfg.node.pose_source == "odometry_tf":
             age = self._now_s() - self._map_odom_time_s
             st["map_odom_age_s"] = round(age, 3) if math.isfinite(age) else "never"

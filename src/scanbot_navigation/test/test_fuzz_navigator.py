@@ -97,3 +97,32 @@ def test_navigator_survives_malformed_input_on_every_topic(nav):
         assert nav.deliver(odom_pub, odom, "/odom")
         nav.settle(0.05)
     assert any(c.linear.x > 0 or abs(c.angular.z) > 0 for c in cmds), "it drives"
+
+
+def test_navigator_survives_arbitrary_lifecycle_requests_and_still_drives(nav):
+    """Any transition id and label on ``~/change_state`` (a lifecycle manager's, a typo's):
+    answered, the node in a primary state; active again, it still takes and drives a goal."""
+    from scanbot_common.fuzzing import EXAMPLES, fuzz_lifecycle
+
+    node = nav.node
+    assert fuzz_lifecycle(nav, "navigator") >= min(EXAMPLES, 25)
+    grid_pub = nav.driver.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
+    odom_pub = nav.driver.create_publisher(Odometry, "/odom", qos.COMMAND)
+    tf_pub = nav.driver.create_publisher(TFMessage, "/tf", qos.TF)
+    goal_pub = nav.driver.create_publisher(PoseStamped, "/scanbot/nbv_goal", qos.COMMAND)
+    cmds = []
+    nav.driver.create_subscription(Twist, "/cmd_vel", cmds.append, qos.COMMAND)
+    for pub in (grid_pub, odom_pub, tf_pub, goal_pub):
+        nav.wait_matched(pub)
+    grid = GridMap(np.zeros((80, 80), np.int8), 0.05, (0.0, 0.0))
+    assert nav.deliver(grid_pub, cv.grid_to_occupancy(grid), "/scanbot/occupancy")
+    goal = cv.transform_to_pose_stamped(se2_to_matrix(3.0, 1.0, 0.0), "map")
+    assert nav.deliver(goal_pub, goal, "/scanbot/nbv_goal")
+    assert node.nav.goal is not None
+    assert nav.deliver(tf_pub, cv.tf_message(cv.transform_to_tf(np.eye(4), "map", "odom")),
+                       "/tf")  # fmt: skip
+    for k in range(10):
+        odom = cv.transform_to_odometry(se2_to_matrix(1.0, 1.0, 0.0), "odom", "base_link", 1 + k)
+        assert nav.deliver(odom_pub, odom, "/odom")
+        nav.settle(0.05)
+    assert any(c.linear.x > 0 or abs(c.angular.z) > 0 for c in cmds), "it drives"

@@ -297,3 +297,87 @@ def test_a_clock_that_jumps_ahead_neither_aborts_the_goal_nor_stops_the_robot(rc
         assert any(c.linear.x or c.angular.z for c in cmds[-5:])
     finally:
         h.close()
+
+
+def test_lifecycle_deactivate_ends_the_goal_refuses_new_ones_and_activate_resumes(rclpy_context):
+    """The navigator is a managed node, driven here over DDS as a lifecycle manager would:
+    deactivated mid-goal, the goal ends with a result and the base stops; a goal sent while
+    inactive is answered "rejected" (counted as an inactive drop, not a bad input) and never
+    driven; activated again, the next goal is driven; cleanup drops the costmap."""
+    from scanbot_common.testing import lifecycle_state, lifecycle_transition
+
+    h = Harness(rclpy_context)
+    node, results, cmds, spin_until = h.node, h.results, h.cmds, h.spin_until
+    try:
+        assert lifecycle_state(h.probe, "navigator", spin_until) == "active"  # autostart
+        assert spin_until(lambda: h.nbv_pub.get_subscription_count() > 0)
+        h.map_pub.publish(grid_to_occupancy(GridMap(np.zeros((60, 80), np.int8), 0.05)))
+        assert spin_until(lambda: node.nav.costmap is not None)
+        pose = transform_to_odometry(se2_to_matrix(0.5, 0.5, 0.0), "map", "base_link")
+        h.pose_pub.publish(pose)
+        h.nbv_pub.publish(goal_msg(3.0, 2.0))
+        assert spin_until(lambda: any(c.linear.x or c.angular.z for c in cmds))
+
+        assert lifecycle_transition(h.probe, "navigator", "deactivate", spin_until)
+        assert spin_until(lambda: any(r["status"] == "aborted" for r in results))
+        ended = [r for r in results if r["status"] == "aborted"][-1]
+        assert "inactive" in ended["reason"]
+        assert node.nav.goal is None and node.nav.costmap is not None  # the map stays
+        assert spin_until(lambda: cmds[-1].linear.x == 0.0 and cmds[-1].angular.z == 0.0)
+        stop = len(cmds)
+        n_results = len(results)
+        rejects = node.rejects.total
+        h.nbv_pub.publish(goal_msg(1.0, 1.0))
+        assert spin_until(lambda: len(results) > n_results)
+        assert results[-1]["status"] == "rejected" and "inactive" in results[-1]["reason"]
+        spin_until(lambda: False, 0.3)
+        assert node.nav.goal is None
+        assert all(c.linear.x == 0.0 and c.angular.z == 0.0 for c in cmds[stop:])
+        assert node.inactive_drops["goal_nbv"] == 1 and node.rejects.total == rejects
+        assert node.lifecycle_diagnostics()["lifecycle_state"] == "inactive"
+
+        assert lifecycle_transition(h.probe, "navigator", "activate", spin_until)
+        h.pose_pub.publish(pose)
+        h.nbv_pub.publish(goal_msg(3.0, 2.0))
+        assert spin_until(lambda: node.nav.goal is not None)
+        assert spin_until(lambda: any(c.linear.x or c.angular.z for c in cmds[stop:]))
+
+        assert lifecycle_transition(h.probe, "navigator", "deactivate", spin_until)
+        assert lifecycle_transition(h.probe, "navigator", "cleanup", spin_until)
+        assert lifecycle_state(h.probe, "navigator", spin_until) == "unconfigured"
+        assert node.nav.costmap is None and node._pose is None
+        assert not lifecycle_transition(
+            h.probe, "navigator", "activate", spin_until
+        )  # not from unconfigured
+    finally:
+        h.close()
+
+
+def test_with_autostart_false_the_navigator_waits_unconfigured(rclpy_context):
+    """``autostart:=false``: the node comes up unconfigured and drives nothing until a
+    lifecycle manager configures and activates it."""
+    from scanbot_common.testing import lifecycle_state, lifecycle_transition
+
+    node = NavigatorNode(context=rclpy_context,
+                         parameter_overrides=[Parameter("autostart", value=False)])  # fmt: skip
+    probe = rclpy.create_node("probe", context=rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    ex.add_node(probe)
+
+    def spin_until(cond, timeout=10.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            ex.spin_once(timeout_sec=0.05)
+        return cond()
+
+    try:
+        assert lifecycle_state(probe, "navigator", spin_until) == "unconfigured"
+        assert not node.active
+        assert lifecycle_transition(probe, "navigator", "configure", spin_until)
+        assert lifecycle_transition(probe, "navigator", "activate", spin_until)
+        assert node.active and lifecycle_state(probe, "navigator", spin_until) == "active"
+    finally:
+        ex.shutdown()
+        probe.destroy_node()
+        node.destroy_node()

@@ -18,7 +18,14 @@ EXE = (
 
 
 @pytest.mark.skipif(not EXE.exists(), reason="workspace not built (colcon build)")
-def test_executable_starts_with_yaml_and_exits_cleanly_on_sigint(ros_domain):
+def test_executable_starts_with_yaml_and_exits_cleanly_on_sigint(ros_domain, rclpy_context):
+    """... and, spinning in the shipped EventsExecutor, serves the lifecycle services: a
+    lifecycle manager in another process sees it active and can deactivate it."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from scanbot_common.testing import lifecycle_state, lifecycle_transition
+
     env = dds.node_environment(domain_id=ros_domain)
     proc = subprocess.Popen(
         [str(EXE), "--ros-args", "--params-file", str(PKG / "config" / "navigator.yaml")],
@@ -34,6 +41,23 @@ def test_executable_starts_with_yaml_and_exits_cleanly_on_sigint(ros_domain):
             assert proc.poll() is None, "navigator exited early:\n" + "".join(lines)
             assert time.monotonic() < end, "navigator did not start within 120 s"
             time.sleep(0.1)
+        probe = rclpy.create_node("lifecycle_probe", context=rclpy_context)
+        ex = SingleThreadedExecutor(context=rclpy_context)
+        ex.add_node(probe)
+
+        def spin_until(cond, timeout=30.0):
+            end = time.monotonic() + timeout
+            while time.monotonic() < end and not cond():
+                ex.spin_once(timeout_sec=0.05)
+            return cond()
+
+        try:
+            assert lifecycle_state(probe, "navigator", spin_until) == "active"
+            assert lifecycle_transition(probe, "navigator", "deactivate", spin_until)
+            assert lifecycle_state(probe, "navigator", spin_until) == "inactive"
+        finally:
+            ex.shutdown()
+            probe.destroy_node()
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=20)
     finally:

@@ -40,6 +40,8 @@ def diagnostics(
     )
     kv = {**values, "rejected_total": rejects.total, "last_rejection": rejects.last_reason}
     kv.update({f"rejected.{k}": v for k, v in sorted(rejects.counts.items())})
+    if hasattr(node, "lifecycle_diagnostics"):  # a managed node: its state, inactive drops
+        kv.update(node.lifecycle_diagnostics())
     status.values = [KeyValue(key=str(k), value=str(v)) for k, v in kv.items()]
     msg = DiagnosticArray(status=[status])
     msg.header.stamp = node.get_clock().now().to_msg()

@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String, UInt8MultiArray
 from std_srvs.srv import Trigger
@@ -26,6 +25,7 @@ from scanbot_common import qos
 from scanbot_common.core.safe_files import output_file
 from scanbot_common.node_utils import (
     JumpAwareTime,
+    ManagedNode,
     RejectCounter,
     add_reset_service,
     declare_config,
@@ -44,7 +44,7 @@ from scanbot_perception.node_support import (
 )
 
 
-class QualityMapNode(Node):
+class QualityMapNode(ManagedNode):
     def __init__(self, **kwargs):
         super().__init__("quality_map", **kwargs)
         self.cfg = declare_config(self, QualityMapNodeConfig)
@@ -72,6 +72,7 @@ class QualityMapNode(Node):
         start_checkpointing(self, cfg.restore_checkpoint, self._restore,
                             cfg.checkpoint_period_s, self.checkpoint,
                             cfg.checkpoint_max_share)  # fmt: skip
+        self.start_lifecycle()
 
     def _new_map(self) -> None:
         """A scan's start: no map (the next pose creates it there), nothing buffered."""
@@ -163,6 +164,9 @@ class QualityMapNode(Node):
         self._drain()
 
     def _on_cloud(self, msg: PointCloud2) -> None:
+        if not self.active:  # a lifecycle manager paused the map: it stays as it is
+            self.drop_inactive("frame_cloud")
+            return
         try:
             stamp = cv.time_to_ns(msg.header.stamp)
             xyz, inst = cv.cloud_to_points(msg)

@@ -16,7 +16,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -30,6 +29,7 @@ from scanbot_common.core.safe_files import output_file
 from scanbot_common.core.transforms import invert, se2_to_matrix
 from scanbot_common.node_utils import (
     JumpAwareTime,
+    ManagedNode,
     RejectCounter,
     add_reset_service,
     declare_config,
@@ -76,7 +76,7 @@ def object_map_cloud(objects, frame_id: str, stamp_ns: int) -> PointCloud2:
     return cv.structured_to_cloud(arr, frame_id, stamp_ns)
 
 
-class SlamFusionNode(Node):
+class SlamFusionNode(ManagedNode):
     def __init__(self, **kwargs):
         super().__init__("slam_fusion", **kwargs)
         self.cfg = declare_config(self, SlamFusionConfig)
@@ -136,6 +136,12 @@ class SlamFusionNode(Node):
             f"pose mode {self.pose_cfg.mode}, TSDF voxel {self.tsdf_cfg.voxel_size_m} m, "
             f"{self.tsdf_cfg.block_count} blocks preallocated; odometry from {odom_topic}"
         )
+        self.start_lifecycle()
+
+    def on_inactive(self) -> None:
+        """Deactivated: the frame held for its odometry is fused now (it came while active);
+        later depth frames are dropped until activated, the map and pose kept."""
+        self._flush_pending()
 
     def _new_map(self) -> None:
         """The state of a scan's start: an empty TSDF and object map, no pose, no trajectory,
@@ -344,6 +350,9 @@ class SlamFusionNode(Node):
         return None
 
     def _on_depth(self, msg: Image) -> None:
+        if not self.active:  # a lifecycle manager paused the mapping: the map stays
+            self.drop_inactive("depth")
+            return
         if self.intrinsics is None:
             self.rejects("no_camera_info", "depth frame before any valid camera_info")
             return

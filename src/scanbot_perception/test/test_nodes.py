@@ -830,3 +830,71 @@ def test_after_the_clock_jumps_back_slam_fusion_and_the_quality_map_fuse_the_new
     finally:
         h.close()
         qm.destroy_node()
+
+
+def test_deactivated_perception_keeps_its_map_drops_new_frames_and_resumes(rclpy_context,
+                                                                           tmp_path):  # fmt: skip
+    """slam_fusion and quality_map are managed nodes (driven over DDS, as ``ros2 lifecycle
+    set`` would): deactivated, a depth frame / frame cloud is dropped and counted, the map is
+    the same; activated, the next one is fused; cleanup drops the map (as ~/reset)."""
+    from scanbot_common.testing import lifecycle_state, lifecycle_transition
+
+    slam_node = SlamFusionNode(context=rclpy_context, parameter_overrides=[
+        Parameter("tsdf.block_count", value=2000), Parameter("camera_xyz_m", value=[0.0, 0.0, 1.0]),
+        Parameter("checkpoint_period_s", value=0.0),
+        Parameter("output_dir", value=str(tmp_path / "run"))])  # fmt: skip
+    q_node = QualityMapNode(context=rclpy_context, parameter_overrides=[
+        Parameter("map.map_size_m", value=9.0), Parameter("checkpoint_period_s", value=0.0),
+        Parameter("output_dir", value=str(tmp_path / "run"))])  # fmt: skip
+    h = Harness(rclpy_context, slam_node)
+    h.ex.add_node(q_node)
+    try:
+        depth_pub, odom_pub = _camera_up(h)
+        pose_pub = h.pub(Odometry, "/scanbot/pose", qos.COMMAND)
+        cloud_pub = h.pub(PointCloud2, "/scanbot/frame_cloud", qos.SENSOR)
+        T0 = base_pose(-1.0, -1.0, 0.4)
+
+        def send_depth(k):
+            depth, _ = _depth_msg(k * SEC, T0)
+            odom_pub.publish(_odom(k * SEC, T0))
+            depth_pub.publish(depth)
+
+        def send_cloud(k):
+            pose_pub.publish(cv.transform_to_odometry(base_pose(0.5, 0.0, 0.0), "map",
+                                                      "base_link", k * SEC))  # fmt: skip
+            cloud_pub.publish(_cloud(k * SEC, [[1.5, 0.1 * k, 0.5]], np.array([3])))
+
+        assert h.spin_until(lambda: slam_node.frames == 1, resend=lambda: send_depth(1))
+        assert h.spin_until(lambda: q_node.frames >= 1, resend=lambda: send_cloud(1))
+        for name in ("slam_fusion", "quality_map"):
+            assert lifecycle_state(h.driver, name, h.spin_until) == "active"
+            assert lifecycle_transition(h.driver, name, "deactivate", h.spin_until)
+            assert lifecycle_state(h.driver, name, h.spin_until) == "inactive"
+        before, q_frames = _map_state(slam_node), q_node.frames
+
+        def bad_input(node):  # the resends repeat stamps: those refusals are the test's own
+            return {k: v for k, v in node.rejects.counts.items() if "not_newer" not in k}
+
+        rejects = bad_input(slam_node), bad_input(q_node)
+        assert h.spin_until(lambda: slam_node.inactive_drops["depth"] >= 2,
+                            resend=lambda: send_depth(2))  # fmt: skip
+        assert h.spin_until(lambda: q_node.inactive_drops["frame_cloud"] >= 2,
+                            resend=lambda: send_cloud(2))  # fmt: skip
+        assert _map_state(slam_node) == before and q_node.frames == q_frames
+        assert (bad_input(slam_node), bad_input(q_node)) == rejects  # not counted as bad input
+        diag = slam_node.lifecycle_diagnostics()
+        assert diag["lifecycle_state"] == "inactive" and diag["inactive_dropped"] >= 2
+
+        for name in ("slam_fusion", "quality_map"):
+            assert lifecycle_transition(h.driver, name, "activate", h.spin_until)
+        assert h.spin_until(lambda: slam_node.frames == 2, resend=lambda: send_depth(3))
+        assert h.spin_until(lambda: q_node.frames > q_frames, resend=lambda: send_cloud(3))
+
+        for name in ("slam_fusion", "quality_map"):
+            assert lifecycle_transition(h.driver, name, "deactivate", h.spin_until)
+            assert lifecycle_transition(h.driver, name, "cleanup", h.spin_until)
+            assert lifecycle_state(h.driver, name, h.spin_until) == "unconfigured"
+        assert slam_node.frames == 0 and len(slam_node.objects) == 0 and q_node.map is None
+    finally:
+        q_node.destroy_node()
+        h.close()

@@ -11,9 +11,13 @@ GLOBAL_POSE_STALE = "pose is stale"
 GLOBAL_NO_QUALITY_MAP = "no quality map yet"
 LOCAL_NOT_READY = "STOP: no occupancy grid, pose or ROI yet"
 LOCAL_POSE_STALE = "STOP: pose is stale"
+#: a planner a lifecycle manager has deactivated (or not activated yet): ask again
+GLOBAL_INACTIVE = "global policy inactive (lifecycle)"
+LOCAL_INACTIVE = "STOP: local policy inactive (lifecycle)"
 
 NOT_READY = frozenset({GLOBAL_NOT_READY, GLOBAL_POSE_STALE, GLOBAL_NO_QUALITY_MAP,
-                       LOCAL_NOT_READY, LOCAL_POSE_STALE})  # fmt: skip
+                       LOCAL_NOT_READY, LOCAL_POSE_STALE, GLOBAL_INACTIVE,
+                       LOCAL_INACTIVE})  # fmt: skip
 
 
 def is_not_ready(success: bool, message: str) -> bool:
