@@ -39,7 +39,7 @@ from scanbot_bringup.core.mission import (
 )
 from scanbot_common import conversions as cv
 from scanbot_common import qos
-from scanbot_common.core.select_protocol import is_not_ready
+from scanbot_common.core.select_protocol import is_inactive, is_not_ready
 from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix, wrap_angle
 from scanbot_common.node_utils import JumpAwareTime, declare_config
 
@@ -85,6 +85,7 @@ class MissionNode(Node):
         self.scan += 1
         self.reissued = 0
         self.retried_calls = 0  # planner requests sent again (no answer: a restarted server)
+        self.paused_selects = 0  # planner answers "inactive (lifecycle)": the scan waited
 
     def forget_inputs(self) -> None:
         """Pose, map, distance and results start again (after the graph's reset): poses and
@@ -154,6 +155,7 @@ class MissionNode(Node):
             "distance_m": round(self.distance_m, 3), "explored_m2": round(self.explored_m2, 2),
             "time_s": round(self.scan_time_s(), 2), "rejected_inputs": self.rejected,
             "reissued_goals": self.reissued, "retried_calls": self.retried_calls,
+            "paused_selects": self.paused_selects,
             "scan": self.scan, "scans": self.cfg.scans,
         }  # fmt: skip
 
@@ -226,13 +228,21 @@ class MissionRunner:
 
     def select(self, client, name: str) -> Trigger.Response | None:
         """A planner's select answer; a refusal for inputs it has not received yet is asked
-        again every 0.25 s for ``input_wait_s`` (wall time) before it counts."""
+        again every 0.25 s for ``input_wait_s`` (wall time) before it counts; a planner a
+        lifecycle manager deactivated is asked again until it is active (the scan pauses)."""
         n = self.node
         end = time.monotonic() + n.cfg.input_wait_s
         while True:
             resp = self.call(client, resend=True)
             if resp is None or not is_not_ready(resp.success, resp.message):
                 return resp
+            if is_inactive(resp.success, resp.message):
+                # paused by a lifecycle manager: the scan waits for its activation (the
+                # input wait starts again then), it does not end for "no goal"
+                n.paused_selects += 1
+                n.get_logger().warning(f"{name}: {resp.message}; the scan waits until it is "
+                                       "activated", throttle_duration_sec=10.0)  # fmt: skip
+                end = time.monotonic() + n.cfg.input_wait_s
             if time.monotonic() >= end or not rclpy.ok(context=n.context):
                 n.get_logger().warning(f"{name}: still '{resp.message}' after "
                                        f"{n.cfg.input_wait_s:.1f} s")  # fmt: skip

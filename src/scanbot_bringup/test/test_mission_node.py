@@ -16,7 +16,7 @@ from scanbot_bringup.mission_node import MissionNode, MissionRunner
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.grid import GridMap
-from scanbot_common.core.select_protocol import GLOBAL_NOT_READY
+from scanbot_common.core.select_protocol import GLOBAL_INACTIVE, GLOBAL_NOT_READY
 from scanbot_common.core.transforms import se2_to_matrix
 
 
@@ -62,6 +62,9 @@ class Graph:
         goal = self.answers.pop(0) if self.answers else None
         if goal == "not ready":  # the planner has not received the first grid yet
             response.success, response.message = False, GLOBAL_NOT_READY
+            return response
+        if goal == "inactive":  # a lifecycle manager deactivated the planner
+            response.success, response.message = False, GLOBAL_INACTIVE
             return response
         if goal is None:
             response.success, response.message = False, "no goal left"
@@ -144,6 +147,19 @@ def test_a_planner_that_never_gets_inputs_counts_as_no_goal_after_input_wait_s(r
     assert _run(node, graph) == 0
     assert 1.0 <= time.monotonic() - t0 < 15.0 and 3 <= graph.calls <= 10
     assert node.mission.termination.value == "no_reachable_goal" and node.mission.stats.rois == 0
+
+
+def test_a_deactivated_planner_pauses_the_scan_instead_of_ending_it(rclpy_context):
+    """A planner a lifecycle manager deactivated answers "inactive" for longer than
+    ``input_wait_s``: the mission keeps asking (the scan pauses) and goes on once it answers,
+    instead of ending the scan for "no goal left"."""
+    graph = Graph(rclpy_context, ["inactive"] * 12 + [(1.5, 1.0, "succeeded")])
+    node = _mission(rclpy_context, input_wait_s=1.0)
+    t0 = time.monotonic()
+    assert _run(node, graph) == 0
+    assert time.monotonic() - t0 > 2.5  # 12 refusals 0.25 s apart: past input_wait_s
+    assert node.mission.stats.rois == 1 and node.paused_selects == 12
+    assert graph.states[-1]["paused_selects"] == 12
 
 
 def test_a_respawned_navigator_is_sent_the_goal_again(rclpy_context):

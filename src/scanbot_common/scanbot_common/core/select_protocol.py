@@ -20,6 +20,12 @@ NOT_READY = frozenset({GLOBAL_NOT_READY, GLOBAL_POSE_STALE, GLOBAL_NO_QUALITY_MA
                        LOCAL_INACTIVE})  # fmt: skip
 
 
+def is_inactive(success: bool, message: str) -> bool:
+    """Whether a select answer says the planner is paused (lifecycle inactive): the mission
+    waits for its activation rather than count the time as missing inputs."""
+    return not success and message in (GLOBAL_INACTIVE, LOCAL_INACTIVE)
+
+
 def is_not_ready(success: bool, message: str) -> bool:
     """Whether a select answer is a refusal for missing or stale inputs (worth retrying)."""
     return not success and message in NOT_READY
