@@ -39,7 +39,7 @@ from scanbot_bringup.core.mission import (
 )
 from scanbot_common import conversions as cv
 from scanbot_common import qos
-from scanbot_common.core.select_protocol import is_inactive, is_not_ready
+from scanbot_common.core.select_protocol import is_finalized, is_inactive, is_not_ready
 from scanbot_common.core.transforms import matrix_to_se2, se2_to_matrix, wrap_angle
 from scanbot_common.node_utils import JumpAwareTime, declare_config
 
@@ -383,8 +383,11 @@ class MissionRunner:
                 mark = len(n.results)
                 resp = self.select(n.global_cli, "global policy")
                 goal = None
-                if resp is None:  # a planner that never answers is a fault, not "no goal left"
-                    why = f"global policy did not answer in {n.cfg.service_timeout_s:.0f} s"
+                if resp is None or is_finalized(resp.success, resp.message):
+                    # a planner that never answers (or was shut down) is a fault, not "no
+                    # goal left"
+                    why = (f"global policy did not answer in {n.cfg.service_timeout_s:.0f} s"
+                           if resp is None else resp.message)  # fmt: skip
                     n.get_logger().error(why)
                     cmd = n.mission.abort(why)
                     continue

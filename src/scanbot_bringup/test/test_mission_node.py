@@ -16,7 +16,7 @@ from scanbot_bringup.mission_node import MissionNode, MissionRunner
 from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.grid import GridMap
-from scanbot_common.core.select_protocol import GLOBAL_INACTIVE, GLOBAL_NOT_READY
+from scanbot_common.core.select_protocol import GLOBAL_FINALIZED, GLOBAL_INACTIVE, GLOBAL_NOT_READY
 from scanbot_common.core.transforms import se2_to_matrix
 
 
@@ -65,6 +65,9 @@ class Graph:
             return response
         if goal == "inactive":  # a lifecycle manager deactivated the planner
             response.success, response.message = False, GLOBAL_INACTIVE
+            return response
+        if goal == "finalized":  # ... or shut it down
+            response.success, response.message = False, GLOBAL_FINALIZED
             return response
         if goal is None:
             response.success, response.message = False, "no goal left"
@@ -160,6 +163,16 @@ def test_a_deactivated_planner_pauses_the_scan_instead_of_ending_it(rclpy_contex
     assert time.monotonic() - t0 > 2.5  # 12 refusals 0.25 s apart: past input_wait_s
     assert node.mission.stats.rois == 1 and node.paused_selects == 12
     assert graph.states[-1]["paused_selects"] == 12
+
+
+def test_a_shut_down_planner_aborts_the_scan_naming_it(rclpy_context):
+    """A planner a lifecycle manager shut down (finalized) will never decide again: the
+    mission aborts the scan with its answer, not "no goal left" and not an endless pause."""
+    graph = Graph(rclpy_context, [(1.5, 1.0, "succeeded"), "finalized"])
+    node = _mission(rclpy_context)
+    assert _run(node, graph) == 1
+    assert node.mission.termination.value == "aborted"
+    assert "finalized" in node.mission.detail and node.mission.stats.rois == 1
 
 
 def test_a_respawned_navigator_is_sent_the_goal_again(rclpy_context):

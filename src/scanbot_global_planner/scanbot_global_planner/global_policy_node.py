@@ -24,6 +24,7 @@ from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.policy_memory import JsonCheckpoint, float_rows
 from scanbot_common.core.select_protocol import (
+    GLOBAL_FINALIZED,
     GLOBAL_INACTIVE,
     GLOBAL_NO_QUALITY_MAP,
     GLOBAL_NOT_READY,
@@ -192,7 +193,9 @@ class GlobalPolicyNode(ManagedNode):
         del request
         if not self.active:
             self.drop_inactive("select")
-            response.success, response.message = False, GLOBAL_INACTIVE
+            final = self.lifecycle_state == "finalized"
+            response.success = False
+            response.message = GLOBAL_FINALIZED if final else GLOBAL_INACTIVE
         elif self.grid is None or self.pose is None:
             response.success, response.message = False, GLOBAL_NOT_READY
         elif self._now_s() - self.pose_time_s > self.cfg.pose_timeout_s:

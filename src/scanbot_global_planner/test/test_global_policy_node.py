@@ -258,8 +258,9 @@ def test_a_deactivated_policy_answers_inactive_and_resumes_with_its_memory(rclpy
                                                                            tmp_path):  # fmt: skip
     """The global policy is a managed node: deactivated (over DDS), ``select`` answers the
     inactive refusal the mission asks again for, and decides nothing; activated, it goes on
-    with its memory (the visited ROI not offered again); cleanup forgets it (as ~/reset)."""
-    from scanbot_common.core.select_protocol import GLOBAL_INACTIVE, is_not_ready
+    with its memory (the visited ROI not offered again); cleanup forgets it (as ~/reset);
+    shut down, it answers "finalized"."""
+    from scanbot_common.core.select_protocol import GLOBAL_FINALIZED, GLOBAL_INACTIVE, is_not_ready
     from scanbot_common.testing import lifecycle_transition
 
     occ = np.zeros((40, 40), np.int8)
@@ -289,6 +290,10 @@ def test_a_deactivated_policy_answers_inactive_and_resumes_with_its_memory(rclpy
         assert lifecycle_transition(peer, "global_policy", "configure", spin_until)
         assert lifecycle_transition(peer, "global_policy", "activate", spin_until)
         assert node.grid is None  # cleanup dropped the inputs too: the next grid is awaited
+        assert lifecycle_transition(peer, "global_policy", "shutdown", spin_until)
+        got = _call(ex, client)  # finalized: never again (the mission aborts on it)
+        assert (got.success, got.message) == (False, GLOBAL_FINALIZED)
+        assert not is_not_ready(got.success, got.message)
     finally:
         ex.shutdown()
         node.destroy_node()

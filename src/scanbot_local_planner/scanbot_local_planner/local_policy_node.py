@@ -28,6 +28,7 @@ from scanbot_common import conversions as cv
 from scanbot_common import qos
 from scanbot_common.core.policy_memory import JsonCheckpoint
 from scanbot_common.core.select_protocol import (
+    LOCAL_FINALIZED,
     LOCAL_INACTIVE,
     LOCAL_NOT_READY,
     LOCAL_POSE_STALE,
@@ -181,7 +182,9 @@ class LocalPolicyNode(ManagedNode):
         del request
         if not self.active:
             self.drop_inactive("select")
-            response.success, response.message = False, LOCAL_INACTIVE
+            final = self.lifecycle_state == "finalized"
+            response.success = False
+            response.message = LOCAL_FINALIZED if final else LOCAL_INACTIVE
         elif self.grid is None or self.pose is None or self.roi is None:
             response.success, response.message = False, LOCAL_NOT_READY
         elif self._now_s() - self.pose_time_s > self.cfg.pose_timeout_s:

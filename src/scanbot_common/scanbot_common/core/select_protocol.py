@@ -14,6 +14,9 @@ LOCAL_POSE_STALE = "STOP: pose is stale"
 #: a planner a lifecycle manager has deactivated (or not activated yet): ask again
 GLOBAL_INACTIVE = "global policy inactive (lifecycle)"
 LOCAL_INACTIVE = "STOP: local policy inactive (lifecycle)"
+#: a planner shut down by a lifecycle manager (finalized: it will not answer again)
+GLOBAL_FINALIZED = "global policy finalized (lifecycle)"
+LOCAL_FINALIZED = "STOP: local policy finalized (lifecycle)"
 
 NOT_READY = frozenset({GLOBAL_NOT_READY, GLOBAL_POSE_STALE, GLOBAL_NO_QUALITY_MAP,
                        LOCAL_NOT_READY, LOCAL_POSE_STALE, GLOBAL_INACTIVE,
@@ -24,6 +27,11 @@ def is_inactive(success: bool, message: str) -> bool:
     """Whether a select answer says the planner is paused (lifecycle inactive): the mission
     waits for its activation rather than count the time as missing inputs."""
     return not success and message in (GLOBAL_INACTIVE, LOCAL_INACTIVE)
+
+
+def is_finalized(success: bool, message: str) -> bool:
+    """Whether a select answer says the planner was shut down (it will never decide again)."""
+    return not success and message in (GLOBAL_FINALIZED, LOCAL_FINALIZED)
 
 
 def is_not_ready(success: bool, message: str) -> bool:
