@@ -12,11 +12,11 @@ from scanbot_common import dds
 from scanbot_navigation.navigator_node import NavigatorNode
 
 
-def _cli(domain, *args, timeout=60):
+def _cli(domain, *args, timeout=60, wait_s=20):
     env = dds.node_environment(domain_id=domain)
     return subprocess.run(
         [sys.executable, "-m", "scanbot_bringup.cli", "lifecycle", *args,
-         "--domain-id", str(domain), "--timeout-s", "20"],
+         "--domain-id", str(domain), "--timeout-s", str(wait_s)],
         env=env, capture_output=True, text=True, timeout=timeout,
     )  # fmt: skip
 
@@ -43,7 +43,7 @@ def test_lifecycle_command_reads_and_changes_a_running_nodes_state(ros_domain, r
         assert got.returncode == 1 and "refused in state inactive" in got.stderr
         got = _cli(ros_domain, "navigator", "activate")
         assert got.returncode == 0 and node.active
-        got = _cli(ros_domain, "no_such_node", timeout=90)
+        got = _cli(ros_domain, "no_such_node", wait_s=2)
         assert got.returncode == 1 and "no /no_such_node/get_state" in got.stderr
     finally:
         stop.set()
