@@ -136,6 +136,17 @@ class PoseConfig:
     #: increment; it may wander by odom_turn_scale_walk per radian turned. 0 = off.
     odom_turn_scale_sigma: float = 0.03
     odom_turn_scale_walk: float = 0.001
+    #: > 0: the filter also estimates the odometry's constant yaw drift b (rad/s: a gyro-free
+    #: base's heading creeps by b every second, driving or not — the realistic sensor's
+    #: odom_yaw_drift_radps) from the registrations, prior σ this, and takes b·dt out of every
+    #: increment (dt from the frames' stamps); b may wander by odom_yaw_rate_walk rad/s per
+    #: √s. Without it the filter lags a constant drift by a fraction of a degree every frame and
+    #: the model is built at the lagging heading (medium validation houses drifted +4–8° while
+    #: driving straight). 0 = off. On (σ 0.005) since 2026-12-21: medium validation 90001 /
+    #: 90003, 120 m, yaw RMS 2.19 → 1.46° / 2.41 → 1.42°, SC@5 0.479 → 0.495 / 0.389 → 0.466
+    #: (docs/perception.md, "The odometry's yaw drift").
+    odom_yaw_rate_sigma: float = 0.005
+    odom_yaw_rate_walk: float = 1e-5
     #: A registration whose Mahalanobis distance² from the prediction exceeds this is an
     #: outlier (χ², 3 degrees of freedom: 11.34 = 99 %).
     model_gate_chi2: float = 11.34
@@ -205,7 +216,13 @@ class PoseConfig:
         _positive(self, "model_depth_max_m", "model_iterations", "model_depth_outlier_m")
         _positive(self, "model_pixel_stride", "model_correspondence_m", "model_refresh_frames")
         _positive(self, "model_refresh_m", "model_refresh_rad")
-        _non_negative(self, "odom_turn_scale_sigma", "odom_turn_scale_walk")
+        _non_negative(
+            self,
+            "odom_turn_scale_sigma",
+            "odom_turn_scale_walk",
+            "odom_yaw_rate_sigma",
+            "odom_yaw_rate_walk",
+        )
         _positive(
             self,
             "loop_keyframe_m",

@@ -433,7 +433,7 @@ class SlamFusionNode(ManagedNode):
         ids = self._instances_at(stamp, depth.shape)
         if ids is None:
             ids = np.zeros(depth.shape, np.int32)
-        out = self.pipeline.process(depth, self.intrinsics, T_odom_base, ids)
+        out = self.pipeline.process(depth, self.intrinsics, T_odom_base, ids, stamp * 1e-9)
         est = out.estimate
         pts, inst = voxel_downsample(out.points_map, self.cfg.frame_cloud_voxel_m, out.instances)
         self.frames += 1

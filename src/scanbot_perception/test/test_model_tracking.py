@@ -80,7 +80,7 @@ def test_the_filter_weighs_a_registration_by_the_pose_uncertainty():
 
 def test_a_direction_the_structure_leaves_free_is_not_corrected():
     f = PlanarFilter(PoseConfig(mode="odometry_model"))
-    f.P = np.diag([0.1**2, 0.1**2, 0.05**2])
+    f.P[:3, :3] = np.diag([0.1**2, 0.1**2, 0.05**2])  # (the bias states keep their prior)
     pred = base_pose(0.0, 0.0, 0.0)
     # a wall along base x: the registration's x says nothing, its y does
     T, _, ok = f.update(pred, base_pose(0.08, 0.08, 0.0), weak_base=np.array([1.0, 0.0, 0.0]))
@@ -339,7 +339,59 @@ def test_the_filter_learns_the_wheels_turn_scale_error():
     assert abs(est.filter.turn_scale - 0.03) < 0.006, est.filter.turn_scale
     _, err_off = _look_arounds(PoseConfig(mode="odometry_model", odom_turn_scale_sigma=0.0))
     assert err < 0.8 * err_off, (err, err_off)
-    off = PoseEstimator(PoseConfig(mode="odometry_model", odom_turn_scale_sigma=0.0), MOUNT)
+    off = PoseEstimator(PoseConfig(mode="odometry_model", odom_turn_scale_sigma=0.0,
+                                   odom_yaw_rate_sigma=0.0), MOUNT)  # fmt: skip
     assert off.filter.n == 3 and off.filter.P.shape == (3, 3)
     with pytest.raises(ValueError, match="odom_turn_scale_sigma"):
         PoseConfig(odom_turn_scale_sigma=-0.1)
+
+
+def _straight_drive(cfg, drift_radps=0.002, seconds=240.0, rate_hz=5.0, seed=0):
+    """Driving straight at 0.25 m/s for ``seconds``; the wheels' heading creeps by
+    ``drift_radps`` (a gyro-free base: the realistic sensor's odom_yaw_drift_radps);
+    registrations report the true pose with 0.3° / 1 cm of noise. Returns (the estimator, the
+    mean |heading error| of the *estimate* over the last quarter (rad))."""
+    from scanbot_perception.core.model_tracking import Registration
+
+    rng = np.random.default_rng(seed)
+    est = PoseEstimator(cfg, MOUNT)
+    dt = 1.0 / rate_hz
+    est.update_model(base_pose(0, 0, 0), lambda pred: None, stamp_s=0.0)
+    x_odo = y_odo = th_odo = 0.0
+    errs = []
+    n = int(seconds * rate_hz)
+    for k in range(1, n + 1):
+        x = 0.25 * dt * k  # the truth: straight along x
+        th_odo += drift_radps * dt  # the odometry's heading creeps ...
+        x_odo += 0.25 * dt * math.cos(th_odo)  # ... and its position follows it
+        y_odo += 0.25 * dt * math.sin(th_odo)
+        noisy = base_pose(x + rng.normal(0, 0.01), rng.normal(0, 0.01),
+                          rng.normal(0, math.radians(0.3)))  # fmt: skip
+        e = est.update_model(base_pose(x_odo, y_odo, th_odo),
+                             lambda pred, t=noisy: Registration(t @ MOUNT, 0.9, 0.9),
+                             stamp_s=k * dt)  # fmt: skip
+        if k > 0.75 * n:
+            errs.append(abs(se2_of(e.T_map_base)[2]))
+    return est, float(np.mean(errs))
+
+
+def test_the_filter_learns_the_odometrys_yaw_drift():
+    """With the yaw-drift state the filter learns a constant 0.002 rad/s heading creep from the
+    registrations and takes it out of each increment: the estimate's heading lags the truth
+    less than without it (a constant drift against a filter that trusts the odometry's heading
+    leaves a steady lag every frame, and the model is built at it)."""
+    on = PoseConfig(mode="odometry_model", odom_yaw_rate_sigma=0.005)
+    est, err = _straight_drive(on)
+    assert est.filter.n == 5 and est.filter.i_rate == 4
+    assert abs(est.filter.yaw_rate - 0.002) < 0.0005, est.filter.yaw_rate
+    _, err_off = _straight_drive(PoseConfig(mode="odometry_model", odom_yaw_rate_sigma=0.0))
+    assert err < 0.7 * err_off, (err, err_off)
+    # without stamps nothing is taken out (dt = 0): the same as the state switched off
+    from scanbot_perception.core.model_tracking import Registration
+
+    plain = PoseEstimator(on, MOUNT)
+    plain.update_model(base_pose(0, 0, 0), lambda pred: None)
+    e = plain.update_model(base_pose(0.1, 0, 0.01), lambda pred: Registration(None, 0.0, 0.0))
+    assert plain.filter.yaw_rate == 0.0 and abs(se2_of(e.T_map_base)[2] - 0.01) < 1e-9
+    with pytest.raises(ValueError, match="odom_yaw_rate_sigma"):
+        PoseConfig(odom_yaw_rate_sigma=-1.0)

@@ -280,7 +280,7 @@ class Episode:
         # and the ground truth share one frame (the metrics compare them there)
         T_odom = self._T_map_odom @ self.world.T_odom_base
         est = self.fusion.add_frame(frame.depth_m, frame.instance_ids, self.intr,
-                                    T_odom, self.world.T_map_base)  # fmt: skip
+                                    T_odom, self.world.T_map_base, self.world.time_s)  # fmt: skip
         self.T_map_base_est = est.T_map_base
         self.nav.set_map(self.qmap.occupancy())
 

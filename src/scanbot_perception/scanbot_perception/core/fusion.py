@@ -86,18 +86,19 @@ class Fusion:
         intr: CameraIntrinsics,
         T_odom_base: np.ndarray | None = None,
         T_map_base: np.ndarray | None = None,
+        stamp_s: float | None = None,
     ) -> PoseEstimate:
         """Fuse one (H, W) depth frame (metres, NaN invalid) with its instance ids.
 
         'gt' mode needs ``T_map_base``; 'slam' mode needs ``T_odom_base`` (the odometry at the
-        frame's stamp).
+        frame's stamp); ``stamp_s`` the frame's time (s).
         """
         if self.pose_mode == "gt" and T_map_base is None:
             raise ValueError("T_map_base: required in 'gt' pose mode")
         if is_slam(self.pose_mode) and T_odom_base is None:
             raise ValueError("T_odom_base: required in 'slam' pose mode")
         T = T_map_base if self.pose_mode == "gt" else T_odom_base
-        out = self.pipeline.process(depth_m, intr, T, instance_ids)
+        out = self.pipeline.process(depth_m, intr, T, instance_ids, stamp_s)
         self.T_map_base = out.estimate.T_map_base
         if out.loop_closed:  # the keyframes moved: the quality map is rebuilt from the frames
             self.qmap.clear()

@@ -213,54 +213,67 @@ def with_se2(T: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 class PlanarFilter:
     """Kalman filter on the robot's (x, y, yaw) in the map frame: odometry predicts, model
-    registrations correct. ``P`` is the 3 × 3 covariance (m², m·rad, rad²) — 4 × 4 with the
-    odometry's **turn-scale error** ``s`` as a fourth state when ``odom_turn_scale_sigma`` > 0:
-    the wheels report (1 + s) × every turn (a Fetch's, and the realistic sensor's, systematic
-    error), the filter learns ``s`` from the registrations during turns and divides it out of
-    each increment (:meth:`correct`), as an IMU filter learns a gyro's bias."""
+    registrations correct. ``P`` is the covariance (m², m·rad, rad², ...) of the states
+    (x, y, yaw), then, each when enabled, the odometry's **turn-scale error** ``s``
+    (``odom_turn_scale_sigma`` > 0: the wheels report (1 + s) × every turn) and its **yaw
+    drift** ``b`` (``odom_yaw_rate_sigma`` > 0: the heading creeps by b rad/s). The filter
+    learns both from the registrations and takes them out of each increment (:meth:`correct`),
+    as an IMU filter learns a gyro's scale and bias."""
 
     def __init__(self, cfg: PoseConfig):
         self.cfg = cfg
-        n = 4 if cfg.odom_turn_scale_sigma > 0 else 3
+        self.i_scale = 3 if cfg.odom_turn_scale_sigma > 0 else None
+        """Index of the turn-scale state (None: not estimated)."""
+        self.i_rate = (3 + (self.i_scale is not None)) if cfg.odom_yaw_rate_sigma > 0 else None
+        """Index of the yaw-drift state (None: not estimated)."""
+        n = 3 + (self.i_scale is not None) + (self.i_rate is not None)
         self.P = np.zeros((n, n))
-        if n == 4:
-            self.P[3, 3] = cfg.odom_turn_scale_sigma**2
+        if self.i_scale is not None:
+            self.P[self.i_scale, self.i_scale] = cfg.odom_turn_scale_sigma**2
+        if self.i_rate is not None:
+            self.P[self.i_rate, self.i_rate] = cfg.odom_yaw_rate_sigma**2
         self.turn_scale = 0.0
-        """The estimated turn-scale error s (0 without the fourth state)."""
+        """The estimated turn-scale error s (0 without its state)."""
+        self.yaw_rate = 0.0
+        """The estimated yaw drift b in rad/s (0 without its state)."""
         self.last_rejected: np.ndarray | None = None
         """The innovation (x, y, yaw) of the last registration if the gate rejected it."""
 
     @property
     def n(self) -> int:
-        """States: 3 (x, y, yaw), 4 with the turn-scale error."""
+        """States: 3 (x, y, yaw), plus the turn-scale error and the yaw drift when enabled."""
         return self.P.shape[0]
 
-    def correct(self, increment: np.ndarray) -> np.ndarray:
-        """The odometry increment (odom→base motion, 4 × 4) with the estimated turn-scale error
-        divided out of its yaw (unchanged without the fourth state)."""
-        if self.n == 3 or self.turn_scale == 0.0:
+    def correct(self, increment: np.ndarray, dt: float = 0.0) -> np.ndarray:
+        """The odometry increment (odom→base motion, 4 × 4, over ``dt`` seconds) with the
+        estimated turn-scale error divided out of its yaw and the estimated drift b·dt taken
+        out (unchanged without those states)."""
+        if self.turn_scale == 0.0 and (self.yaw_rate == 0.0 or dt <= 0.0):
             return increment
         out = increment.copy()
-        dth = yaw_of(increment) / (1.0 + self.turn_scale)
+        dth = yaw_of(increment) / (1.0 + self.turn_scale) - self.yaw_rate * max(dt, 0.0)
         out[:3, :3] = transforms.se2_to_matrix(0.0, 0.0, dth)[:3, :3] @ _tilt(increment)
         return out
 
-    def predict(self, increment: np.ndarray) -> None:
+    def predict(self, increment: np.ndarray, dt: float = 0.0) -> None:
         """Grow the covariance by one odometry increment (odom→base motion, 4 × 4, as the
-        wheels reported it)."""
+        wheels reported it, over ``dt`` seconds)."""
         c = self.cfg
+        dt = max(float(dt), 0.0)
         ds = float(np.linalg.norm(increment[:2, 3]))
         dth_raw = yaw_of(increment)
         dth = abs(dth_raw)
         q_t = c.odom_sigma_per_m * ds + 1e-4
         q_r = c.odom_yaw_sigma_per_rad * dth + c.odom_yaw_sigma_per_m * ds + 1e-4
-        if self.n == 3:
-            self.P = self.P + np.diag([q_t**2, q_t**2, q_r**2])
-            return
-        F = np.eye(4)
-        F[2, 3] = -dth_raw / (1.0 + self.turn_scale) ** 2  # yaw = yaw + dθ / (1 + s)
-        Q = np.diag([q_t**2, q_t**2, q_r**2, (c.odom_turn_scale_walk * dth + 1e-6) ** 2])
-        self.P = F @ self.P @ F.T + Q
+        q = [q_t**2, q_t**2, q_r**2]
+        F = np.eye(self.n)
+        if self.i_scale is not None:  # yaw = yaw + dθ / (1 + s)
+            F[2, self.i_scale] = -dth_raw / (1.0 + self.turn_scale) ** 2
+            q.append((c.odom_turn_scale_walk * dth + 1e-6) ** 2)
+        if self.i_rate is not None:  # yaw = yaw − b·dt
+            F[2, self.i_rate] = -dt
+            q.append(c.odom_yaw_rate_walk**2 * dt + 1e-12)
+        self.P = F @ self.P @ F.T + np.diag(q)
 
     def measurement_covariance(self, yaw: float, weak_base: np.ndarray | None) -> np.ndarray:
         """R in the map frame: the registration's σ, with a direction the structure leaves
@@ -307,9 +320,12 @@ class PlanarFilter:
         x = xp + dx[:3]
         x[2] = transforms.wrap_angle(x[2])
         n = self.n
-        if n == 4:
+        if self.i_scale is not None:
             lim = 4.0 * self.cfg.odom_turn_scale_sigma
-            self.turn_scale = float(np.clip(self.turn_scale + dx[3], -lim, lim))
+            self.turn_scale = float(np.clip(self.turn_scale + dx[self.i_scale], -lim, lim))
+        if self.i_rate is not None:
+            lim = 4.0 * self.cfg.odom_yaw_rate_sigma
+            self.yaw_rate = float(np.clip(self.yaw_rate + dx[self.i_rate], -lim, lim))
         H = np.zeros((3, n))
         H[:, :3] = np.eye(3)
         self.P = (np.eye(n) - K @ H) @ self.P

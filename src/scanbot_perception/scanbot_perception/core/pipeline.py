@@ -98,11 +98,13 @@ class PerceptionPipeline:
         intr: CameraIntrinsics,
         T_pose: np.ndarray,
         instance_ids: np.ndarray | None = None,
+        stamp_s: float | None = None,
     ) -> FrameOutput:
         """One (H, W) depth frame (metres, NaN invalid) with its instance ids (or None).
 
         ``T_pose``: map→base in 'external' mode, odom→base (the odometry at the frame's stamp)
-        otherwise. Raises ValueError on a frame that does not fit ``intr``."""
+        otherwise; ``stamp_s``: the frame's time (s), for the tracker's yaw-drift state.
+        Raises ValueError on a frame that does not fit ``intr``."""
         normal_img = depth_normals(depth_m, intr)
         if self.pose_cfg.mode == "external":
             est = self.estimator.update_external(T_pose)
@@ -114,7 +116,7 @@ class PerceptionPipeline:
                 T_pose,
                 lambda pred: self.tracker.register(self.tsdf, depth_m, intr, pred @ Tbc,
                                                    normal_img),  # fmt: skip
-                icp.points, normal_img[icp.pixels[:, 0], icp.pixels[:, 1]],
+                icp.points, normal_img[icp.pixels[:, 0], icp.pixels[:, 1]], stamp_s,
             )  # fmt: skip
         else:
             pc = self.pose_cfg

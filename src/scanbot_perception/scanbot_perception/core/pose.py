@@ -42,6 +42,11 @@ TRACKING_FAILED = "tracking_failed"
 LOW_FITNESS = "low_fitness"
 
 
+#: The longest increment (s) the yaw-drift state takes b·dt out of: frames are ~0.2 s apart, a
+#: camera freeze a few seconds; a longer gap is a clock that jumped, not elapsed time.
+MAX_DRIFT_DT_S = 5.0
+
+
 @dataclass(frozen=True)
 class PoseEstimate:
     """``T_map_base`` 4×4; ``degraded``: in modes 'odometry_icp' ICP could not refine
@@ -108,6 +113,7 @@ class PoseEstimator:
         self.icp = KissICP(kcfg)
         self.T_map_base: np.ndarray | None = None
         self._T_odom_base_prev: np.ndarray | None = None
+        self._stamp_prev_s: float | None = None  # the last frame's stamp (update_model)
         self.frames = 0
         self.degraded_frames = 0
         self.filter = PlanarFilter(cfg)  # mode 'odometry_model': the pose's (x, y, yaw) covariance
@@ -239,23 +245,32 @@ class PoseEstimator:
         return best
 
     def update_model(self, T_odom_base: np.ndarray, register, points_cam: np.ndarray | None = None,
-                     normals_cam: np.ndarray | None = None) -> PoseEstimate:  # fmt: skip
+                     normals_cam: np.ndarray | None = None,
+                     stamp_s: float | None = None) -> PoseEstimate:  # fmt: skip
         """One depth frame in mode 'odometry_model': the odometry predicts, ``register`` (the
         predicted ``T_map_base`` → a :class:`~.model_tracking.Registration` of the frame
         against the model, in the camera frame) measures, the planar filter fuses. The frame's
         camera-frame points and normals give the degeneracy check (a single wall leaves the
-        registration free along it)."""
+        registration free along it). ``stamp_s`` (the frame's time, s) gives the increment's
+        duration for the yaw-drift state (None: no drift taken out of this increment)."""
         T_odom_base = transforms.check_transform(T_odom_base, "T_odom_base")
         if self.cfg.mode != "odometry_model":
             raise ValueError(f"PoseEstimator.update_model: mode is {self.cfg.mode!r}")
         if self._T_odom_base_prev is None:
             self._T_odom_base_prev = T_odom_base.copy()
+            self._stamp_prev_s = stamp_s
             self.filter = PlanarFilter(self.cfg)
             return self._accept(PoseEstimate(T_odom_base.copy(), False, FIRST_FRAME, False))
         inc = transforms.invert(self._T_odom_base_prev) @ T_odom_base
         self._T_odom_base_prev = T_odom_base.copy()
-        pred = self.T_map_base @ self.filter.correct(inc)
-        self.filter.predict(inc)
+        dt = 0.0
+        if stamp_s is not None and self._stamp_prev_s is not None:
+            # a clock jumping back gives 0; one jumping ahead is not all elapsed time
+            dt = min(max(0.0, float(stamp_s) - self._stamp_prev_s), MAX_DRIFT_DT_S)
+        if stamp_s is not None:
+            self._stamp_prev_s = float(stamp_s)
+        pred = self.T_map_base @ self.filter.correct(inc, dt)
+        self.filter.predict(inc, dt)
         weak = None
         if points_cam is not None:
             pts, nrm = self._icp_cloud(points_cam, normals_cam)
