@@ -115,3 +115,17 @@ def assert_core_is_pure(core_package: str) -> None:
 def core_modules(core_package: str) -> list[str]:
     pkg = importlib.import_module(core_package)
     return [m.name for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + ".")]
+
+
+def spinner(executor, slice_s: float = 0.05):
+    """``spin_until(cond, timeout=10.0)`` for ``executor``: spin until ``cond()`` or the
+    timeout; returns ``cond()``."""
+    import time
+
+    def spin_until(cond, timeout: float = 10.0) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            executor.spin_once(timeout_sec=slice_s)
+        return cond()
+
+    return spin_until

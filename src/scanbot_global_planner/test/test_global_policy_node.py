@@ -261,18 +261,13 @@ def test_a_deactivated_policy_answers_inactive_and_resumes_with_its_memory(rclpy
     with its memory (the visited ROI not offered again); cleanup forgets it (as ~/reset);
     shut down, it answers "finalized"."""
     from scanbot_common.core.select_protocol import GLOBAL_FINALIZED, GLOBAL_INACTIVE, is_not_ready
-    from scanbot_common.testing import lifecycle_transition
+    from scanbot_common.testing import lifecycle_transition, spinner
 
     occ = np.zeros((40, 40), np.int8)
     occ[:, :2] = -1
     occ[:2, 20:] = -1
     node, peer, ex, client, _ = _ready_node(rclpy_context, [], occ)
-
-    def spin_until(cond, timeout=10.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not cond():
-            ex.spin_once(timeout_sec=0.05)
-        return cond()
+    spin_until = spinner(ex)
 
     try:
         first = json.loads(_call(ex, client).message)

@@ -255,15 +255,10 @@ def test_a_deactivated_local_policy_answers_inactive_and_resumes(rclpy_context):
     inactive refusal the mission asks again for (not a STOP the mission would act on) and
     takes no view; activated, it answers from the inputs it kept."""
     from scanbot_common.core.select_protocol import LOCAL_INACTIVE, is_not_ready
-    from scanbot_common.testing import lifecycle_state, lifecycle_transition
+    from scanbot_common.testing import lifecycle_state, lifecycle_transition, spinner
 
     node, peer, ex, client = _selecting_node(rclpy_context, [])
-
-    def spin_until(cond, timeout=10.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not cond():
-            ex.spin_once(timeout_sec=0.05)
-        return cond()
+    spin_until = spinner(ex)
 
     try:
         assert lifecycle_transition(peer, "local_policy", "deactivate", spin_until)

@@ -51,6 +51,23 @@ def _bad_tf(odom_msg):
     return TFMessage(transforms=[e])
 
 
+def _drives_a_goal(nav, goal_pub, tf_pub, odom_pub, cmds, first_stamp: int) -> None:
+    """A good NBV goal is taken and, with a fresh map→odom and odometry (stamps from
+    ``first_stamp`` s on), driven to."""
+    goal = cv.transform_to_pose_stamped(se2_to_matrix(3.0, 1.0, 0.0), "map")
+    assert nav.deliver(goal_pub, goal, "/scanbot/nbv_goal")
+    assert nav.node.nav.goal is not None
+    # a fresh map→odom (an earlier one may be older than map_odom_timeout_s by now)
+    assert nav.deliver(tf_pub, cv.tf_message(cv.transform_to_tf(np.eye(4), "map", "odom")),
+                       "/tf")  # fmt: skip
+    for k in range(10):
+        odom = cv.transform_to_odometry(se2_to_matrix(1.0, 1.0, 0.0), "odom", "base_link",
+                                        first_stamp + k)  # fmt: skip
+        assert nav.deliver(odom_pub, odom, "/odom")
+        nav.settle(0.05)
+    assert any(c.linear.x > 0 or abs(c.angular.z) > 0 for c in cmds), "it drives"
+
+
 def test_navigator_survives_malformed_input_on_every_topic(nav):
     node = nav.node
     grid_pub = nav.driver.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
@@ -86,17 +103,7 @@ def test_navigator_survives_malformed_input_on_every_topic(nav):
     for topic, pub in goal_pubs.items():
         fuzz_topic(nav, pub, topic, bad_goals(), state, rejects)
     # still working: a good goal is taken and driven to
-    goal = cv.transform_to_pose_stamped(se2_to_matrix(3.0, 1.0, 0.0), "map")
-    assert nav.deliver(goal_pubs["/scanbot/nbv_goal"], goal, "/scanbot/nbv_goal")
-    assert node.nav.goal is not None
-    # a fresh map→odom (the first is older than map_odom_timeout_s by now) and odometry
-    assert nav.deliver(tf_pub, cv.tf_message(cv.transform_to_tf(np.eye(4), "map", "odom")),
-                       "/tf")  # fmt: skip
-    for k in range(10):
-        odom = cv.transform_to_odometry(se2_to_matrix(1.0, 1.0, 0.0), "odom", "base_link", 2 + k)
-        assert nav.deliver(odom_pub, odom, "/odom")
-        nav.settle(0.05)
-    assert any(c.linear.x > 0 or abs(c.angular.z) > 0 for c in cmds), "it drives"
+    _drives_a_goal(nav, goal_pubs["/scanbot/nbv_goal"], tf_pub, odom_pub, cmds, first_stamp=2)
 
 
 def test_navigator_survives_arbitrary_lifecycle_requests_and_still_drives(nav):
@@ -104,7 +111,6 @@ def test_navigator_survives_arbitrary_lifecycle_requests_and_still_drives(nav):
     answered, the node in a primary state; active again, it still takes and drives a goal."""
     from scanbot_common.fuzzing import EXAMPLES, fuzz_lifecycle
 
-    node = nav.node
     assert fuzz_lifecycle(nav, "navigator") >= min(EXAMPLES, 25)
     grid_pub = nav.driver.create_publisher(OccupancyGrid, "/scanbot/occupancy", qos.LATCHED)
     odom_pub = nav.driver.create_publisher(Odometry, "/odom", qos.COMMAND)
@@ -116,13 +122,4 @@ def test_navigator_survives_arbitrary_lifecycle_requests_and_still_drives(nav):
         nav.wait_matched(pub)
     grid = GridMap(np.zeros((80, 80), np.int8), 0.05, (0.0, 0.0))
     assert nav.deliver(grid_pub, cv.grid_to_occupancy(grid), "/scanbot/occupancy")
-    goal = cv.transform_to_pose_stamped(se2_to_matrix(3.0, 1.0, 0.0), "map")
-    assert nav.deliver(goal_pub, goal, "/scanbot/nbv_goal")
-    assert node.nav.goal is not None
-    assert nav.deliver(tf_pub, cv.tf_message(cv.transform_to_tf(np.eye(4), "map", "odom")),
-                       "/tf")  # fmt: skip
-    for k in range(10):
-        odom = cv.transform_to_odometry(se2_to_matrix(1.0, 1.0, 0.0), "odom", "base_link", 1 + k)
-        assert nav.deliver(odom_pub, odom, "/odom")
-        nav.settle(0.05)
-    assert any(c.linear.x > 0 or abs(c.angular.z) > 0 for c in cmds), "it drives"
+    _drives_a_goal(nav, goal_pub, tf_pub, odom_pub, cmds, first_stamp=1)

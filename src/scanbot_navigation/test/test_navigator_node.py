@@ -62,6 +62,18 @@ class Harness:
             self.ex.spin_once(timeout_sec=0.05)
         return cond()
 
+    def drive_a_goal(self):
+        """An empty grid, a pose at (0.5, 0.5) and an NBV goal at (3, 2), until the node
+        drives; returns the pose message (to send again)."""
+        assert self.spin_until(lambda: self.nbv_pub.get_subscription_count() > 0)
+        self.map_pub.publish(grid_to_occupancy(GridMap(np.zeros((60, 80), np.int8), 0.05)))
+        assert self.spin_until(lambda: self.node.nav.costmap is not None)
+        pose = transform_to_odometry(se2_to_matrix(0.5, 0.5, 0.0), "map", "base_link")
+        self.pose_pub.publish(pose)
+        self.nbv_pub.publish(goal_msg(3.0, 2.0))
+        assert self.spin_until(lambda: any(c.linear.x or c.angular.z for c in self.cmds))
+        return pose
+
     def close(self):
         self.ex.shutdown()
         self.probe.destroy_node()
@@ -225,13 +237,7 @@ def test_reset_drops_the_goal_and_the_map_and_stops_the_base(rclpy_context):
     h = Harness(rclpy_context)
     node, results, cmds, spin_until = h.node, h.results, h.cmds, h.spin_until
     try:
-        assert spin_until(lambda: h.nbv_pub.get_subscription_count() > 0)
-        h.map_pub.publish(grid_to_occupancy(GridMap(np.zeros((60, 80), np.int8), 0.05)))
-        assert spin_until(lambda: node.nav.costmap is not None)
-        pose = transform_to_odometry(se2_to_matrix(0.5, 0.5, 0.0), "map", "base_link")
-        h.pose_pub.publish(pose)
-        h.nbv_pub.publish(goal_msg(3.0, 2.0))
-        assert spin_until(lambda: any(c.linear.x or c.angular.z for c in cmds))
+        pose = h.drive_a_goal()
         cli = h.probe.create_client(Trigger, "/navigator/reset")
         assert spin_until(cli.service_is_ready)
         n_results = len(results)
@@ -310,13 +316,7 @@ def test_lifecycle_deactivate_ends_the_goal_refuses_new_ones_and_activate_resume
     node, results, cmds, spin_until = h.node, h.results, h.cmds, h.spin_until
     try:
         assert lifecycle_state(h.probe, "navigator", spin_until) == "active"  # autostart
-        assert spin_until(lambda: h.nbv_pub.get_subscription_count() > 0)
-        h.map_pub.publish(grid_to_occupancy(GridMap(np.zeros((60, 80), np.int8), 0.05)))
-        assert spin_until(lambda: node.nav.costmap is not None)
-        pose = transform_to_odometry(se2_to_matrix(0.5, 0.5, 0.0), "map", "base_link")
-        h.pose_pub.publish(pose)
-        h.nbv_pub.publish(goal_msg(3.0, 2.0))
-        assert spin_until(lambda: any(c.linear.x or c.angular.z for c in cmds))
+        pose = h.drive_a_goal()
 
         assert lifecycle_transition(h.probe, "navigator", "deactivate", spin_until)
         assert spin_until(lambda: any(r["status"] == "aborted" for r in results))
@@ -356,7 +356,7 @@ def test_lifecycle_deactivate_ends_the_goal_refuses_new_ones_and_activate_resume
 def test_with_autostart_false_the_navigator_waits_unconfigured(rclpy_context):
     """``autostart:=false``: the node comes up unconfigured and drives nothing until a
     lifecycle manager configures and activates it."""
-    from scanbot_common.testing import lifecycle_state, lifecycle_transition
+    from scanbot_common.testing import lifecycle_state, lifecycle_transition, spinner
 
     node = NavigatorNode(context=rclpy_context,
                          parameter_overrides=[Parameter("autostart", value=False)])  # fmt: skip
@@ -364,13 +364,7 @@ def test_with_autostart_false_the_navigator_waits_unconfigured(rclpy_context):
     ex = SingleThreadedExecutor(context=rclpy_context)
     ex.add_node(node)
     ex.add_node(probe)
-
-    def spin_until(cond, timeout=10.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not cond():
-            ex.spin_once(timeout_sec=0.05)
-        return cond()
-
+    spin_until = spinner(ex)
     try:
         assert lifecycle_state(probe, "navigator", spin_until) == "unconfigured"
         assert not node.active

@@ -24,7 +24,7 @@ def test_executable_starts_with_yaml_and_exits_cleanly_on_sigint(ros_domain, rcl
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from scanbot_common.testing import lifecycle_state, lifecycle_transition
+    from scanbot_common.testing import lifecycle_state, lifecycle_transition, spinner
 
     env = dds.node_environment(domain_id=ros_domain)
     proc = subprocess.Popen(
@@ -44,13 +44,7 @@ def test_executable_starts_with_yaml_and_exits_cleanly_on_sigint(ros_domain, rcl
         probe = rclpy.create_node("lifecycle_probe", context=rclpy_context)
         ex = SingleThreadedExecutor(context=rclpy_context)
         ex.add_node(probe)
-
-        def spin_until(cond, timeout=30.0):
-            end = time.monotonic() + timeout
-            while time.monotonic() < end and not cond():
-                ex.spin_once(timeout_sec=0.05)
-            return cond()
-
+        spin_until = spinner(ex)
         try:
             assert lifecycle_state(probe, "navigator", spin_until) == "active"
             assert lifecycle_transition(probe, "navigator", "deactivate", spin_until)
