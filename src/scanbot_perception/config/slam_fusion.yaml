@@ -68,6 +68,8 @@ slam_fusion:
       odom_turn_scale_walk: 0.001
       odom_yaw_rate_sigma: 0.005
       odom_yaw_rate_walk: 1.0e-5
+      odom_distance_scale_sigma: 0.02
+      odom_distance_scale_walk: 0.001
       model_gate_chi2: 11.34
       model_reject_inflation: 1.0
       model_reject_agree_m: 0.05

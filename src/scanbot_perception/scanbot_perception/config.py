@@ -147,6 +147,15 @@ class PoseConfig:
     #: (docs/perception.md, "The odometry's yaw drift").
     odom_yaw_rate_sigma: float = 0.005
     odom_yaw_rate_walk: float = 1e-5
+    #: > 0: the filter also estimates the odometry's distance-scale error k (the wheels report
+    #: (1 + k) × every distance: a worn tyre, the realistic sensor's odom_linear_bias 1 %) from
+    #: the registrations, prior σ this, and divides it out of every increment's translation;
+    #: it may wander by odom_distance_scale_walk per metre driven. 0 = off. On (σ 0.02) since
+    #: 2026-12-21: medium validation 90001 / 90003, 120 m, position RMSE 0.252 → 0.129 m /
+    #: 0.273 → 0.049 m, SC@5 0.495 → 0.556 / 0.466 → 0.643 (on top of the yaw-drift state;
+    #: docs/perception.md, "The wheels' distance scale").
+    odom_distance_scale_sigma: float = 0.02
+    odom_distance_scale_walk: float = 0.001
     #: A registration whose Mahalanobis distance² from the prediction exceeds this is an
     #: outlier (χ², 3 degrees of freedom: 11.34 = 99 %).
     model_gate_chi2: float = 11.34
@@ -222,6 +231,8 @@ class PoseConfig:
             "odom_turn_scale_walk",
             "odom_yaw_rate_sigma",
             "odom_yaw_rate_walk",
+            "odom_distance_scale_sigma",
+            "odom_distance_scale_walk",
         )
         _positive(
             self,

@@ -340,7 +340,8 @@ def test_the_filter_learns_the_wheels_turn_scale_error():
     _, err_off = _look_arounds(PoseConfig(mode="odometry_model", odom_turn_scale_sigma=0.0))
     assert err < 0.8 * err_off, (err, err_off)
     off = PoseEstimator(PoseConfig(mode="odometry_model", odom_turn_scale_sigma=0.0,
-                                   odom_yaw_rate_sigma=0.0), MOUNT)  # fmt: skip
+                                   odom_yaw_rate_sigma=0.0, odom_distance_scale_sigma=0.0),
+                        MOUNT)  # fmt: skip
     assert off.filter.n == 3 and off.filter.P.shape == (3, 3)
     with pytest.raises(ValueError, match="odom_turn_scale_sigma"):
         PoseConfig(odom_turn_scale_sigma=-0.1)
@@ -382,7 +383,7 @@ def test_the_filter_learns_the_odometrys_yaw_drift():
     leaves a steady lag every frame, and the model is built at it)."""
     on = PoseConfig(mode="odometry_model", odom_yaw_rate_sigma=0.005)
     est, err = _straight_drive(on)
-    assert est.filter.n == 5 and est.filter.i_rate == 4
+    assert est.filter.i_rate == 4  # after (x, y, yaw) and the turn scale
     assert abs(est.filter.yaw_rate - 0.002) < 0.0005, est.filter.yaw_rate
     _, err_off = _straight_drive(PoseConfig(mode="odometry_model", odom_yaw_rate_sigma=0.0))
     assert err < 0.7 * err_off, (err, err_off)
@@ -395,3 +396,53 @@ def test_the_filter_learns_the_odometrys_yaw_drift():
     assert plain.filter.yaw_rate == 0.0 and abs(se2_of(e.T_map_base)[2] - 0.01) < 1e-9
     with pytest.raises(ValueError, match="odom_yaw_rate_sigma"):
         PoseConfig(odom_yaw_rate_sigma=-1.0)
+
+
+def _scaled_drive(cfg, scale=1.03, seed=0):
+    """A 20 m square circuit at 0.05 m a frame (turning on the spot at the corners); the wheels
+    report ``scale`` × every distance; registrations report the true pose with 1 cm / 0.3° of
+    noise. Returns (the estimator, the mean position error of a *prediction* over the last
+    side (m))."""
+    from scanbot_perception.core.model_tracking import Registration
+
+    rng = np.random.default_rng(seed)
+    est = PoseEstimator(cfg, MOUNT)
+    est.update_model(base_pose(0, 0, 0), lambda pred: None, stamp_s=0.0)
+    x = y = yaw = 0.0
+    xo = yo = 0.0
+    k = 0
+    errs = []
+    for side in range(4):
+        for _ in range(100):  # 5 m
+            k += 1
+            x += 0.05 * math.cos(yaw)
+            y += 0.05 * math.sin(yaw)
+            xo += 0.05 * scale * math.cos(yaw)
+            yo += 0.05 * scale * math.sin(yaw)
+            noisy = base_pose(x + rng.normal(0, 0.01), y + rng.normal(0, 0.01),
+                              yaw + rng.normal(0, math.radians(0.3)))  # fmt: skip
+            seen = []
+
+            def register(pred, t=noisy, seen=seen):
+                seen.append(se2_of(pred)[:2])
+                return Registration(t @ MOUNT, 0.9, 0.9)
+
+            est.update_model(base_pose(xo, yo, yaw), register, stamp_s=0.2 * k)
+            if side == 3:
+                errs.append(float(np.hypot(seen[0][0] - x, seen[0][1] - y)))
+        yaw += math.pi / 2
+    return est, float(np.mean(errs))
+
+
+def test_the_filter_learns_the_wheels_distance_scale_error():
+    """With the distance-scale state the filter learns the wheels' 3 % over-reported distance
+    from the registrations and divides it out: the last side's predictions are closer to the
+    truth than without it."""
+    on = PoseConfig(mode="odometry_model", odom_distance_scale_sigma=0.03)
+    est, err = _scaled_drive(on)
+    assert est.filter.i_dist == est.filter.n - 1
+    assert abs(est.filter.distance_scale - 0.03) < 0.006, est.filter.distance_scale
+    _, err_off = _scaled_drive(PoseConfig(mode="odometry_model", odom_distance_scale_sigma=0.0))
+    assert err < 0.7 * err_off, (err, err_off)
+    with pytest.raises(ValueError, match="odom_distance_scale_sigma"):
+        PoseConfig(odom_distance_scale_sigma=-1.0)

@@ -227,7 +227,12 @@ class PlanarFilter:
         self.i_rate = (3 + (self.i_scale is not None)) if cfg.odom_yaw_rate_sigma > 0 else None
         """Index of the yaw-drift state (None: not estimated)."""
         n = 3 + (self.i_scale is not None) + (self.i_rate is not None)
+        self.i_dist = n if cfg.odom_distance_scale_sigma > 0 else None
+        """Index of the distance-scale state (None: not estimated)."""
+        n += self.i_dist is not None
         self.P = np.zeros((n, n))
+        if self.i_dist is not None:
+            self.P[self.i_dist, self.i_dist] = cfg.odom_distance_scale_sigma**2
         if self.i_scale is not None:
             self.P[self.i_scale, self.i_scale] = cfg.odom_turn_scale_sigma**2
         if self.i_rate is not None:
@@ -236,6 +241,8 @@ class PlanarFilter:
         """The estimated turn-scale error s (0 without its state)."""
         self.yaw_rate = 0.0
         """The estimated yaw drift b in rad/s (0 without its state)."""
+        self.distance_scale = 0.0
+        """The estimated distance-scale error k (0 without its state)."""
         self.last_rejected: np.ndarray | None = None
         """The innovation (x, y, yaw) of the last registration if the gate rejected it."""
 
@@ -248,16 +255,18 @@ class PlanarFilter:
         """The odometry increment (odom→base motion, 4 × 4, over ``dt`` seconds) with the
         estimated turn-scale error divided out of its yaw and the estimated drift b·dt taken
         out (unchanged without those states)."""
-        if self.turn_scale == 0.0 and (self.yaw_rate == 0.0 or dt <= 0.0):
+        if (self.turn_scale == 0.0 and self.distance_scale == 0.0
+                and (self.yaw_rate == 0.0 or dt <= 0.0)):  # fmt: skip
             return increment
         out = increment.copy()
         dth = yaw_of(increment) / (1.0 + self.turn_scale) - self.yaw_rate * max(dt, 0.0)
         out[:3, :3] = transforms.se2_to_matrix(0.0, 0.0, dth)[:3, :3] @ _tilt(increment)
+        out[:2, 3] = increment[:2, 3] / (1.0 + self.distance_scale)
         return out
 
-    def predict(self, increment: np.ndarray, dt: float = 0.0) -> None:
+    def predict(self, increment: np.ndarray, dt: float = 0.0, yaw: float = 0.0) -> None:
         """Grow the covariance by one odometry increment (odom→base motion, 4 × 4, as the
-        wheels reported it, over ``dt`` seconds)."""
+        wheels reported it, over ``dt`` seconds, from a pose of heading ``yaw``)."""
         c = self.cfg
         dt = max(float(dt), 0.0)
         ds = float(np.linalg.norm(increment[:2, 3]))
@@ -273,6 +282,10 @@ class PlanarFilter:
         if self.i_rate is not None:  # yaw = yaw − b·dt
             F[2, self.i_rate] = -dt
             q.append(c.odom_yaw_rate_walk**2 * dt + 1e-12)
+        if self.i_dist is not None:  # (x, y) = (x, y) + R(yaw) t / (1 + k)
+            t_map = transforms.se2_to_matrix(0.0, 0.0, yaw)[:2, :2] @ increment[:2, 3]
+            F[:2, self.i_dist] = -t_map / (1.0 + self.distance_scale) ** 2
+            q.append((c.odom_distance_scale_walk * ds + 1e-6) ** 2)
         self.P = F @ self.P @ F.T + np.diag(q)
 
     def measurement_covariance(self, yaw: float, weak_base: np.ndarray | None) -> np.ndarray:
@@ -326,6 +339,10 @@ class PlanarFilter:
         if self.i_rate is not None:
             lim = 4.0 * self.cfg.odom_yaw_rate_sigma
             self.yaw_rate = float(np.clip(self.yaw_rate + dx[self.i_rate], -lim, lim))
+        if self.i_dist is not None:
+            lim = 4.0 * self.cfg.odom_distance_scale_sigma
+            self.distance_scale = float(np.clip(self.distance_scale + dx[self.i_dist], -lim,
+                                                lim))  # fmt: skip
         H = np.zeros((3, n))
         H[:, :3] = np.eye(3)
         self.P = (np.eye(n) - K @ H) @ self.P

@@ -270,7 +270,7 @@ class PoseEstimator:
         if stamp_s is not None:
             self._stamp_prev_s = float(stamp_s)
         pred = self.T_map_base @ self.filter.correct(inc, dt)
-        self.filter.predict(inc, dt)
+        self.filter.predict(inc, dt, yaw_of(self.T_map_base))
         weak = None
         if points_cam is not None:
             pts, nrm = self._icp_cloud(points_cam, normals_cam)
