@@ -215,10 +215,11 @@ class PlanarFilter:
     """Kalman filter on the robot's (x, y, yaw) in the map frame: odometry predicts, model
     registrations correct. ``P`` is the covariance (m², m·rad, rad², ...) of the states
     (x, y, yaw), then, each when enabled, the odometry's **turn-scale error** ``s``
-    (``odom_turn_scale_sigma`` > 0: the wheels report (1 + s) × every turn) and its **yaw
-    drift** ``b`` (``odom_yaw_rate_sigma`` > 0: the heading creeps by b rad/s). The filter
-    learns both from the registrations and takes them out of each increment (:meth:`correct`),
-    as an IMU filter learns a gyro's scale and bias."""
+    (``odom_turn_scale_sigma`` > 0: the wheels report (1 + s) × every turn), its **yaw
+    drift** ``b`` (``odom_yaw_rate_sigma`` > 0: the heading creeps by b rad/s) and its
+    **distance-scale error** ``k`` (``odom_distance_scale_sigma`` > 0: the wheels report
+    (1 + k) × every distance). The filter learns them from the registrations and takes them
+    out of each increment (:meth:`correct`), as an IMU filter learns a gyro's scale and bias."""
 
     def __init__(self, cfg: PoseConfig):
         self.cfg = cfg
@@ -248,13 +249,15 @@ class PlanarFilter:
 
     @property
     def n(self) -> int:
-        """States: 3 (x, y, yaw), plus the turn-scale error and the yaw drift when enabled."""
+        """States: 3 (x, y, yaw), plus the turn-scale error, the yaw drift and the
+        distance-scale error, each when enabled."""
         return self.P.shape[0]
 
     def correct(self, increment: np.ndarray, dt: float = 0.0) -> np.ndarray:
         """The odometry increment (odom→base motion, 4 × 4, over ``dt`` seconds) with the
-        estimated turn-scale error divided out of its yaw and the estimated drift b·dt taken
-        out (unchanged without those states)."""
+        estimated turn-scale error divided out of its yaw, the estimated drift b·dt taken out
+        and the distance-scale error divided out of its translation (unchanged without those
+        states)."""
         if (self.turn_scale == 0.0 and self.distance_scale == 0.0
                 and (self.yaw_rate == 0.0 or dt <= 0.0)):  # fmt: skip
             return increment

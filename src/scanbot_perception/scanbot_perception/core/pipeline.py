@@ -103,7 +103,8 @@ class PerceptionPipeline:
         """One (H, W) depth frame (metres, NaN invalid) with its instance ids (or None).
 
         ``T_pose``: map→base in 'external' mode, odom→base (the odometry at the frame's stamp)
-        otherwise; ``stamp_s``: the frame's time (s), for the tracker's yaw-drift state.
+        otherwise; ``stamp_s``: the frame's time (s), for the tracker's yaw-drift state (None: no drift
+        taken out).
         Raises ValueError on a frame that does not fit ``intr``."""
         normal_img = depth_normals(depth_m, intr)
         if self.pose_cfg.mode == "external":
