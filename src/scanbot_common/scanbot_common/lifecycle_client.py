@@ -25,21 +25,37 @@ def _transition_id(name: str, state: str) -> int:
     return ids[name]
 
 
+#: how long a call waits for the service to be discovered, then for its answer. Discovery of
+#: a new client under load (colcon testing packages in parallel on 2 cores) was measured to
+#: take more than 10 s once in CI, so the default is generous; a call on a node that already
+#: asked the same service reuses its client and does not wait for discovery again.
+DEFAULT_TIMEOUT_S = 30.0
+
+
+def _client(node, srv_type, service: str):
+    """The node's client for ``service``, created once and kept on the node (destroyed with
+    it): creating one per call made every call wait for DDS discovery anew."""
+    cache = node.__dict__.setdefault("_scanbot_lifecycle_clients", {})
+    cli = cache.get(service)
+    if cli is None:
+        cli = cache[service] = node.create_client(srv_type, service)
+    return cli
+
+
 def _call(node, srv_type, service: str, request, spin_until, timeout: float):
-    cli = node.create_client(srv_type, service)
-    try:
-        if not spin_until(cli.service_is_ready, timeout):
-            raise TimeoutError(f"no {service} within {timeout:.0f} s (is the node running, "
-                               "on this domain, and a managed node?)")  # fmt: skip
-        fut = cli.call_async(request)
-        if not spin_until(fut.done, timeout) or fut.result() is None:
-            raise TimeoutError(f"{service}: no answer within {timeout:.0f} s")
-        return fut.result()
-    finally:
-        node.destroy_client(cli)
+    cli = _client(node, srv_type, service)
+    if not spin_until(cli.service_is_ready, timeout):
+        raise TimeoutError(f"no {service} within {timeout:.0f} s (is the node running, "
+                           "on this domain, and a managed node?)")  # fmt: skip
+    fut = cli.call_async(request)
+    if not spin_until(fut.done, timeout) or fut.result() is None:
+        cli.remove_pending_request(fut)
+        raise TimeoutError(f"{service}: no answer within {timeout:.0f} s")
+    return fut.result()
 
 
-def lifecycle_state(node, target: str, spin_until, timeout: float = 10.0) -> str:
+def lifecycle_state(node, target: str, spin_until,
+                    timeout: float = DEFAULT_TIMEOUT_S) -> str:  # fmt: skip
     """``/<target>/get_state``'s label (``unconfigured``, ``inactive``, ``active``, ...),
     asked from ``node``; ``spin_until(cond, timeout)`` spins an executor holding ``node``."""
     from lifecycle_msgs.srv import GetState
@@ -49,7 +65,7 @@ def lifecycle_state(node, target: str, spin_until, timeout: float = 10.0) -> str
 
 
 def lifecycle_transition(node, target: str, transition: str, spin_until,
-                         timeout: float = 10.0) -> bool:  # fmt: skip
+                         timeout: float = DEFAULT_TIMEOUT_S) -> bool:  # fmt: skip
     """Ask ``/<target>/change_state`` for ``transition`` (one of :data:`TRANSITIONS`);
     returns the service's ``success`` (False: the state has no such transition, or the
     node's callback failed)."""
