@@ -30,6 +30,18 @@ def _transition_id(name: str, state: str) -> int:
 #: take more than 10 s once in CI, so the default is generous; a call on a node that already
 #: asked the same service reuses its client and does not wait for discovery again.
 DEFAULT_TIMEOUT_S = 30.0
+#: a request unanswered this long is sent again (until the timeout): Fast DDS can report the
+#: service ready once the client's request writer has matched, before the server's reply
+#: writer has matched the client's reader — that first reply is lost (seen in CI under load:
+#: "/navigator/get_state: no answer within 30 s" with the service ready).
+RESEND_S = 2.0
+#: how long a transition request waits for its answer before the state is asked (a transition
+#: can take seconds on a busy machine: sent again too soon it would be applied twice)
+TRANSITION_WAIT_S = 10.0
+PRIMARY_STATES = ("unconfigured", "inactive", "active", "finalized")
+#: the primary state each transition ends in
+TARGET_STATE = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
+                "cleanup": "unconfigured", "shutdown": "finalized"}  # fmt: skip
 
 
 def _client(node, srv_type, service: str):
@@ -42,16 +54,29 @@ def _client(node, srv_type, service: str):
     return cli
 
 
-def _call(node, srv_type, service: str, request, spin_until, timeout: float):
+def _call(node, srv_type, service: str, request, spin_until, timeout: float,
+          resend: bool = True, resend_s: float | None = None):  # fmt: skip
+    """The service's answer to ``request``; an unanswered request is sent again every
+    ``resend_s`` (``resend``, for idempotent requests) or the call gives up after ``resend_s``
+    and returns None (the caller checks what happened)."""
+    import time
+
+    resend_s = RESEND_S if resend_s is None else resend_s
     cli = _client(node, srv_type, service)
+    deadline = time.monotonic() + timeout
     if not spin_until(cli.service_is_ready, timeout):
         raise TimeoutError(f"no {service} within {timeout:.0f} s (is the node running, "
                            "on this domain, and a managed node?)")  # fmt: skip
-    fut = cli.call_async(request)
-    if not spin_until(fut.done, timeout) or fut.result() is None:
+    while True:
+        left = deadline - time.monotonic()
+        fut = cli.call_async(request)
+        if spin_until(fut.done, max(0.0, min(resend_s, left))) and fut.result() is not None:
+            return fut.result()
         cli.remove_pending_request(fut)
-        raise TimeoutError(f"{service}: no answer within {timeout:.0f} s")
-    return fut.result()
+        if not resend:
+            return None
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"{service}: no answer within {timeout:.0f} s")
 
 
 def lifecycle_state(node, target: str, spin_until,
@@ -64,15 +89,35 @@ def lifecycle_state(node, target: str, spin_until,
     return res.current_state.label
 
 
-def lifecycle_transition(node, target: str, transition: str, spin_until,
-                         timeout: float = DEFAULT_TIMEOUT_S) -> bool:  # fmt: skip
+def lifecycle_transition(
+    node, target: str, transition: str, spin_until, timeout: float = DEFAULT_TIMEOUT_S
+) -> bool:
     """Ask ``/<target>/change_state`` for ``transition`` (one of :data:`TRANSITIONS`);
     returns the service's ``success`` (False: the state has no such transition, or the
-    node's callback failed)."""
+    node's callback failed). A request left unanswered is not blindly repeated (a second
+    ``deactivate`` would fail on the already inactive node): the state is asked, and the
+    request sent again only while the node is still where it started."""
+    import time
+
     from lifecycle_msgs.srv import ChangeState
 
-    state = lifecycle_state(node, target, spin_until, timeout) if transition == "shutdown" else ""
+    _transition_id(transition, "")  # a bad name fails before anything is sent
+    deadline = time.monotonic() + timeout
+    start = lifecycle_state(node, target, spin_until, timeout)
     req = ChangeState.Request()
-    req.transition.id = _transition_id(transition, state)
-    res = _call(node, ChangeState, f"/{target}/change_state", req, spin_until, timeout)
-    return bool(res.success)
+    req.transition.id = _transition_id(transition, start)
+    service = f"/{target}/change_state"
+    while True:
+        left = deadline - time.monotonic()
+        res = _call(node, ChangeState, service, req, spin_until,
+                    max(left, 0.1), resend=False, resend_s=min(TRANSITION_WAIT_S, left))  # fmt: skip
+        if res is not None:
+            return bool(res.success)
+        now = lifecycle_state(node, target, spin_until, max(deadline - time.monotonic(), 0.1))
+        while now not in PRIMARY_STATES and time.monotonic() < deadline:  # still in transition
+            spin_until(lambda: False, 0.2)
+            now = lifecycle_state(node, target, spin_until, max(deadline - time.monotonic(), 0.1))
+        if now != start and now in PRIMARY_STATES:  # done (its answer was lost)
+            return now == TARGET_STATE[transition]
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"{service}: no answer within {timeout:.0f} s")

@@ -54,3 +54,94 @@ def test_calls_reuse_one_client_per_service_and_change_the_state(rclpy_context):
         ex.shutdown()
         asker.destroy_node()
         node.destroy_node()
+
+
+class _LossyLifecycle:
+    """A fake managed node's get_state / change_state whose first answers come too late (as
+    a reply lost to an unmatched DDS reader): each callback sleeps ``delay_s`` on its first
+    request. change_state applies the transition at once and answers late."""
+
+    def __init__(self, context, delay_s: float):
+        import rclpy
+        from lifecycle_msgs.srv import ChangeState, GetState
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.executors import MultiThreadedExecutor
+
+        self.node = rclpy.create_node("lossy", context=context)
+        self.state, self.delay_s = "active", delay_s
+        self.requests = {"get": 0, "change": 0}
+        self.busy = 0  # callbacks still sleeping (close waits for them)
+        group = ReentrantCallbackGroup()
+        self.node.create_service(GetState, "/lossy/get_state", self._get, callback_group=group)
+        self.node.create_service(ChangeState, "/lossy/change_state", self._change,
+                                 callback_group=group)  # fmt: skip
+        self.ex = MultiThreadedExecutor(num_threads=4, context=context)
+        self.ex.add_node(self.node)
+        import threading
+
+        self.thread = threading.Thread(target=self.ex.spin, daemon=True)
+        self.thread.start()
+
+    def _get(self, req, res):
+        import time
+
+        self.requests["get"] += 1
+        if self.requests["get"] == 1:
+            self.busy += 1
+            time.sleep(self.delay_s)
+            self.busy -= 1
+        res.current_state.label = self.state
+        return res
+
+    def _change(self, req, res):
+        import time
+
+        self.requests["change"] += 1
+        self.state = "inactive"  # (a deactivate)
+        if self.requests["change"] == 1:
+            self.busy += 1
+            time.sleep(self.delay_s)
+            self.busy -= 1
+        res.success = True
+        return res
+
+    def close(self):
+        import time
+
+        end = time.monotonic() + 10
+        while self.busy and time.monotonic() < end:
+            time.sleep(0.05)
+        time.sleep(0.2)  # (the late answers sent)
+        self.ex.shutdown()
+        self.thread.join(5)
+        self.node.destroy_node()
+
+
+def test_an_unanswered_request_is_sent_again_and_a_transition_is_not_repeated(rclpy_context,
+                                                                              monkeypatch):  # fmt: skip
+    import time
+
+    import rclpy
+
+    from scanbot_common import lifecycle_client
+    from scanbot_common.testing import spinner
+
+    monkeypatch.setattr(lifecycle_client, "RESEND_S", 0.5)
+    monkeypatch.setattr(lifecycle_client, "TRANSITION_WAIT_S", 0.5)
+    lossy = _LossyLifecycle(rclpy_context, delay_s=3.0)
+    asker = rclpy.create_node("asker", context=rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(asker)
+    spin_until = spinner(ex)
+    try:
+        t0 = time.monotonic()
+        assert lifecycle_state(asker, "lossy", spin_until) == "active"
+        assert time.monotonic() - t0 < 2.5  # the resent request's answer, not the late one
+        assert lossy.requests["get"] >= 2
+        # change_state's answer is late: the state is asked; it changed, so no second request
+        assert lifecycle_transition(asker, "lossy", "deactivate", spin_until)
+        assert lossy.requests["change"] == 1 and lossy.state == "inactive"
+    finally:
+        ex.shutdown()
+        asker.destroy_node()
+        lossy.close()
