@@ -5,8 +5,10 @@ In-process frontier episodes with estimated poses (``slam_model``), the realisti
 the degraded table's wheel-slip bursts (``scanbot degraded``'s ``wheel_slip``: a 1 s burst every
 20 s on average, the base moving 30 % of what the wheels report), each house in two arms:
 ``old`` (a rejected registration changes nothing) and ``inflate`` (the default, 1.0); optional
-``skip`` (inflation + ``model_skip_gated_frames``) and ``yaw`` (inflation + the yaw search,
-``model_yaw_search_steps`` 4 × 0.15 rad). One JSON line per episode in
+``skip`` (inflation + ``model_skip_gated_frames``), ``yaw`` (inflation + the yaw search,
+``model_yaw_search_steps`` 4 × 0.15 rad) and ``doubt`` (inflation + the doubt state,
+``model_doubt_search_steps`` 6: frames kept out while the pose is in doubt, relocalised by a
+±0.9 rad search). One JSON line per episode in
 ``--out``/episodes.jsonl (resumable), the paired table in ``--out``/table.md.
 
     python scripts/ablate_slip_recovery.py --seeds 0-7 --budget-m 30 --out docs/results/slam_slip
@@ -22,9 +24,10 @@ from pathlib import Path
 import numpy as np
 from _ablation import run_cells
 
-#: arm → (model_reject_inflation, model_skip_gated_frames, model_yaw_search_steps)
-ARMS = {"old": (0.0, False, 0), "inflate": (1.0, False, 0), "skip": (1.0, True, 0),
-        "yaw": (1.0, False, 4)}  # fmt: skip
+#: arm → PoseConfig changes from the defaults (the default is ``inflate``)
+ARMS = {"old": {"model_reject_inflation": 0.0}, "inflate": {},
+        "skip": {"model_skip_gated_frames": True}, "yaw": {"model_yaw_search_steps": 4},
+        "doubt": {"model_doubt_search_steps": 6}}  # fmt: skip
 #: Arms recorded in episodes.jsonl by earlier code (kept; not rerunnable): ``inflate_v1``, the
 #: inflation on every gated registration (before two agreeing ones were required).
 RECORDED_ARMS = ("inflate_v1",)
@@ -34,11 +37,9 @@ def run_one(split: str, seed: int, arm: str, budget_m: float, condition: str) ->
     from scanbot_bringup.core.episode import Episode
     from scanbot_bringup.degraded import episode_config
 
-    inflation, skip, yaw_steps = ARMS[arm]
     ep = Episode(episode_config(split, seed, condition, "slam_model", budget_m))
     pipe = ep.fusion.pipeline
-    pcfg = replace(pipe.pose_cfg, model_reject_inflation=inflation, model_skip_gated_frames=skip,
-                   model_yaw_search_steps=yaw_steps)  # fmt: skip
+    pcfg = replace(pipe.pose_cfg, **ARMS[arm])
     pipe.pose_cfg = pcfg  # every holder of the pose configuration
     pipe.estimator.cfg = pcfg
     pipe.estimator.filter.cfg = pcfg
@@ -56,6 +57,8 @@ def run_one(split: str, seed: int, arm: str, budget_m: float, condition: str) ->
         "position_rmse_m": float(np.sqrt(np.mean(err**2))), "position_max_m": float(err.max()),
         "frames": res.stats["frames"], "degraded_frames": res.stats["degraded_frames"],
         "slip_bursts": res.stats.get("slip_bursts", 0),
+        "doubts": pipe.estimator.doubts, "relocalisations": pipe.estimator.relocalisations,
+        "doubt_timeouts": pipe.estimator.doubt_timeouts,
         "wall_s": round(time.perf_counter() - t0, 1),
     }  # fmt: skip
 

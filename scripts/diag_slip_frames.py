@@ -19,12 +19,19 @@ import numpy as np
 from scanbot_common.core.seeds import EVAL_SEED_BASE, parse_seeds
 
 
-def run_one(split: str, seed: int, condition: str, budget_m: float) -> dict:
+def run_one(split: str, seed: int, condition: str, budget_m: float,
+            pose_overrides: dict | None = None) -> dict:  # fmt: skip
     from scanbot_bringup.core.episode import Episode
     from scanbot_bringup.degraded import episode_config
     from scanbot_common.core.transforms import matrix_to_se2
 
     ep = Episode(episode_config(split, seed, condition, "slam_model", budget_m))
+    if pose_overrides:
+        from dataclasses import replace
+
+        pipe = ep.fusion.pipeline
+        pcfg = replace(pipe.pose_cfg, **pose_overrides)
+        pipe.pose_cfg = pipe.estimator.cfg = pipe.estimator.filter.cfg = pipe.tracker.cfg = pcfg
     frames: list[dict] = []
     world, fusion = ep.world, ep.fusion
     add = fusion.add_frame
@@ -45,7 +52,7 @@ def run_one(split: str, seed: int, condition: str, budget_m: float) -> dict:
         s_xy, s_yaw = f.sigmas() if f is not None else (0.0, 0.0)
         frames.append({"t": t, "gt": [float(v) for v in matrix_to_se2(world.T_map_base)],
                        "est": [float(v) for v in matrix_to_se2(est.T_map_base)],
-                       "reason": est.reason, "accepted": bool(est.icp_used),
+                       "reason": est.reason, "doubt": bool(getattr(est, "in_doubt", False)), "accepted": bool(est.icp_used),
                        "degraded": bool(est.degraded), "s_xy": s_xy, "s_yaw": s_yaw,
                        "slipped": bool(slipped), "slips": world.slips,
                        "corr_m": est.correction_m, "corr_rad": est.correction_rad})  # fmt: skip
@@ -65,6 +72,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="0-5")
     ap.add_argument("--conditions", default="wheel_slip,realistic")
     ap.add_argument("--budget-m", type=float, default=30.0)
+    ap.add_argument(
+        "--pose",
+        default="{}",
+        help="PoseConfig changes, JSON: '{\"model_doubt_search_steps\": 6}'",
+    )
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     seeds = parse_seeds(a.seeds)
@@ -76,7 +88,7 @@ def main(argv=None) -> int:
             p = a.out / f"{a.split}_{seed}_{cond}.json"
             if p.exists():
                 continue
-            r = run_one(a.split, seed, cond, a.budget_m)
+            r = run_one(a.split, seed, cond, a.budget_m, json.loads(a.pose))
             p.write_text(json.dumps(r))
             err = [np.hypot(f["gt"][0] - f["est"][0], f["gt"][1] - f["est"][1])
                    for f in r["frames"]]  # fmt: skip

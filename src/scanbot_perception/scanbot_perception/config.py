@@ -181,6 +181,27 @@ class PoseConfig:
     #: houses better; docs/results/slam_slip) — a wrong heading that fits is found as often.
     model_yaw_search_rad: float = 0.15
     model_yaw_search_steps: int = 0
+    #: > 0: a registration the gate rejects puts the pose **in doubt** (the odometry and the
+    #: model disagree: a wheel slip, most often): until a registration is accepted again the
+    #: frames are kept out of the TSDF, the object map and the quality map (fused at a pose
+    #: known to be doubtful they bend the model every later registration aligns to — what
+    #: made slips permanent), the pose is flagged degraded, and every frame is registered from
+    #: the prediction turned by ±k × model_yaw_search_rad (k = 0 … this) — the best fitting
+    #: one (≥ model_min_fitness) is the measurement, the covariance widened by its innovation
+    #: (a relocalisation against the model as it was before the doubt). After
+    #: model_doubt_max_frames frames in doubt the pose is taken as it is and fusing resumes.
+    #: 0 = off (gated frames are fused, as model_skip_gated_frames false).
+    model_doubt_search_steps: int = 0
+    model_doubt_max_frames: int = 12
+    #: A relocalisation in doubt must stay within the travel / turn the odometry reported since
+    #: the last accepted registration plus these (a slip only over-reports motion: the base
+    #: cannot be further off than the wheels claimed to move) — without the bound, one doubt
+    #: on a training house without slip "relocalised" 0.8 m away (SC@5 0.80 → 0.53).
+    model_doubt_slack_m: float = 0.1
+    model_doubt_slack_rad: float = 0.1
+    #: ... and a turned start's registration replaces the prediction's own only when it fits
+    #: better by this share of points.
+    model_doubt_margin: float = 0.05
     #: A pose is flagged degraded when the filter's standard deviation exceeds either of these
     #: (position: the larger principal σ of x, y; heading: σ of yaw) — the health signal of
     #: /diagnostics and the episode's degraded_frames, whatever the frame's registration did.
@@ -262,6 +283,11 @@ class PoseConfig:
         if self.model_yaw_search_steps < 0:
             raise ValueError(f"PoseConfig.model_yaw_search_steps: must be ≥ 0, got "
                              f"{self.model_yaw_search_steps}")  # fmt: skip
+        _non_negative(self, "model_doubt_slack_m", "model_doubt_slack_rad", "model_doubt_margin")
+        for name in ("model_doubt_search_steps", "model_doubt_max_frames"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"PoseConfig.{name}: must be an integer ≥ 0, got {v!r}")
         _positive(self, "model_depth_huber_m", "model_sigma_xy_m", "model_sigma_yaw_rad")
         _positive(self, "model_gate_chi2", "model_degraded_sigma_m", "model_degraded_sigma_rad")
         _non_negative(

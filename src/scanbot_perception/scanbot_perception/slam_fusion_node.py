@@ -514,6 +514,12 @@ class SlamFusionNode(ManagedNode):
             "object_voxels": len(self.objects),
             "camera_info": self.intrinsics is not None,
             "loop_closures": self.pipeline.loop_closures,
+            # model_doubt_search_steps: the pose in doubt now (frames not fused), doubts begun,
+            # settled by a relocalisation, given up after model_doubt_max_frames
+            "pose_in_doubt": self.pipeline.estimator.doubt_frames > 0,
+            "pose_doubts": self.pipeline.estimator.doubts,
+            "relocalisations": self.pipeline.estimator.relocalisations,
+            "doubt_timeouts": self.pipeline.estimator.doubt_timeouts,
         }
         warn = self.tsdf.capacity_used > 0.9 or self.intrinsics is None
         msg = "running" if self.frames else "waiting for depth, camera_info and odometry"

@@ -446,3 +446,50 @@ def test_the_filter_learns_the_wheels_distance_scale_error():
     assert err < 0.7 * err_off, (err, err_off)
     with pytest.raises(ValueError, match="odom_distance_scale_sigma"):
         PoseConfig(odom_distance_scale_sigma=-1.0)
+
+
+@pytest.mark.parametrize("steps", [0, 6])
+def test_a_slip_during_a_turn_is_kept_out_of_the_model_and_relocalised(steps):
+    """The wheels report 4× the turn the base makes for four frames (a slip burst on a turn,
+    as in the training houses' traces: the gate rejects the registrations as the error grows).
+    Without the doubt state those frames are fused at the slipped heading and the next
+    registration locks onto them: 0.42 rad off for good. With it (``model_doubt_search_steps``)
+    the frames in doubt are flagged degraded and not fused, and the heading is found again."""
+    cfg = PoseConfig(mode="odometry_model", model_doubt_search_steps=steps,
+                     model_refresh_frames=1)  # fmt: skip
+    pipe = PerceptionPipeline(MOUNT, cfg, TSDFConfig(voxel_size_m=0.03, block_count=4000))
+    for a in np.arange(0.0, 2 * np.pi, 0.5):  # a model from a turn on the spot
+        pipe.process(_depth(base_pose(-1.5, -1.0, a)), INTR, base_pose(-1.5, -1.0, a))
+    a0 = 2 * np.pi
+    truth = [a0 + 0.05 * k for k in range(1, 5)] + [a0 + 0.2] * 4
+    odom = [a0 + 0.2 * k for k in range(1, 5)] + [a0 + 0.8] * 4
+    outs = [pipe.process(_depth(base_pose(-1.5, -1.0, t)), INTR, base_pose(-1.5, -1.0, o))
+            for t, o in zip(truth, odom)]  # fmt: skip
+    err = abs(transforms.wrap_angle(se2_of(outs[-1].estimate.T_map_base)[2] - truth[-1]))
+    doubted = [o for o in outs if o.estimate.in_doubt]
+    if steps:
+        assert err < 0.03, err
+        assert doubted and all(not o.fused and o.estimate.degraded for o in doubted)
+        assert pipe.estimator.doubts == pipe.estimator.relocalisations >= 1
+    else:
+        assert err > 0.3, err
+        assert not doubted and all(o.fused for o in outs)
+
+
+def test_a_doubt_no_registration_settles_ends_after_its_frame_limit():
+    cfg = PoseConfig(mode="odometry_model", model_doubt_search_steps=2, model_doubt_max_frames=3)
+    est = PoseEstimator(cfg, MOUNT)
+    est.update_model(base_pose(0.0, 0.0, 0.0), lambda pred: None)
+    est.doubt_frames, est.doubts = 1, 1  # (a gated registration began it)
+    from scanbot_perception.core.model_tracking import Registration
+
+    flags = [est.update_model(base_pose(0.0, 0.0, 0.0), lambda pred: Registration(None, 0.0, 0.0,
+                                                                                   "no_model"))
+             .in_doubt for _ in range(4)]  # fmt: skip
+    assert flags == [True, True, False, False]  # frames 2, 3 in doubt; the 4th gives up
+    assert est.doubt_timeouts == 1 and est.relocalisations == 0
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="model_doubt_search_steps"):
+            PoseConfig(model_doubt_search_steps=bad)
+    with pytest.raises(ValueError, match="model_doubt_max_frames"):
+        PoseConfig(model_doubt_max_frames=-2)

@@ -322,13 +322,7 @@ class PlanarFilter:
             previous, self.last_rejected = self.last_rejected, nu if math.isfinite(d2) else None
             if (math.isfinite(d2) and self.cfg.model_reject_inflation > 0
                     and previous is not None and self.agrees(nu, previous)):  # fmt: skip
-                v = nu.copy()
-                if weak_base is not None:  # what a single wall leaves free is not evidence
-                    rot = transforms.se2_to_matrix(0.0, 0.0, xp[2])[:2, :2]
-                    axis = rot @ np.asarray(weak_base[:2], float)
-                    v[:2] -= (v[:2] @ axis) * axis
-                self.P[:3, :3] = self.P[:3, :3] + self.cfg.model_reject_inflation * np.outer(v, v)
-                self.P = 0.5 * (self.P + self.P.T)
+                self._inflate(nu, xp[2], weak_base, self.cfg.model_reject_inflation)
             return T_pred, d2, False
         self.last_rejected = None
         K = self.P[:, :3] @ np.linalg.inv(S)  # (n, 3): H = [I₃ 0]
@@ -351,6 +345,27 @@ class PlanarFilter:
         self.P = (np.eye(n) - K @ H) @ self.P
         self.P = 0.5 * (self.P + self.P.T)
         return with_se2(T_pred, x), d2, True
+
+    def _inflate(self, nu: np.ndarray, yaw: float, weak_base: np.ndarray | None,
+                 factor: float) -> None:  # fmt: skip
+        """P += factor × v vᵀ, v the innovation ``nu`` less its component along the direction
+        a single wall leaves free (not evidence)."""
+        v = np.asarray(nu, float).copy()
+        if weak_base is not None:
+            rot = transforms.se2_to_matrix(0.0, 0.0, yaw)[:2, :2]
+            axis = rot @ np.asarray(weak_base[:2], float)
+            v[:2] -= (v[:2] @ axis) * axis
+        self.P[:3, :3] = self.P[:3, :3] + factor * np.outer(v, v)
+        self.P = 0.5 * (self.P + self.P.T)
+
+    def widen(self, T_pred: np.ndarray, T_meas: np.ndarray,
+              weak_base: np.ndarray | None = None) -> None:  # fmt: skip
+        """Widen the covariance by the innovation of ``T_meas`` (× 4: the gate then passes it,
+        and the update moves the pose most of the way there): the prediction is in doubt."""
+        xp, xm = se2_of(T_pred), se2_of(T_meas)
+        nu = xm - xp
+        nu[2] = transforms.wrap_angle(nu[2])
+        self._inflate(nu, xp[2], weak_base, 4.0)
 
     def agrees(self, nu: np.ndarray, previous: np.ndarray) -> bool:
         """Two innovations tell the same story: they differ by at most

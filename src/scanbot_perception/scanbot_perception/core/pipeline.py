@@ -132,8 +132,8 @@ class PerceptionPipeline:
         self._last_xy = xy
         self.frames += 1
         self.degraded_frames += int(est.degraded)
-        if (self.pose_cfg.mode == "odometry_model" and self.pose_cfg.model_skip_gated_frames
-                and est.reason == CORRECTION_TOO_LARGE):  # fmt: skip
+        if self.pose_cfg.mode == "odometry_model" and (est.in_doubt or (
+                self.pose_cfg.model_skip_gated_frames and est.reason == CORRECTION_TOO_LARGE)):  # fmt: skip
             # the model disagrees with the predicted pose (a slip?): fusing the frame there
             # would build the error into the model every later registration aligns to
             return FrameOutput(est, T_map_camera, np.zeros((0, 3), np.float32),

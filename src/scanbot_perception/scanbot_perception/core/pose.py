@@ -27,7 +27,7 @@ from kiss_icp.kiss_icp import KissICP
 from scanbot_common.core import transforms
 from scanbot_perception.config import PoseConfig
 from scanbot_perception.core.cloud import transform_points
-from scanbot_perception.core.model_tracking import PlanarFilter
+from scanbot_perception.core.model_tracking import PlanarFilter, Registration, se2_of
 from scanbot_perception.core.se3 import blend, planar_merge, yaw_of
 
 __all__ = ["PoseEstimate", "PoseEstimator", "blend", "planar_merge", "structure_check", "yaw_of"]
@@ -60,6 +60,9 @@ class PoseEstimate:
     icp_used: bool
     correction_m: float = 0.0
     correction_rad: float = 0.0
+    #: mode 'odometry_model' with ``model_doubt_search_steps``: the odometry and the model
+    #: disagree and no registration has settled it yet — the frame is not to be fused
+    in_doubt: bool = False
 
 
 def structure_check(
@@ -116,6 +119,16 @@ class PoseEstimator:
         self._stamp_prev_s: float | None = None  # the last frame's stamp (update_model)
         self.frames = 0
         self.degraded_frames = 0
+        #: ``model_doubt_search_steps``: frames in the current doubt (0 = none), doubts begun,
+        #: doubts ended by an accepted registration, doubts given up after
+        #: ``model_doubt_max_frames``
+        self.doubt_frames = 0
+        self.doubts = 0
+        self.relocalisations = 0
+        self.doubt_timeouts = 0
+        #: the travel (m) and turn (rad) the odometry reported since the last accepted
+        #: registration: how far off a slip can have put the pose
+        self._since_accept = [0.0, 0.0]
         self.filter = PlanarFilter(cfg)  # mode 'odometry_model': the pose's (x, y, yaw) covariance
 
     @property
@@ -244,6 +257,55 @@ class PoseEstimator:
                     best = r
         return best
 
+    def _doubt_search(self, register, pred: np.ndarray, reg):
+        """In doubt: the registration to take from ``pred`` turned by ±k ×
+        ``model_yaw_search_rad`` (k = 0 … ``model_doubt_search_steps``; ``reg`` is k = 0).
+        A candidate must fit (≥ ``model_min_fitness``) and stay within what a slip can have
+        done: the base moves less than its wheels report, so the pose can be off by at most
+        the travel and the turn the odometry reported since the last accepted registration
+        (+ ``model_doubt_slack_m`` / ``_rad``). k = 0 is kept unless another beats its fitness
+        by ``model_doubt_margin`` (a turned start that converges elsewhere in an ambiguous
+        view is not evidence of a slip)."""
+        c = self.cfg
+        travel, turn = self._since_accept
+
+        def plausible(r) -> bool:
+            if r.T_map_camera is None or r.fitness < c.model_min_fitness:
+                return False
+            meas = planar_merge(r.T_map_camera @ transforms.invert(self.T_base_camera), pred)
+            nu = se2_of(meas) - se2_of(pred)
+            return (math.hypot(nu[0], nu[1]) <= travel + c.model_doubt_slack_m
+                    and abs(transforms.wrap_angle(nu[2])) <= turn + c.model_doubt_slack_rad)  # fmt: skip
+
+        base = reg if plausible(reg) else None
+        best = None
+        for k in range(1, c.model_doubt_search_steps + 1):
+            for sign in (1.0, -1.0):
+                r = register(
+                    pred @ transforms.se2_to_matrix(0.0, 0.0, sign * k * c.model_yaw_search_rad)
+                )
+                if plausible(r) and (best is None or r.fitness > best.fitness):
+                    best = r
+        if best is not None and (
+            base is None or best.fitness >= base.fitness + c.model_doubt_margin
+        ):
+            return best
+        return base if base is not None else Registration(None, 0.0, 0.0, "no_plausible_fit")
+
+    def _doubtful(self, pred: np.ndarray, reason: str) -> PoseEstimate:
+        """A frame whose registration did not settle the doubt (or began one): the
+        prediction, flagged degraded and not to be fused — until ``model_doubt_max_frames``
+        such frames, after which the pose is taken as it is (fused again, the covariance
+        left wide for the registrations to correct)."""
+        if self.doubt_frames == 0:
+            self.doubts += 1
+        self.doubt_frames += 1
+        if self.doubt_frames > self.cfg.model_doubt_max_frames:
+            self.doubt_frames = 0
+            self.doubt_timeouts += 1
+            return self._accept(PoseEstimate(pred, self.filter.uncertain(), reason, False))
+        return self._accept(PoseEstimate(pred, True, reason, False, in_doubt=True))
+
     def update_model(self, T_odom_base: np.ndarray, register, points_cam: np.ndarray | None = None,
                      normals_cam: np.ndarray | None = None,
                      stamp_s: float | None = None) -> PoseEstimate:  # fmt: skip
@@ -260,6 +322,7 @@ class PoseEstimator:
             self._T_odom_base_prev = T_odom_base.copy()
             self._stamp_prev_s = stamp_s
             self.filter = PlanarFilter(self.cfg)
+            self._since_accept = [0.0, 0.0]
             return self._accept(PoseEstimate(T_odom_base.copy(), False, FIRST_FRAME, False))
         inc = transforms.invert(self._T_odom_base_prev) @ T_odom_base
         self._T_odom_base_prev = T_odom_base.copy()
@@ -270,7 +333,11 @@ class PoseEstimator:
         if stamp_s is not None:
             self._stamp_prev_s = float(stamp_s)
         pred = self.T_map_base @ self.filter.correct(inc, dt)
+        self._since_accept[0] += float(np.linalg.norm(inc[:2, 3]))
+        self._since_accept[1] += abs(yaw_of(inc))
         self.filter.predict(inc, dt, yaw_of(self.T_map_base))
+        doubt_on = self.cfg.model_doubt_search_steps > 0
+        doubting = doubt_on and self.doubt_frames > 0
         weak = None
         if points_cam is not None:
             pts, nrm = self._icp_cloud(points_cam, normals_cam)
@@ -278,23 +345,35 @@ class PoseEstimator:
                 structure_check(pts, nrm, self.cfg) if len(pts) else (TOO_FEW_POINTS, None)
             )
             if reason not in (OK, DEGENERATE):
+                if doubting:
+                    return self._doubtful(pred, reason)
                 return self._accept(PoseEstimate(pred, self.filter.uncertain(), reason, False))
         reg = register(pred)
-        if (reg.T_map_camera is None or reg.fitness < self.cfg.model_min_fitness) and (
+        if doubting:
+            reg = self._doubt_search(register, pred, reg)
+        elif (reg.T_map_camera is None or reg.fitness < self.cfg.model_min_fitness) and (
             self.cfg.model_yaw_search_steps > 0
         ):
             reg = self._yaw_search(register, pred, reg)
-        if reg.T_map_camera is None:
-            return self._accept(
-                PoseEstimate(pred, self.filter.uncertain(), TRACKING_FAILED, False)
-            )
-        if reg.fitness < self.cfg.model_min_fitness:
-            return self._accept(PoseEstimate(pred, self.filter.uncertain(), LOW_FITNESS, False))
+        for failed, why in ((reg.T_map_camera is None, TRACKING_FAILED),
+                            (reg.fitness < self.cfg.model_min_fitness, LOW_FITNESS)):  # fmt: skip
+            if failed:
+                if doubting:
+                    return self._doubtful(pred, why)
+                return self._accept(PoseEstimate(pred, self.filter.uncertain(), why, False))
         meas = planar_merge(reg.T_map_camera @ transforms.invert(self.T_base_camera), pred)
+        if doubting:  # the best fit against the model as it was: the odometry is worth little
+            self.filter.widen(pred, meas, weak)
         new, _, accepted = self.filter.update(pred, meas, weak)
         if not accepted:
+            if doubt_on:
+                return self._doubtful(pred, CORRECTION_TOO_LARGE)
             return self._accept(PoseEstimate(pred, self.filter.uncertain(), CORRECTION_TOO_LARGE,
                                              False))  # fmt: skip
+        if doubting:
+            self.doubt_frames = 0
+            self.relocalisations += 1
+        self._since_accept = [0.0, 0.0]
         corr = transforms.invert(pred) @ new
         return self._accept(PoseEstimate(
             new, self.filter.uncertain(), DEGENERATE if weak is not None else OK, True,
