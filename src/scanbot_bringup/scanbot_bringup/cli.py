@@ -128,7 +128,8 @@ def _lifecycle(argv) -> int:
     p.add_argument("--domain-id", type=int, default=0, help="the graph's ROS_DOMAIN_ID")
     p.add_argument("--discovery", default="LOCALHOST", choices=["LOCALHOST", "SUBNET"],
                    help="as the graph was launched with")  # fmt: skip
-    p.add_argument("--timeout-s", type=float, default=10.0)
+    p.add_argument("--timeout-s", type=float, default=30.0,
+                   help="how long to wait for the node to answer (s)")  # fmt: skip
     a = p.parse_args(argv)
     if not a.node.replace("_", "").isalnum():
         p.error(f"node: a plain node name, got {a.node!r}")

@@ -272,8 +272,7 @@ class PoseEstimator:
         def plausible(r) -> bool:
             if r.T_map_camera is None or r.fitness < c.model_min_fitness:
                 return False
-            meas = planar_merge(r.T_map_camera @ transforms.invert(self.T_base_camera), pred)
-            nu = se2_of(meas) - se2_of(pred)
+            nu = se2_of(self._base_pose(r, pred)) - se2_of(pred)
             return (math.hypot(nu[0], nu[1]) <= travel + c.model_doubt_slack_m
                     and abs(transforms.wrap_angle(nu[2])) <= turn + c.model_doubt_slack_rad)  # fmt: skip
 
@@ -292,11 +291,16 @@ class PoseEstimator:
             return best
         return base if base is not None else Registration(None, 0.0, 0.0, "no_plausible_fit")
 
+    def _base_pose(self, reg, pred: np.ndarray) -> np.ndarray:
+        """The base pose a registration measured (planar, z / roll / pitch of ``pred``)."""
+        return planar_merge(reg.T_map_camera @ transforms.invert(self.T_base_camera), pred)
+
     def _doubtful(self, pred: np.ndarray, reason: str) -> PoseEstimate:
         """A frame whose registration did not settle the doubt (or began one): the
         prediction, flagged degraded and not to be fused — until ``model_doubt_max_frames``
-        such frames, after which the pose is taken as it is (fused again, the covariance
-        left wide for the registrations to correct)."""
+        such frames, after which the pose is taken as it is and fused again (a doubt that
+        lasts is a robot lost beyond the search: mapping on beats mapping nothing; counted in
+        ``doubt_timeouts``)."""
         if self.doubt_frames == 0:
             self.doubts += 1
         self.doubt_frames += 1
@@ -349,7 +353,10 @@ class PoseEstimator:
                     return self._doubtful(pred, reason)
                 return self._accept(PoseEstimate(pred, self.filter.uncertain(), reason, False))
         reg = register(pred)
-        if doubting:
+        relocalise = doubting and not (  # the prediction's own registration settles it: no search
+            reg.T_map_camera is not None and reg.fitness >= self.cfg.model_min_fitness
+            and self.filter.passes_gate(pred, self._base_pose(reg, pred), weak))  # fmt: skip
+        if relocalise:
             reg = self._doubt_search(register, pred, reg)
         elif (reg.T_map_camera is None or reg.fitness < self.cfg.model_min_fitness) and (
             self.cfg.model_yaw_search_steps > 0
@@ -361,8 +368,8 @@ class PoseEstimator:
                 if doubting:
                     return self._doubtful(pred, why)
                 return self._accept(PoseEstimate(pred, self.filter.uncertain(), why, False))
-        meas = planar_merge(reg.T_map_camera @ transforms.invert(self.T_base_camera), pred)
-        if doubting:  # the best fit against the model as it was: the odometry is worth little
+        meas = self._base_pose(reg, pred)
+        if relocalise:  # the best fit against the model as it was: the odometry is worth little
             self.filter.widen(pred, meas, weak)
         new, _, accepted = self.filter.update(pred, meas, weak)
         if not accepted:
@@ -372,7 +379,7 @@ class PoseEstimator:
                                              False))  # fmt: skip
         if doubting:
             self.doubt_frames = 0
-            self.relocalisations += 1
+            self.relocalisations += int(relocalise)
         self._since_accept = [0.0, 0.0]
         corr = transforms.invert(pred) @ new
         return self._accept(PoseEstimate(
