@@ -305,16 +305,6 @@ class PlanarFilter:
         R[2, 2] = c.model_sigma_yaw_rad**2
         return R
 
-    def passes_gate(self, T_pred: np.ndarray, T_meas: np.ndarray,
-                    weak_base: np.ndarray | None = None) -> bool:  # fmt: skip
-        """Whether :meth:`update` would accept ``T_meas`` (nothing changed)."""
-        xp, xm = se2_of(T_pred), se2_of(T_meas)
-        nu = xm - xp
-        nu[2] = transforms.wrap_angle(nu[2])
-        S = self.P[:3, :3] + self.measurement_covariance(xp[2], weak_base)
-        d2 = float(nu @ np.linalg.solve(S, nu))
-        return math.isfinite(d2) and d2 <= self.cfg.model_gate_chi2
-
     def update(self, T_pred: np.ndarray, T_meas: np.ndarray,
                weak_base: np.ndarray | None = None) -> tuple[np.ndarray, float, bool]:  # fmt: skip
         """(pose, Mahalanobis distance², accepted): ``T_pred`` corrected by the registration

@@ -353,9 +353,10 @@ class PoseEstimator:
                     return self._doubtful(pred, reason)
                 return self._accept(PoseEstimate(pred, self.filter.uncertain(), reason, False))
         reg = register(pred)
-        relocalise = doubting and not (  # the prediction's own registration settles it: no search
-            reg.T_map_camera is not None and reg.fitness >= self.cfg.model_min_fitness
-            and self.filter.passes_gate(pred, self._base_pose(reg, pred), weak))  # fmt: skip
+        # in doubt every frame is searched: from a slipped prediction the plain registration
+        # can converge near it and pass the gate (tried: trusting it when it passed cost SC@5
+        # 0.75 → 0.34–0.41 on three of six training houses with slip)
+        relocalise = doubting
         if relocalise:
             reg = self._doubt_search(register, pred, reg)
         elif (reg.T_map_camera is None or reg.fitness < self.cfg.model_min_fitness) and (
