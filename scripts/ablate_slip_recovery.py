@@ -27,7 +27,8 @@ from _ablation import run_cells
 #: arm → PoseConfig changes from the defaults (the default is ``inflate``)
 ARMS = {"old": {"model_reject_inflation": 0.0}, "inflate": {},
         "skip": {"model_skip_gated_frames": True}, "yaw": {"model_yaw_search_steps": 4},
-        "doubt": {"model_doubt_search_steps": 6}}  # fmt: skip
+        "doubt": {"model_doubt_search_steps": 6},
+        "doubt_confirm": {"model_doubt_search_steps": 6, "model_doubt_confirm": True}}  # fmt: skip
 #: Arms recorded in episodes.jsonl by earlier code (kept; not rerunnable): ``inflate_v1``, the
 #: inflation on every gated registration (before two agreeing ones were required).
 RECORDED_ARMS = ("inflate_v1",)

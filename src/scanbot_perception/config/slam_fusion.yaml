@@ -77,11 +77,12 @@ slam_fusion:
       model_skip_gated_frames: false
       model_yaw_search_rad: 0.15
       model_yaw_search_steps: 0
-      model_doubt_search_steps: 0
+      model_doubt_search_steps: 6
       model_doubt_max_frames: 12
       model_doubt_slack_m: 0.1
       model_doubt_slack_rad: 0.1
       model_doubt_margin: 0.05
+      model_doubt_confirm: true
       model_degraded_sigma_m: 0.05
       model_degraded_sigma_rad: 0.05
       # loop closure over keyframes (odometry_model; docs/perception.md "Loop closure")

@@ -190,8 +190,11 @@ class PoseConfig:
     #: one (≥ model_min_fitness) is the measurement, the covariance widened by its innovation
     #: (a relocalisation against the model as it was before the doubt). After
     #: model_doubt_max_frames frames in doubt the pose is taken as it is and fusing resumes.
-    #: 0 = off (gated frames are fused, as model_skip_gated_frames false).
-    model_doubt_search_steps: int = 0
+    #: 0 = off (gated frames are fused, as model_skip_gated_frames false). On (6) since
+    #: 2026-12-21: six training houses with wheel slip SC@5 0.390 → 0.693 (6/6 better),
+    #: position RMSE 0.98 → 0.06 m; without slip 0.747 → 0.729 (docs/reliability.md, "The
+    #: doubt state").
+    model_doubt_search_steps: int = 6
     model_doubt_max_frames: int = 12
     #: A relocalisation in doubt must stay within the travel / turn the odometry reported since
     #: the last accepted registration plus these (a slip only over-reports motion: the base
@@ -202,6 +205,12 @@ class PoseConfig:
     #: ... and a turned start's registration replaces the prediction's own only when it fits
     #: better by this share of points.
     model_doubt_margin: float = 0.05
+    #: In doubt, when no turned start wins, the prediction's own registration is accepted only
+    #: through the normal gate, unless two doubt frames' registrations agree (then widened for,
+    #: as a translation slip): a single wrong registration is not taken as a relocalisation.
+    #: On since 2026-12-21 (without slip SC@5 −0.018 against −0.026 unconfirmed, with slip
+    #: +0.303 against +0.311, six training houses).
+    model_doubt_confirm: bool = True
     #: A pose is flagged degraded when the filter's standard deviation exceeds either of these
     #: (position: the larger principal σ of x, y; heading: σ of yaw) — the health signal of
     #: /diagnostics and the episode's degraded_frames, whatever the frame's registration did.

@@ -136,9 +136,13 @@ def test_a_wheel_slip_burst_is_corrected_once_registrations_agree_on_it():
     assert err < 0.02, err
     assert any(flags[5:12]), "the slip is reported as degraded while the filter catches up"
     assert not any(flags[:5]) and not flags[-1], flags
-    # the old filter (no inflation on a rejection) keeps every later registration gated out
-    err_old, _ = _slip_drive(PoseConfig(mode="odometry_model", model_reject_inflation=0.0))
+    # the old filter (no inflation on a rejection, no doubt state) keeps every later
+    # registration gated out; the doubt state alone corrects it too
+    err_old, _ = _slip_drive(PoseConfig(mode="odometry_model", model_reject_inflation=0.0,
+                                        model_doubt_search_steps=0))  # fmt: skip
     assert err_old > 0.25, err_old
+    err_doubt, _ = _slip_drive(PoseConfig(mode="odometry_model", model_reject_inflation=0.0))
+    assert err_doubt < 0.02, err_doubt
 
 
 def test_a_single_wild_registration_does_not_move_the_pose():
@@ -235,8 +239,13 @@ def test_the_incremental_model_equals_a_fresh_read():
 def test_a_frame_the_gate_rejects_is_kept_out_of_the_maps(skip):
     """Odometry claims 0.1 m the base did not drive: the registration (the true pose) is gated
     out, and the frame — at the wrong, predicted pose — is not fused (unless told to)."""
-    cfg = PoseConfig(mode="odometry_model", model_skip_gated_frames=skip,
-                     model_reject_inflation=0.0, model_refresh_frames=1)  # fmt: skip
+    cfg = PoseConfig(
+        mode="odometry_model",
+        model_skip_gated_frames=skip,
+        model_reject_inflation=0.0,
+        model_refresh_frames=1,
+        model_doubt_search_steps=0,
+    )  # fmt: skip (the doubt state keeps it out too)
     pipe = PerceptionPipeline(MOUNT, cfg, TSDFConfig(voxel_size_m=0.03, block_count=4000))
     for a in (0.0, 0.4, 0.8):  # a model from a turn on the spot
         pipe.process(_depth(base_pose(-1.5, -1.0, a)), INTR, base_pose(-1.5, -1.0, a))
@@ -258,7 +267,10 @@ def test_a_heading_lost_to_a_slipping_turn_is_found_by_the_yaw_search(steps):
     model it converges part of the way, so the basin is wider that side.)"""
     tsdf = _model([base_pose(-1.5, -1.0, a) for a in np.arange(0.0, 2 * np.pi, 0.5)])
     tracker = FrameToModelTracker(PoseConfig(mode="odometry_model"))
-    cfg = PoseConfig(mode="odometry_model", model_yaw_search_steps=steps)
+    # (the doubt state off: its search only looks as far as the wheels reported — a base
+    # turned *more* than they say, as here, is beyond it)
+    cfg = PoseConfig(mode="odometry_model", model_yaw_search_steps=steps,
+                     model_doubt_search_steps=0)  # fmt: skip
     est = PoseEstimator(cfg, MOUNT)
     est.update_model(base_pose(-1.5, -1.0, 0.0), lambda pred: None)
     truth = base_pose(-1.5, -1.0, 0.45)

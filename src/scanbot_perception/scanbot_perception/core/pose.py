@@ -129,6 +129,7 @@ class PoseEstimator:
         #: the travel (m) and turn (rad) the odometry reported since the last accepted
         #: registration: how far off a slip can have put the pose
         self._since_accept = [0.0, 0.0]
+        self._doubt_nu = None  # model_doubt_confirm: the last doubt frame's innovation
         self.filter = PlanarFilter(cfg)  # mode 'odometry_model': the pose's (x, y, yaw) covariance
 
     @property
@@ -288,8 +289,9 @@ class PoseEstimator:
         if best is not None and (
             base is None or best.fitness >= base.fitness + c.model_doubt_margin
         ):
-            return best
-        return base if base is not None else Registration(None, 0.0, 0.0, "no_plausible_fit")
+            return best, True
+        return (base if base is not None else Registration(None, 0.0, 0.0, "no_plausible_fit"),
+                False)  # fmt: skip
 
     def _base_pose(self, reg, pred: np.ndarray) -> np.ndarray:
         """The base pose a registration measured (planar, z / roll / pitch of ``pred``)."""
@@ -358,7 +360,7 @@ class PoseEstimator:
         # 0.75 → 0.34–0.41 on three of six training houses with slip)
         relocalise = doubting
         if relocalise:
-            reg = self._doubt_search(register, pred, reg)
+            reg, turned = self._doubt_search(register, pred, reg)
         elif (reg.T_map_camera is None or reg.fitness < self.cfg.model_min_fitness) and (
             self.cfg.model_yaw_search_steps > 0
         ):
@@ -370,6 +372,14 @@ class PoseEstimator:
                     return self._doubtful(pred, why)
                 return self._accept(PoseEstimate(pred, self.filter.uncertain(), why, False))
         meas = self._base_pose(reg, pred)
+        if relocalise and not turned and self.cfg.model_doubt_confirm:
+            # the prediction's own registration: no evidence of a turn slip. It is taken as
+            # it is when the gate passes it; widened for only when the doubt's registrations
+            # agree (a slip's error stays, a wrong registration's wanders)
+            nu = se2_of(meas) - se2_of(pred)
+            nu[2] = transforms.wrap_angle(nu[2])
+            prev, self._doubt_nu = self._doubt_nu, nu
+            relocalise = prev is not None and self.filter.agrees(nu, prev)
         if relocalise:  # the best fit against the model as it was: the odometry is worth little
             self.filter.widen(pred, meas, weak)
         new, _, accepted = self.filter.update(pred, meas, weak)
@@ -381,6 +391,7 @@ class PoseEstimator:
         if doubting:
             self.doubt_frames = 0
             self.relocalisations += int(relocalise)
+        self._doubt_nu = None
         self._since_accept = [0.0, 0.0]
         corr = transforms.invert(pred) @ new
         return self._accept(PoseEstimate(
