@@ -191,7 +191,7 @@ class PoseConfig:
     #: (a relocalisation against the model as it was before the doubt). After
     #: model_doubt_max_frames frames in doubt the pose is taken as it is and fusing resumes.
     #: 0 = off (gated frames are fused, as model_skip_gated_frames false). On (6) since
-    #: 2026-12-21: six training houses with wheel slip SC@5 0.390 → 0.693 (6/6 better),
+    #: 2026-12-21: six training houses with wheel slip SC@5 0.390 → 0.694 (6/6 better),
     #: position RMSE 0.98 → 0.06 m; without slip 0.747 → 0.729 (docs/reliability.md, "The
     #: doubt state").
     model_doubt_search_steps: int = 6
