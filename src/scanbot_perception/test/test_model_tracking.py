@@ -499,7 +499,7 @@ def test_a_doubt_no_registration_settles_ends_after_its_frame_limit():
                                                                                    "no_model"))
              .in_doubt for _ in range(4)]  # fmt: skip
     assert flags == [True, True, False, False]  # frames 2, 3 in doubt; the 4th gives up
-    assert est.doubt_timeouts == 1 and est.relocalisations == 0
+    assert est.doubt_timeouts == 1 and est.relocalisations == 0 and est._doubt_nu is None
     for bad in (-1, 1.5, True):
         with pytest.raises(ValueError, match="model_doubt_search_steps"):
             PoseConfig(model_doubt_search_steps=bad)

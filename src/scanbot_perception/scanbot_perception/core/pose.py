@@ -305,10 +305,12 @@ class PoseEstimator:
         ``doubt_timeouts``)."""
         if self.doubt_frames == 0:
             self.doubts += 1
+            self._doubt_nu = None  # (an earlier doubt's registrations are not this one's)
         self.doubt_frames += 1
         if self.doubt_frames > self.cfg.model_doubt_max_frames:
             self.doubt_frames = 0
             self.doubt_timeouts += 1
+            self._doubt_nu = None
             return self._accept(PoseEstimate(pred, self.filter.uncertain(), reason, False))
         return self._accept(PoseEstimate(pred, True, reason, False, in_doubt=True))
 
