@@ -51,8 +51,8 @@ MAX_DRIFT_DT_S = 5.0
 class PoseEstimate:
     """``T_map_base`` 4×4; ``degraded``: in modes 'odometry_icp' ICP could not refine
     (``reason`` says why), in mode 'odometry_model' the pose's uncertainty (the planar
-    filter's σ) is above ``model_degraded_sigma_m`` / ``_rad`` — ``reason`` still says what
-    the frame's registration did."""
+    filter's σ) is above ``model_degraded_sigma_m`` / ``_rad``, or the pose is in doubt
+    (``in_doubt``) — ``reason`` still says what the frame's registration did."""
 
     T_map_base: np.ndarray
     degraded: bool
