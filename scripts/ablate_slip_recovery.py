@@ -4,11 +4,13 @@ scene by scene, on training houses (never evaluation ones: this chose the defaul
 In-process frontier episodes with estimated poses (``slam_model``), the realistic sensor plus
 the degraded table's wheel-slip bursts (``scanbot degraded``'s ``wheel_slip``: a 1 s burst every
 20 s on average, the base moving 30 % of what the wheels report), each house in two arms:
-``old`` (a rejected registration changes nothing) and ``inflate`` (the default, 1.0); optional
+``old`` (a rejected registration changes nothing) and ``inflate`` (1.0, the default until
+2026-12-21); optional
 ``skip`` (inflation + ``model_skip_gated_frames``), ``yaw`` (inflation + the yaw search,
 ``model_yaw_search_steps`` 4 × 0.15 rad) and ``doubt`` (inflation + the doubt state,
 ``model_doubt_search_steps`` 6: frames kept out while the pose is in doubt, relocalised by a
-±0.9 rad search). One JSON line per episode in
+±0.9 rad search; ``doubt_confirm``, the default since 2026-12-21, with
+``model_doubt_confirm``). One JSON line per episode in
 ``--out``/episodes.jsonl (resumable), the paired table in ``--out``/table.md.
 
     python scripts/ablate_slip_recovery.py --seeds 0-7 --budget-m 30 --out docs/results/slam_slip
@@ -24,10 +26,14 @@ from pathlib import Path
 import numpy as np
 from _ablation import run_cells
 
-#: arm → PoseConfig changes from the defaults (the default is ``inflate``)
-ARMS = {"old": {"model_reject_inflation": 0.0}, "inflate": {},
-        "skip": {"model_skip_gated_frames": True}, "yaw": {"model_yaw_search_steps": 4},
-        "doubt": {"model_doubt_search_steps": 6},
+#: arm → PoseConfig changes from the defaults, each arm spelled out in full so its meaning
+#: does not move with them (the default since 2026-12-21 is ``doubt_confirm``; ``inflate``
+#: was the default before)
+_NO_DOUBT = {"model_doubt_search_steps": 0}
+ARMS = {"old": {"model_reject_inflation": 0.0, **_NO_DOUBT}, "inflate": dict(_NO_DOUBT),
+        "skip": {"model_skip_gated_frames": True, **_NO_DOUBT},
+        "yaw": {"model_yaw_search_steps": 4, **_NO_DOUBT},
+        "doubt": {"model_doubt_search_steps": 6, "model_doubt_confirm": False},
         "doubt_confirm": {"model_doubt_search_steps": 6, "model_doubt_confirm": True}}  # fmt: skip
 #: Arms recorded in episodes.jsonl by earlier code (kept; not rerunnable): ``inflate_v1``, the
 #: inflation on every gated registration (before two agreeing ones were required).
@@ -115,7 +121,7 @@ def main(argv=None) -> int:
     out = Path(a.out)
     rows = run_cells(out, ("condition", "seed", "arm"), (a.conditions.split(","), seeds, arms),
                      lambda cond, seed, arm: run_one(a.split, seed, arm, a.budget_m, cond))  # fmt: skip
-    text = summary(rows) + "\nAgainst the default (`inflate`):\n\n" + summary(rows, "inflate")
+    text = summary(rows) + "\nAgainst `inflate` (the filter without the doubt state):\n\n" + summary(rows, "inflate")
     (out / "table.md").write_text(text)
     print(text)
     return 0
