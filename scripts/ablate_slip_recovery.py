@@ -121,7 +121,11 @@ def main(argv=None) -> int:
     out = Path(a.out)
     rows = run_cells(out, ("condition", "seed", "arm"), (a.conditions.split(","), seeds, arms),
                      lambda cond, seed, arm: run_one(a.split, seed, arm, a.budget_m, cond))  # fmt: skip
-    text = summary(rows) + "\nAgainst `inflate` (the filter without the doubt state):\n\n" + summary(rows, "inflate")
+    text = (
+        summary(rows)
+        + "\nAgainst `inflate` (the filter without the doubt state):\n\n"
+        + summary(rows, "inflate")
+    )
     (out / "table.md").write_text(text)
     print(text)
     return 0
