@@ -203,6 +203,13 @@ def se2_of(T: np.ndarray) -> np.ndarray:
     return np.array([T[0, 3], T[1, 3], yaw_of(T)])
 
 
+def innovation(T_pred: np.ndarray, T_meas: np.ndarray) -> np.ndarray:
+    """(dx, dy, dyaw) of ``T_meas`` from ``T_pred`` in the map frame, the yaw wrapped."""
+    nu = se2_of(T_meas) - se2_of(T_pred)
+    nu[2] = transforms.wrap_angle(nu[2])
+    return nu
+
+
 def with_se2(T: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``T`` moved to (x, y, yaw) = ``x`` (z, roll and pitch kept)."""
     target = np.eye(4)
@@ -313,9 +320,7 @@ class PlanarFilter:
         not move), the covariance grows by ``model_reject_inflation`` × the innovation² (along
         the directions the structure constrains), so the next registration that agrees passes
         the gate; one wild registration, or two that disagree, move nothing."""
-        xp, xm = se2_of(T_pred), se2_of(T_meas)
-        nu = xm - xp
-        nu[2] = transforms.wrap_angle(nu[2])
+        xp, nu = se2_of(T_pred), innovation(T_pred, T_meas)
         S = self.P[:3, :3] + self.measurement_covariance(xp[2], weak_base)
         d2 = float(nu @ np.linalg.solve(S, nu))
         if not math.isfinite(d2) or d2 > self.cfg.model_gate_chi2:
@@ -362,10 +367,7 @@ class PlanarFilter:
               weak_base: np.ndarray | None = None) -> None:  # fmt: skip
         """Widen the covariance by the innovation of ``T_meas`` (× 4: the gate then passes it,
         and the update moves the pose most of the way there): the prediction is in doubt."""
-        xp, xm = se2_of(T_pred), se2_of(T_meas)
-        nu = xm - xp
-        nu[2] = transforms.wrap_angle(nu[2])
-        self._inflate(nu, xp[2], weak_base, 4.0)
+        self._inflate(innovation(T_pred, T_meas), yaw_of(T_pred), weak_base, 4.0)
 
     def agrees(self, nu: np.ndarray, previous: np.ndarray) -> bool:
         """Two innovations tell the same story: they differ by at most

@@ -27,7 +27,7 @@ from kiss_icp.kiss_icp import KissICP
 from scanbot_common.core import transforms
 from scanbot_perception.config import PoseConfig
 from scanbot_perception.core.cloud import transform_points
-from scanbot_perception.core.model_tracking import PlanarFilter, Registration, se2_of
+from scanbot_perception.core.model_tracking import PlanarFilter, Registration, innovation
 from scanbot_perception.core.se3 import blend, planar_merge, yaw_of
 
 __all__ = ["PoseEstimate", "PoseEstimator", "blend", "planar_merge", "structure_check", "yaw_of"]
@@ -246,17 +246,21 @@ class PoseEstimator:
         first), or ``reg`` when none fits at least ``model_min_fitness``."""
         c = self.cfg
         best = reg
-        for k in range(1, c.model_yaw_search_steps + 1):
-            for sign in (1.0, -1.0):
-                r = register(
-                    pred @ transforms.se2_to_matrix(0.0, 0.0, sign * k * c.model_yaw_search_rad)
-                )
-                if r.T_map_camera is not None and r.fitness >= c.model_min_fitness and (
-                    best.T_map_camera is None or best.fitness < c.model_min_fitness
-                    or r.fitness > best.fitness
-                ):  # fmt: skip
-                    best = r
+        for r in self._turned(register, pred, c.model_yaw_search_steps):
+            if r.T_map_camera is not None and r.fitness >= c.model_min_fitness and (
+                best.T_map_camera is None or best.fitness < c.model_min_fitness
+                or r.fitness > best.fitness
+            ):  # fmt: skip
+                best = r
         return best
+
+    def _turned(self, register, pred: np.ndarray, steps: int):
+        """The registrations from ``pred`` turned about the base by ±k ×
+        ``model_yaw_search_rad``, k = 1 … ``steps``, nearest first."""
+        for k in range(1, steps + 1):
+            for sign in (1.0, -1.0):
+                turn = sign * k * self.cfg.model_yaw_search_rad
+                yield register(pred @ transforms.se2_to_matrix(0.0, 0.0, turn))
 
     def _doubt_search(self, register, pred: np.ndarray, reg):
         """In doubt: the registration to take from ``pred`` turned by ±k ×
@@ -273,19 +277,15 @@ class PoseEstimator:
         def plausible(r) -> bool:
             if r.T_map_camera is None or r.fitness < c.model_min_fitness:
                 return False
-            nu = se2_of(self._base_pose(r, pred)) - se2_of(pred)
+            nu = innovation(pred, self._base_pose(r, pred))
             return (math.hypot(nu[0], nu[1]) <= travel + c.model_doubt_slack_m
                     and abs(transforms.wrap_angle(nu[2])) <= turn + c.model_doubt_slack_rad)  # fmt: skip
 
         base = reg if plausible(reg) else None
         best = None
-        for k in range(1, c.model_doubt_search_steps + 1):
-            for sign in (1.0, -1.0):
-                r = register(
-                    pred @ transforms.se2_to_matrix(0.0, 0.0, sign * k * c.model_yaw_search_rad)
-                )
-                if plausible(r) and (best is None or r.fitness > best.fitness):
-                    best = r
+        for r in self._turned(register, pred, c.model_doubt_search_steps):
+            if plausible(r) and (best is None or r.fitness > best.fitness):
+                best = r
         if best is not None and (
             base is None or best.fitness >= base.fitness + c.model_doubt_margin
         ):
@@ -378,8 +378,7 @@ class PoseEstimator:
             # the prediction's own registration: no evidence of a turn slip. It is taken as
             # it is when the gate passes it; widened for only when the doubt's registrations
             # agree (a slip's error stays, a wrong registration's wanders)
-            nu = se2_of(meas) - se2_of(pred)
-            nu[2] = transforms.wrap_angle(nu[2])
+            nu = innovation(pred, meas)
             prev, self._doubt_nu = self._doubt_nu, nu
             relocalise = prev is not None and self.filter.agrees(nu, prev)
         if relocalise:  # the best fit against the model as it was: the odometry is worth little
