@@ -32,8 +32,8 @@ def _transition_id(name: str, state: str) -> int:
 DEFAULT_TIMEOUT_S = 30.0
 #: a request unanswered this long is sent again (until the timeout): Fast DDS can report the
 #: service ready once the client's request writer has matched, before the server's reply
-#: writer has matched the client's reader — that first reply is lost (seen in CI under load:
-#: "/navigator/get_state: no answer within 30 s" with the service ready).
+#: writer has matched the client's reader — that first reply is lost (seen in a clean-clone
+#: `make test` under load: "/navigator/get_state: no answer within 30 s", the service ready).
 RESEND_S = 2.0
 #: how long a transition request waits for its answer before the state is asked (a transition
 #: can take seconds on a busy machine: sent again too soon it would be applied twice)
