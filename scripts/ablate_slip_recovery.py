@@ -46,11 +46,7 @@ def run_one(split: str, seed: int, arm: str, budget_m: float, condition: str) ->
 
     ep = Episode(episode_config(split, seed, condition, "slam_model", budget_m))
     pipe = ep.fusion.pipeline
-    pcfg = replace(pipe.pose_cfg, **ARMS[arm])
-    pipe.pose_cfg = pcfg  # every holder of the pose configuration
-    pipe.estimator.cfg = pcfg
-    pipe.estimator.filter.cfg = pcfg
-    pipe.tracker.cfg = pcfg
+    pipe.set_pose_config(replace(pipe.pose_cfg, **ARMS[arm]))
     t0 = time.perf_counter()
     res = ep.run()
     gt = np.asarray(res.trajectory_gt, float).reshape(-1, 3)

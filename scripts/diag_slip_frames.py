@@ -30,8 +30,7 @@ def run_one(split: str, seed: int, condition: str, budget_m: float,
         from dataclasses import replace
 
         pipe = ep.fusion.pipeline
-        pcfg = replace(pipe.pose_cfg, **pose_overrides)
-        pipe.pose_cfg = pipe.estimator.cfg = pipe.estimator.filter.cfg = pipe.tracker.cfg = pcfg
+        pipe.set_pose_config(replace(pipe.pose_cfg, **pose_overrides))
     frames: list[dict] = []
     world, fusion = ep.world, ep.fusion
     add = fusion.add_frame

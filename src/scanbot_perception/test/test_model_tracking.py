@@ -505,3 +505,14 @@ def test_a_doubt_no_registration_settles_ends_after_its_frame_limit():
             PoseConfig(model_doubt_search_steps=bad)
     with pytest.raises(ValueError, match="model_doubt_max_frames"):
         PoseConfig(model_doubt_max_frames=-2)
+
+
+def test_set_pose_config_reaches_every_holder_and_keeps_the_mode():
+    pipe = PerceptionPipeline(MOUNT, PoseConfig(mode="odometry_model"),
+                              TSDFConfig(voxel_size_m=0.03, block_count=500))  # fmt: skip
+    cfg = PoseConfig(mode="odometry_model", model_doubt_search_steps=0)
+    pipe.set_pose_config(cfg)
+    holders = (pipe.pose_cfg, pipe.estimator.cfg, pipe.estimator.filter.cfg, pipe.tracker.cfg)
+    assert all(h is cfg for h in holders)
+    with pytest.raises(ValueError, match="set_pose_config: mode"):
+        pipe.set_pose_config(PoseConfig(mode="odometry"))

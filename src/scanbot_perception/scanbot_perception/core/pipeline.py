@@ -192,6 +192,17 @@ class PerceptionPipeline:
         self.reintegrate()
         return replace(est, T_map_base=T), True
 
+    def set_pose_config(self, cfg: PoseConfig) -> None:
+        """Use ``cfg`` from the next frame on, in every part that holds the pose configuration
+        (the estimator, its filter, the tracker, the keyframe graph) — for ablations that
+        change a tracking parameter of a built pipeline; the mode must stay the same."""
+        if cfg.mode != self.pose_cfg.mode:
+            raise ValueError(f"set_pose_config: mode {cfg.mode!r}, the pipeline's is "
+                             f"{self.pose_cfg.mode!r}")  # fmt: skip
+        self.pose_cfg = self.estimator.cfg = self.estimator.filter.cfg = self.tracker.cfg = cfg
+        if self.loop is not None:
+            self.loop.cfg = cfg
+
     @property
     def loop_closures(self) -> int:
         """Loops closed (maps re-integrated) in this scan; 0 without loop closure."""
