@@ -65,8 +65,10 @@ def _call(node, srv_type, service: str, request, spin_until, timeout: float,
     cli = _client(node, srv_type, service)
     deadline = time.monotonic() + timeout
     if not spin_until(cli.service_is_ready, timeout):
+        seen = sorted(n for n, _ in node.get_service_names_and_types() if "state" in n)
         raise TimeoutError(f"no {service} within {timeout:.0f} s (is the node running, "
-                           "on this domain, and a managed node?)")  # fmt: skip
+                           "on this domain, and a managed node?); state services seen: "
+                           f"{', '.join(seen) or 'none'}")  # fmt: skip
     while True:
         left = deadline - time.monotonic()
         fut = cli.call_async(request)
