@@ -10,6 +10,7 @@
   <exec_depend>scanbot_common</exec_depend>
   <exec_depend>scanbot_sim_bridge</exec_depend>
   <exec_depend>scanbot_perception</exec_depend>
+  <exec_depend>scanbot_navigation</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

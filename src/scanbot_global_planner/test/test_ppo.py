@@ -115,6 +115,37 @@ def test_ppo_run_checkpoints_resumes_and_keeps_the_initial_model_as_best(env, tm
         ppo.train_ppo(PPOConfig(updates=4, lr=0.5, **base), progress=lambda s: None)
     with pytest.raises(ValueError, match="clip"):
         PPOConfig(clip=0.0)
+    # the auxiliary tasks are on by default: heads added to the model, their losses logged
+    net, lcfg, _ = load_model(tmp_path / "run" / "last")
+    assert lcfg.net.aux_heads and hasattr(net, "pcp") and hasattr(net, "spr")
+    actor = [r for r in rows if r["critic_only"] == "0"]
+    assert all(float(r["pcp_loss"]) > 0 and float(r["spr_loss"]) > 0 for r in actor)
+
+
+def test_a_run_from_before_the_aux_tasks_resumes_without_them(env, tmp_path, monkeypatch):
+    import json
+
+    from scanbot_global_planner.training import ppo
+    from scanbot_global_planner.training import train as tr
+
+    monkeypatch.setattr(tr, "cached_table", lambda split, seed, cache: env.table)
+    init = save_model(tmp_path / "init", _net(4), LearnedConfig(), {"name": "test"})
+    base = dict(out=str(tmp_path / "run"), init_model=str(init), train="small:0",
+                val="small:90000", episodes_per_update=2, max_decisions=3, epochs=1,
+                critic_warmup=0, val_every=5)  # fmt: skip
+    ppo.train_ppo(PPOConfig(updates=1, pcp_coef=0, spr_coef=0, **base), progress=lambda s: None)
+    ck = tmp_path / "run" / "checkpoint.pt"
+    state = torch.load(ck, weights_only=True)
+    old = json.loads(state["config"])
+    del old["pcp_coef"], old["spr_coef"]  # as a checkpoint written before the fields existed
+    state["config"] = json.dumps(old)
+    torch.save(state, ck)
+    with pytest.raises(SystemExit, match="another configuration"):  # it ran without them
+        ppo.train_ppo(PPOConfig(updates=2, **base), progress=lambda s: None)
+    ppo.train_ppo(PPOConfig(updates=2, pcp_coef=0, spr_coef=0, **base), progress=lambda s: None)
+    rows = list(csv.DictReader((tmp_path / "run" / "log.csv").open()))
+    assert [r["update"] for r in rows] == ["0", "1"]
+    assert not load_model(tmp_path / "run" / "last")[1].net.aux_heads
 
 
 def test_rloo_gives_each_episode_its_return_minus_the_others_mean():

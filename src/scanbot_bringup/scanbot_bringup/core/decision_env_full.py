@@ -50,6 +50,7 @@ class FullDecisionEnv:
     def step(self, goal_xy) -> DecisionStep:
         ep = self.ep
         d0 = ep.distance_m
+        n_results = len(ep.nav_results)
         ok, reason = ep.navigate((float(goal_xy[0]), float(goal_xy[1]), float("nan")), "roi")
         if not ok:
             self.failed.append((float(goal_xy[0]), float(goal_xy[1])))
@@ -60,4 +61,7 @@ class FullDecisionEnv:
         truncated = ep.distance_m >= budget
         info = {"reached": ok, "reason": reason, "sc": sc, "distance_m": ep.distance_m,
                 "step_m": ep.distance_m - d0}  # fmt: skip
+        if len(ep.nav_results) > n_results:  # the navigator's PCP turn events of this goal
+            res = ep.nav_results[-1]
+            info["turns_left"], info["turns_right"] = res["turns_left"], res["turns_right"]
         return DecisionStep(self.observe(), reward, False, truncated, info)

@@ -96,11 +96,13 @@ def save_checkpoint(path: Path, net, opt, iteration: int, cfg) -> None:
     os.replace(tmp, path)
 
 
-def resume_checkpoint(path: Path, net, opt, cfg, may_change: tuple[str, ...]) -> int:
+def resume_checkpoint(path: Path, net, opt, cfg, may_change: tuple[str, ...],
+                      before: dict | None = None) -> int:  # fmt: skip
     """Load ``path`` into ``net`` / ``opt`` when it exists; returns the next iteration (0 when
     there is no checkpoint). SystemExit when it was made with another configuration than
     ``cfg`` in any field but ``may_change`` (a field the checkpoint does not name, added to
-    the config since, counts as its default)."""
+    the config since, counts as its value in ``before`` — what runs did before the field
+    existed — or else as its default)."""
     import torch
 
     if not path.exists():
@@ -113,6 +115,7 @@ def resume_checkpoint(path: Path, net, opt, cfg, may_change: tuple[str, ...]) ->
     # a field added since the checkpoint was written counts as its default
     defaults = {f.name: f.default for f in dataclasses.fields(cfg)
                 if f.default is not dataclasses.MISSING}  # fmt: skip
+    defaults.update(before or {})
     stored = {**json.loads(json.dumps(defaults)), **json.loads(state["config"])}
     if key(stored) != key(json.loads(json.dumps(dataclasses.asdict(cfg)))):
         flags = ", ".join("--" + k.replace("_", "-") for k in may_change)

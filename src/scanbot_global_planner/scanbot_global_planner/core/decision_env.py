@@ -29,9 +29,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
+from scanbot_global_planner.core.aux_labels import QualityIncrease, lattice_turns
 from scanbot_global_planner.core.interface import GlobalObservation, observation_of_map
 from scanbot_global_planner.core.view_table import ViewTable
-from scanbot_perception.core.quality_map import EXPLORATION, FrameStats, FrameUpdate
+from scanbot_perception.core.quality_map import EXPLORATION, QUALITY0, FrameStats, FrameUpdate
 
 REWARDS = ("coverage", "paper")
 _NO_STATS = FrameStats(0, 0, 0, 0)
@@ -166,9 +167,11 @@ class FastDecisionEnv:
 
     # ------------------------------------------------------------------ motion
 
-    def _apply(self, node: int, heading: int) -> None:
+    def _apply(self, node: int, heading: int, spr: QualityIncrease | None = None) -> None:
         t = self.table
         flat, value = t.view(node, heading)
+        if spr is not None:
+            spr.before_frame(flat, value)
         cell = t.view_cell(node, heading)
         n = self.qmap.n
         inside = 0 <= cell[0] < n and 0 <= cell[1] < n
@@ -223,19 +226,23 @@ class FastDecisionEnv:
         goal_xy = (float(goal_xy[0]), float(goal_xy[1]))
         self.previous_goal = goal_xy
         sc0, d0 = self.sc, self.distance_m
+        quality = range(QUALITY0, QUALITY0 + self.qmap.cfg.num_direction_bins)
         if cfg.reward == "paper":  # whole-map sums: only this reward needs them
-            q0 = float(self.qmap.layers[2 : 2 + self.qmap.cfg.num_direction_bins].sum())
+            q0 = float(self.qmap.layers[quality.start : quality.stop].sum())
             e0 = self.explored_cells()
         node = self.snap(goal_xy)
         m = None if node is None else self.motion(node)
         reward = 0.0
         truncated = False
         reached = m is not None
+        spr = QualityIncrease(self.qmap.layers, quality)
+        turns = (0, 0)
         if m is None:
             self.failed_goals.append(goal_xy)
         else:
             views, before, _ = m
-            h0 = self.heading
+            h0 = heading0 = self.heading
+            done = 0
             for (v, h), d in zip(views, before, strict=True):
                 if d0 + d > budget:
                     truncated = True
@@ -249,9 +256,11 @@ class FastDecisionEnv:
                     2 * math.pi / self.table.headings
                 )
                 h0 = h
-                self._apply(v, h)
+                self._apply(v, h, spr)
                 self.node = v
                 self.curve.append((self.distance_m, self.sc))
+                done += 1
+            turns = lattice_turns(views[:done], before[:done], heading0, self.table.headings)
             if truncated:  # the budget ends on the way: charge the rest at the current SC
                 if cfg.reward == "coverage":
                     reward -= (1.0 - self.sc) * (budget - self.distance_m) / budget
@@ -260,7 +269,7 @@ class FastDecisionEnv:
             truncated = True
         if cfg.reward == "paper":
             cell2 = self.qmap.cfg.cell_size_m**2
-            dq = float(self.qmap.layers[2 : 2 + self.qmap.cfg.num_direction_bins].sum()) - q0
+            dq = float(self.qmap.layers[quality.start : quality.stop].sum()) - q0
             de = (self.explored_cells() - e0) * cell2
             moves = (self.distance_m - d0) / 0.5
             gap = math.dist(self.table.node_xy[self.node], goal_xy)
@@ -272,6 +281,10 @@ class FastDecisionEnv:
             "sc_gain": self.sc - sc0,
             "distance_m": self.distance_m,
             "step_m": self.distance_m - d0,
+            # the auxiliary tasks' labels (core/aux_labels.py)
+            "turns_left": turns[0],
+            "turns_right": turns[1],
+            "quality_increase_ratio": spr.ratio(),
         }
         return DecisionStep(self.observe(), reward, False, truncated, info)
 

@@ -10,7 +10,13 @@ Network (:class:`RankNet`), per decision:
 - each candidate: the two feature maps sampled (bilinear) at its position, its scalar
   features and the GRU state → an MLP → one logit; invalid candidates masked;
 - a critic head on the GRU state and the summary (for PPO; the asymmetric critic may be given
-  privileged inputs in training).
+  privileged inputs in training);
+- with ``aux_heads``, the two auxiliary tasks of the paper (§4.3; labels in
+  :mod:`.aux_labels`): **PCP** predicts the left / right turn-event classes of the path to the
+  chosen goal from that candidate's scorer input (the map features sampled at the goal, its
+  scalars and the GRU state: the paper's f_map(o_t) ⊕ f_goal(a_t)); **SPR** predicts the
+  share of the seen quality entries the decision raised from the summary of o_t and the GRU
+  state after o_{t+1} (the reference's h_{t+2}).
 
 :class:`LearnedPolicy` implements the :class:`~.interface.GlobalPolicy` interface on top of it
 for the in-process runner, the evaluation and the ``global_policy`` node: the same candidates,
@@ -31,6 +37,7 @@ from torch.nn import functional as F
 
 from scanbot_common.core import model_files
 from scanbot_common.core.policy_memory import float_rows, optional_row
+from scanbot_global_planner.core.aux_labels import PCP_CLASSES
 from scanbot_global_planner.core.candidates import (
     FEATURES,
     CandidateConfig,
@@ -60,6 +67,10 @@ class NetConfig:
     """Width of the per-candidate scorer's hidden layers."""
     scorer_layers: int = 1
     """Hidden layers of the per-candidate scorer (1 = the shipped v2 network)."""
+    aux_heads: bool = False
+    """The PCP and SPR auxiliary heads (training only; :meth:`RankNet.pcp_logits`,
+    :meth:`RankNet.spr_ratio`). They do not change a decision: a model with them ranks
+    exactly as without."""
 
     def __post_init__(self):
         if min(self.map_channels, self.obs_cells, self.width, self.hidden, self.scorer_hidden,
@@ -102,6 +113,10 @@ class RankNet(nn.Module):
                 nn.init.zeros_(m.bias)
         nn.init.orthogonal_(self.scorer[-1].weight, 0.01)
         nn.init.orthogonal_(self.critic[-1].weight, 1.0)
+        if cfg.aux_heads:  # created last: the other tensors initialise as without them
+            self.pcp = nn.Sequential(nn.Linear(2 * w2 + 32 + cfg.hidden, 64), nn.ReLU(),
+                                     nn.Linear(64, 2 * PCP_CLASSES))  # fmt: skip
+            self.spr = nn.Linear(2 * cfg.hidden, 1)
 
     def initial_state(self, batch: int = 1) -> torch.Tensor:
         return torch.zeros(batch, self.cfg.hidden)
@@ -122,6 +137,12 @@ class RankNet(nn.Module):
         ``uv_global``, ``uv_crop`` (B, K, 2) candidate positions in grid_sample coordinates
         ([-1, 1], x = column); ``mask`` (B, K) bool; ``h`` (B, hidden).
         Returns (logits (B, K) with −inf where masked, value (B,), h′)."""
+        logits, value, h, _, _ = self.forward_parts(obs, pose, feats, uv_global, uv_crop, mask, h)
+        return logits, value, h
+
+    def forward_parts(self, obs, pose, feats, uv_global, uv_crop, mask, h):
+        """:meth:`forward` and the auxiliary heads' inputs: (logits, value, h′, per-candidate
+        scorer inputs (B, K, D), summary (B, hidden))."""
         C = self.cfg.map_channels
         g = self.global_enc(obs[:, :C])
         c = self.crop_enc(obs[:, C:])
@@ -135,7 +156,17 @@ class RankNet(nn.Module):
                        h[:, None, :].expand(-1, K, -1)], 2)  # fmt: skip
         logits = self.scorer(x).squeeze(-1).masked_fill(~mask, float("-inf"))
         value = self.critic(torch.cat([h, s], 1))
-        return logits, value.squeeze(-1), h
+        return logits, value.squeeze(-1), h, x, s
+
+    def pcp_logits(self, x_chosen: torch.Tensor) -> torch.Tensor:
+        """(B, 2, PCP_CLASSES) logits of the left (index 0) and right turn classes from the
+        chosen candidates' scorer inputs (B, D)."""
+        return self.pcp(x_chosen).view(-1, 2, PCP_CLASSES)
+
+    def spr_ratio(self, summary_t: torch.Tensor, h_next: torch.Tensor) -> torch.Tensor:
+        """(B,) predicted quality-increase ratio in [0, 1] of decision t from o_t's summary and
+        the GRU state after o_{t+1} (tanh, then (y + 1) / 2, as the reference)."""
+        return (torch.tanh(self.spr(torch.cat([summary_t, h_next], 1)).squeeze(-1)) + 1) / 2
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,15 @@ an episode whose policy has no goal left is charged the rest of the budget at it
 of the budget when the episode ends short of it), so the episode's sum adds −w·(distance to the
 threshold) / budget — the issue's second measure.
 
+Auxiliary tasks (the paper's §4.3, on by default at its 0.05 each; ``--pcp-coef 0 --spr-coef
+0`` turns them off): **PCP** — cross-entropy of the left / right turn-event classes of the path
+to the goal taken (``info["turns_left"]``, ``["turns_right"]`` of the environment, binned by
+``aux_labels.pcp_class``), predicted from the chosen candidate's scorer input; **SPR** — squared
+error of the share of seen quality entries the decision raised (``info["quality_increase_ratio"]``),
+predicted from o_t's summary and the GRU state after o_{t+1}. An initial model without the heads
+gets them (it ranks exactly as before); in the critic warm-up they train with the critic head,
+the trunk untouched. Total loss = L_PPO + α_PCP·L_PCP + α_SPR·L_SPR.
+
 Advantages: 'gae' (default) — GAE(γ, λ) on the critic; 'rloo' — ``group_size`` episodes start
 from the same node and heading of the same scene, and every decision of an episode gets its
 return minus the mean return of the group's *other* episodes (leave-one-out; the houses differ
@@ -46,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.nn import functional as F
 
 from scanbot_common.core.model_files import (
     append_row,
@@ -54,12 +64,14 @@ from scanbot_common.core.model_files import (
     save_checkpoint,
 )
 from scanbot_common.core.seeds import parse_scenes
+from scanbot_global_planner.core.aux_labels import pcp_class
 from scanbot_global_planner.core.candidates import find_candidates
 from scanbot_global_planner.core.learned import (
     RankNet,
     batch_inputs,
     decision_input,
     find_model_dir,
+    init_from,
     load_model,
     save_model,
 )
@@ -111,6 +123,10 @@ class PPOConfig:
     """Episodes per start (scene, node, heading); ``episodes_per_update`` must be a multiple."""
     threshold_weight: float = 0.0
     """w: each decision also charged −w·(distance driven below the SC threshold) / budget."""
+    pcp_coef: float = 0.05
+    """α_PCP: weight of the path-complexity auxiliary loss (0 = off; the paper's 0.05)."""
+    spr_coef: float = 0.05
+    """α_SPR: weight of the scanning-progress auxiliary loss (0 = off; the paper's 0.05)."""
     seed: int = 0
     threads: int = 1
 
@@ -123,8 +139,9 @@ class PPOConfig:
             raise ValueError("lr > 0, gamma in (0, 1], gae_lambda in [0, 1]")
         if not (0 < self.clip < 1 and self.target_kl > 0 and self.critic_warmup >= 0):
             raise ValueError("clip in (0, 1), target_kl > 0, critic_warmup ≥ 0")
-        if min(self.value_coef, self.entropy_coef, self.threshold_weight) < 0:
-            raise ValueError("value_coef, entropy_coef and threshold_weight ≥ 0")
+        if min(self.value_coef, self.entropy_coef, self.threshold_weight, self.pcp_coef,
+               self.spr_coef) < 0:  # fmt: skip
+            raise ValueError("value_coef, entropy_coef, threshold_weight, pcp_coef, spr_coef ≥ 0")
         if self.advantage not in ADVANTAGES:
             raise ValueError(f"advantage: one of {ADVANTAGES}, got {self.advantage!r}")
         if self.group_size < 1 or self.episodes_per_update % self.group_size:
@@ -142,6 +159,8 @@ class Episode:
     rewards: np.ndarray  # (T,) float32
     bootstrap: float  # the value after the last step (0 at a true end)
     auc: float = 0.0
+    pcp: np.ndarray | None = None  # (T, 2) int64 left / right turn classes (aux_labels)
+    spr: np.ndarray | None = None  # (T,) float32 quality-increase ratio of each decision
     advantages: np.ndarray | None = None
     returns: np.ndarray | None = None
 
@@ -171,7 +190,7 @@ def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: in
     visited: list[tuple[float, float]] = []
     prev = None
     h = net.initial_state()
-    inputs, actions, logps, values, rewards = [], [], [], [], []
+    inputs, actions, logps, values, rewards, pcp, spr = [], [], [], [], [], [], []
     bootstrap = 0.0
     for t in range(max_decisions + 1):
         cands = find_candidates(obs, lcfg.candidates, visited)
@@ -204,12 +223,15 @@ def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: in
         logps.append(math.log(max(p[k], 1e-12)))
         values.append(float(value[0]))
         rewards.append(r)
+        pcp.append((pcp_class(out.info["turns_left"]), pcp_class(out.info["turns_right"])))
+        spr.append(out.info["quality_increase_ratio"])
         obs = out.obs
         if out.truncated:  # the budget is spent (the rewards charged it): a true end
             break
     return Episode(inputs, np.array(actions, np.int64), np.array(logps, np.float32),
                    np.array(values, np.float32), np.array(rewards, np.float32), bootstrap,
-                   env.auc())  # fmt: skip
+                   env.auc(), np.array(pcp, np.int64).reshape(-1, 2),
+                   np.array(spr, np.float32))  # fmt: skip
 
 
 def gae(ep: Episode, gamma: float, lam: float) -> None:
@@ -239,24 +261,37 @@ def rloo(group: list[Episode]) -> None:
         e.returns = np.cumsum(e.rewards[::-1])[::-1].astype(np.float32) + np.float32(e.bootstrap)
 
 
+def aux_tasks(net: RankNet, cfg: PPOConfig) -> tuple[bool, bool]:
+    """(PCP on, SPR on): a positive coefficient and a network with the heads."""
+    heads = net.cfg.aux_heads
+    return heads and cfg.pcp_coef > 0, heads and cfg.spr_coef > 0
+
+
 def ppo_update(net: RankNet, opt, episodes: list[Episode], cfg: PPOConfig, rng,
                critic_only: bool) -> dict:  # fmt: skip
     """``cfg.epochs`` passes over ``episodes`` (with advantages); returns the last pass's means."""
     net.train()
     all_adv = np.concatenate([e.advantages for e in episodes])
     mu, sd = float(all_adv.mean()), float(all_adv.std()) + 1e-8
+    use_pcp, use_spr = aux_tasks(net, cfg)
     stats = {}
     for epoch in range(cfg.epochs):
         order = rng.permutation(len(episodes))
-        sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "kl": 0.0, "clipped": 0.0}
-        n = 0
+        sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "kl": 0.0, "clipped": 0.0,
+                "pcp_loss": 0.0, "pcp_acc": 0.0, "spr_loss": 0.0}  # fmt: skip
+        n = n_spr = 0
         for b0 in range(0, len(order), cfg.batch_episodes):
             batch = [episodes[i] for i in order[b0 : b0 + cfg.batch_episodes]]
             pl, vl, ent, kl, clipped, count = 0.0, 0.0, 0.0, 0.0, 0.0, 0
+            pcp_l, spr_l, pcp_acc, spr_count = 0.0, 0.0, 0.0, 0
+            prev_summary: dict[int, torch.Tensor] = {}  # episode → summary of its o_{t−1}
             steps = unroll(
-                net, [len(e.actions) for e in batch], lambda i, t, b=batch: b[i].inputs[t]
+                net,
+                [len(e.actions) for e in batch],
+                lambda i, t, b=batch: b[i].inputs[t],
+                parts=True,
             )
-            for t, live, inp, logits, value in steps:
+            for t, live, inp, logits, value, x, summ, h_new in steps:
                 logp_all = torch.log_softmax(logits, 1)
                 a = torch.tensor([int(batch[i].actions[t]) for i in live])
                 logp = logp_all.gather(1, a[:, None]).squeeze(1)
@@ -273,23 +308,49 @@ def ppo_update(net: RankNet, opt, episodes: list[Episode], cfg: PPOConfig, rng,
                 kl = kl + (old - logp).detach().sum()
                 clipped += float(((ratio - 1).abs() > cfg.clip).float().sum())
                 count += len(live)
+                if use_pcp:  # the turn classes of the path to the goal taken
+                    xa = x[torch.arange(len(live)), a]
+                    lab = torch.tensor(np.stack([batch[i].pcp[t] for i in live]))
+                    pl_logits = net.pcp_logits(xa)
+                    pcp_l = pcp_l + F.cross_entropy(pl_logits.reshape(-1, pl_logits.shape[-1]),
+                                                    lab.reshape(-1), reduction="sum") / 2  # fmt: skip
+                    pcp_acc += float((pl_logits.argmax(-1) == lab).float().mean(1).sum())
+                if use_spr:  # decision t−1's ratio from o_{t−1}'s summary and h after o_t
+                    pairs = [(j, i) for j, i in enumerate(live) if i in prev_summary]
+                    if pairs:
+                        rows = torch.tensor([j for j, _ in pairs])
+                        s_prev = torch.stack([prev_summary[i] for _, i in pairs])
+                        pred = net.spr_ratio(s_prev, h_new[rows])
+                        lab = torch.tensor([float(batch[i].spr[t - 1]) for _, i in pairs])
+                        spr_l = spr_l + ((pred - lab) ** 2).sum()
+                        spr_count += len(pairs)
+                    prev_summary = {i: summ[j] for j, i in enumerate(live)}
+            aux = 0.0
+            if use_pcp:
+                aux = aux + cfg.pcp_coef * pcp_l / count
+            if use_spr and spr_count:
+                aux = aux + cfg.spr_coef * spr_l / spr_count
             if critic_only:
-                loss = cfg.value_coef * vl / count
+                loss = cfg.value_coef * vl / count + aux
             else:
-                loss = (pl + cfg.value_coef * vl - cfg.entropy_coef * ent) / count
+                loss = (pl + cfg.value_coef * vl - cfg.entropy_coef * ent) / count + aux
             opt.zero_grad()
             loss.backward()
-            if critic_only:  # only the critic head moves
+            if critic_only:  # only the critic head (and the auxiliary heads) move
                 for name, prm in net.named_parameters():
-                    if not name.startswith("critic.") and prm.grad is not None:
+                    if not name.startswith(("critic.", "pcp.", "spr.")) and prm.grad is not None:
                         prm.grad = None
             torch.nn.utils.clip_grad_norm_(net.parameters(), 0.5)
             opt.step()
-            for k, v in (("policy_loss", pl), ("value_loss", vl), ("entropy", ent), ("kl", kl)):
+            for k, v in (("policy_loss", pl), ("value_loss", vl), ("entropy", ent), ("kl", kl),
+                         ("pcp_loss", pcp_l)):  # fmt: skip
                 sums[k] += float(v.detach()) if torch.is_tensor(v) else float(v)
+            sums["spr_loss"] += float(spr_l.detach()) if torch.is_tensor(spr_l) else 0.0
             sums["clipped"] += clipped
+            sums["pcp_acc"] += pcp_acc
             n += count
-        stats = {k: v / max(n, 1) for k, v in sums.items()}
+            n_spr += spr_count
+        stats = {k: v / max(n_spr if k == "spr_loss" else n, 1) for k, v in sums.items()}
         stats["epochs"] = epoch + 1
         if not critic_only and stats["kl"] > cfg.target_kl:
             break
@@ -335,9 +396,16 @@ def train_ppo(cfg: PPOConfig, progress=print) -> Path:
     net, lcfg, card0 = load_model(find_model_dir(cfg.init_model))
     lcfg = dataclasses.replace(lcfg, deterministic=True)
     torch.manual_seed(cfg.seed)
+    if (cfg.pcp_coef > 0 or cfg.spr_coef > 0) and not lcfg.net.aux_heads:
+        # the auxiliary heads added to the initial model (it ranks exactly as before)
+        lcfg = dataclasses.replace(lcfg, net=dataclasses.replace(lcfg.net, aux_heads=True))
+        init, net = net, RankNet(lcfg.net)
+        init_from(net, init)
+        net.eval()
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     ckpt = out / "checkpoint.pt"
-    start = resume_checkpoint(ckpt, net, opt, cfg, MAY_CHANGE)
+    # runs from before the auxiliary tasks ran without them
+    start = resume_checkpoint(ckpt, net, opt, cfg, MAY_CHANGE, {"pcp_coef": 0.0, "spr_coef": 0.0})
     rng = np.random.default_rng([cfg.seed, start])
     if start:
         progress(f"resuming after update {start - 1}")

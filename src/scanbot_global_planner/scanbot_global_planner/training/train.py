@@ -319,19 +319,24 @@ def validation_baselines(path: Path, val_scenes, env_of, lcfg, tcfg) -> dict:
 # ---------------------------------------------------------------------- learning
 
 
-def unroll(net, lengths: list[int], inputs_at):
+def unroll(net, lengths: list[int], inputs_at, parts: bool = False):
     """Run ``net`` through a batch of episodes one decision at a time, each episode's GRU state
     carried from its zero state (back-propagation through time; episodes of other lengths drop
     out as they end). ``inputs_at(i, t)`` is episode i's (compact) DecisionInput at decision t.
-    Yields (t, live episode indices, batched inputs, logits, values) per decision."""
+    Yields (t, live episode indices, batched inputs, logits, values) per decision; with
+    ``parts`` also the auxiliary heads' inputs: (…, scorer inputs, summary, h′)
+    (:meth:`RankNet.forward_parts`)."""
     h = net.initial_state(len(lengths))
     for t in range(max(lengths)):
         live = [i for i, n in enumerate(lengths) if t < n]
         inp = batch_inputs([_expand(inputs_at(i, t)) for i in live])
         idx = torch.tensor(live)
-        logits, value, h_new = net(**inp, h=h[idx])
+        logits, value, h_new, x, summ = net.forward_parts(**inp, h=h[idx])
         h = h.index_copy(0, idx, h_new)
-        yield t, live, inp, logits, value
+        if parts:
+            yield t, live, inp, logits, value, x, summ, h_new
+        else:
+            yield t, live, inp, logits, value
 
 
 def train_epoch(net, opt, episodes: list[list[Step]], cfg: TrainConfig, rng) -> float:

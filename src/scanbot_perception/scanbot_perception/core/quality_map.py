@@ -32,6 +32,7 @@ from scanbot_perception.config import QualityMapConfig
 from scanbot_perception.core.cloud import depth_to_cloud, transform_points
 
 OBSTACLE, EXPLORATION = 0, 1
+QUALITY0 = 2  # the first of the num_direction_bins quality channels (channel_names)
 NEVER = -1e18  # trajectory clock of a cell never visited
 
 
