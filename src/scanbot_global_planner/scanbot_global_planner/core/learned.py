@@ -1,4 +1,6 @@
-"""The learned global policy: a CNN + GRU that ranks candidate goals (:mod:`.candidates`).
+"""The learned global policy: a CNN + GRU that ranks candidate goals (:mod:`.candidates`) —
+or, the paper's head (:class:`GoalNet`, ``NetConfig.head = "gaussian"``), draws a goal in the
+egocentric window from a tanh-squashed Gaussian (for the head ablation).
 
 Network (:class:`RankNet`), per decision:
 
@@ -67,9 +69,11 @@ class NetConfig:
     """Width of the per-candidate scorer's hidden layers."""
     scorer_layers: int = 1
     """Hidden layers of the per-candidate scorer (1 = the shipped v2 network)."""
+    head: str = "rank"
+    """'rank' (:class:`RankNet`, the shipped one) or 'gaussian' (:class:`GoalNet`, the paper's)."""
     aux_heads: bool = False
-    """The PCP and SPR auxiliary heads (training only; :meth:`RankNet.pcp_logits`,
-    :meth:`RankNet.spr_ratio`). They do not change a decision: a model with them ranks
+    """The PCP and SPR auxiliary heads (training only; :meth:`_PolicyNet.pcp_logits`,
+    :meth:`_PolicyNet.spr_ratio`). They do not change a decision: a model with them decides
     exactly as without."""
 
     def __post_init__(self):
@@ -78,6 +82,8 @@ class NetConfig:
             raise ValueError("NetConfig: sizes must be ≥ 1")
         if self.obs_cells % 4:
             raise ValueError(f"obs_cells: a multiple of 4, got {self.obs_cells}")
+        if self.head not in ("rank", "gaussian"):
+            raise ValueError(f"head: 'rank' or 'gaussian', got {self.head!r}")
 
 
 def _encoder(c_in: int, w: int) -> nn.Sequential:
@@ -88,38 +94,46 @@ def _encoder(c_in: int, w: int) -> nn.Sequential:
     )  # fmt: skip
 
 
-class RankNet(nn.Module):
-    """Logits over K candidates and a value, one decision at a time (GRU state carried)."""
+class _PolicyNet(nn.Module):
+    """What both heads share: the two map encoders, the summary, the GRU, the critic, the
+    auxiliary heads, and one decision at a time (GRU state carried)."""
 
-    def __init__(self, cfg: NetConfig | None = None):
-        super().__init__()
-        self.cfg = cfg = cfg or NetConfig()
+    #: the head's name in :class:`NetConfig` (``head``)
+    head = ""
+
+    def _trunk_modules(self, cfg: NetConfig) -> None:
         w2 = 2 * cfg.width
         self.global_enc = _encoder(cfg.map_channels, cfg.width)
         self.crop_enc = _encoder(cfg.map_channels, cfg.width)
         self.summary = nn.Sequential(nn.Linear(4 * w2 + POSE_FEATURES, cfg.hidden), nn.ReLU())
         self.gru = nn.GRUCell(cfg.hidden, cfg.hidden)
-        self.feat = nn.Sequential(nn.Linear(cfg.num_features, 32), nn.ReLU())
-        layers, d = [], 2 * w2 + 32 + cfg.hidden
-        for _ in range(cfg.scorer_layers):
-            layers += [nn.Linear(d, cfg.scorer_hidden), nn.ReLU()]
-            d = cfg.scorer_hidden
-        self.scorer = nn.Sequential(*layers, nn.Linear(d, 1))
+
+    def _critic_and_init(self, cfg: NetConfig, actor_out: nn.Linear, actor_gain: float,
+                         pcp_in: int) -> None:  # fmt: skip
         self.critic = nn.Sequential(nn.Linear(cfg.hidden + cfg.hidden, 64), nn.ReLU(),
                                     nn.Linear(64, 1))  # fmt: skip
         for m in self.modules():
             if isinstance(m, nn.Conv2d | nn.Linear):
                 nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
                 nn.init.zeros_(m.bias)
-        nn.init.orthogonal_(self.scorer[-1].weight, 0.01)
+        nn.init.orthogonal_(actor_out.weight, actor_gain)
         nn.init.orthogonal_(self.critic[-1].weight, 1.0)
         if cfg.aux_heads:  # created last: the other tensors initialise as without them
-            self.pcp = nn.Sequential(nn.Linear(2 * w2 + 32 + cfg.hidden, 64), nn.ReLU(),
+            self.pcp = nn.Sequential(nn.Linear(pcp_in, 64), nn.ReLU(),
                                      nn.Linear(64, 2 * PCP_CLASSES))  # fmt: skip
             self.spr = nn.Linear(2 * cfg.hidden, 1)
 
     def initial_state(self, batch: int = 1) -> torch.Tensor:
         return torch.zeros(batch, self.cfg.hidden)
+
+    def _trunk(self, obs, pose, h):
+        """(global features, crop features, summary s, h′)."""
+        C = self.cfg.map_channels
+        g = self.global_enc(obs[:, :C])
+        c = self.crop_enc(obs[:, C:])
+        summ = torch.cat([g.mean((2, 3)), g.amax((2, 3)), c.mean((2, 3)), c.amax((2, 3))], 1)
+        s = self.summary(torch.cat([summ, pose], 1))
+        return g, c, s, self.gru(s, h)
 
     def forward(
         self,
@@ -136,19 +150,44 @@ class RankNet(nn.Module):
         ``obs`` (B, 2C, S, S) in [0, 1]; ``pose`` (B, POSE_FEATURES); ``feats`` (B, K, F);
         ``uv_global``, ``uv_crop`` (B, K, 2) candidate positions in grid_sample coordinates
         ([-1, 1], x = column); ``mask`` (B, K) bool; ``h`` (B, hidden).
-        Returns (logits (B, K) with −inf where masked, value (B,), h′)."""
+        Returns (action parameters — the head's: see :meth:`log_prob`, value (B,), h′)."""
         logits, value, h, _, _ = self.forward_parts(obs, pose, feats, uv_global, uv_crop, mask, h)
         return logits, value, h
 
+    def pcp_logits(self, x_chosen: torch.Tensor) -> torch.Tensor:
+        """(B, 2, PCP_CLASSES) logits of the left (index 0) and right turn classes from
+        :meth:`pcp_input`."""
+        return self.pcp(x_chosen).view(-1, 2, PCP_CLASSES)
+
+    def spr_ratio(self, summary_t: torch.Tensor, h_next: torch.Tensor) -> torch.Tensor:
+        """(B,) predicted quality-increase ratio in [0, 1] of decision t from o_t's summary and
+        the GRU state after o_{t+1} (tanh, then (y + 1) / 2, as the reference)."""
+        return (torch.tanh(self.spr(torch.cat([summary_t, h_next], 1)).squeeze(-1)) + 1) / 2
+
+
+class RankNet(_PolicyNet):
+    """The ranking head: logits over K candidates (invalid ones masked); an action is the
+    candidate's index."""
+
+    head = "rank"
+
+    def __init__(self, cfg: NetConfig | None = None):
+        super().__init__()
+        self.cfg = cfg = cfg or NetConfig()
+        w2 = 2 * cfg.width
+        self._trunk_modules(cfg)
+        self.feat = nn.Sequential(nn.Linear(cfg.num_features, 32), nn.ReLU())
+        layers, d = [], 2 * w2 + 32 + cfg.hidden
+        for _ in range(cfg.scorer_layers):
+            layers += [nn.Linear(d, cfg.scorer_hidden), nn.ReLU()]
+            d = cfg.scorer_hidden
+        self.scorer = nn.Sequential(*layers, nn.Linear(d, 1))
+        self._critic_and_init(cfg, self.scorer[-1], 0.01, 2 * w2 + 32 + cfg.hidden)
+
     def forward_parts(self, obs, pose, feats, uv_global, uv_crop, mask, h):
-        """:meth:`forward` and the auxiliary heads' inputs: (logits, value, h′, per-candidate
-        scorer inputs (B, K, D), summary (B, hidden))."""
-        C = self.cfg.map_channels
-        g = self.global_enc(obs[:, :C])
-        c = self.crop_enc(obs[:, C:])
-        summ = torch.cat([g.mean((2, 3)), g.amax((2, 3)), c.mean((2, 3)), c.amax((2, 3))], 1)
-        s = self.summary(torch.cat([summ, pose], 1))
-        h = self.gru(s, h)
+        """:meth:`forward` and the auxiliary heads' inputs: (logits (B, K), value, h′,
+        per-candidate scorer inputs (B, K, D), summary (B, hidden))."""
+        g, c, s, h = self._trunk(obs, pose, h)
         sg = F.grid_sample(g, uv_global[:, :, None, :], align_corners=False).squeeze(-1)
         sc = F.grid_sample(c, uv_crop[:, :, None, :], align_corners=False).squeeze(-1)
         K = feats.shape[1]
@@ -158,20 +197,113 @@ class RankNet(nn.Module):
         value = self.critic(torch.cat([h, s], 1))
         return logits, value.squeeze(-1), h, x, s
 
-    def pcp_logits(self, x_chosen: torch.Tensor) -> torch.Tensor:
-        """(B, 2, PCP_CLASSES) logits of the left (index 0) and right turn classes from the
-        chosen candidates' scorer inputs (B, D)."""
-        return self.pcp(x_chosen).view(-1, 2, PCP_CLASSES)
+    # -- the action distribution (categorical over the valid candidates)
+    def log_prob(self, logits, mask, actions):
+        """(log π(a) (B,), entropy (B,)) of ``actions`` (B,) int64."""
+        logp_all = torch.log_softmax(logits, 1)
+        logp = logp_all.gather(1, actions[:, None]).squeeze(1)
+        ent = -(logp_all.exp() * logp_all.masked_fill(~mask, 0.0)).sum(1)
+        return logp, ent
 
-    def spr_ratio(self, summary_t: torch.Tensor, h_next: torch.Tensor) -> torch.Tensor:
-        """(B,) predicted quality-increase ratio in [0, 1] of decision t from o_t's summary and
-        the GRU state after o_{t+1} (tanh, then (y + 1) / 2, as the reference)."""
-        return (torch.tanh(self.spr(torch.cat([summary_t, h_next], 1)).squeeze(-1)) + 1) / 2
+    def sample(self, logits_row: torch.Tensor, rng: np.random.Generator) -> int:
+        p = torch.softmax(logits_row, 0).numpy().astype(np.float64)
+        return int(rng.choice(len(p), p=p / p.sum()))
+
+    def greedy(self, logits_row: torch.Tensor) -> int:
+        return int(torch.argmax(logits_row))
+
+    def action_log_prob(self, logits_row: torch.Tensor, action) -> float:
+        return float(torch.log_softmax(logits_row, 0)[int(action)])
+
+    def goal_xy(self, action, cands: Candidates, obs: GlobalObservation) -> tuple[float, float]:
+        return float(cands.xy[action, 0]), float(cands.xy[action, 1])
+
+    def pcp_input(self, x, s, actions):
+        """The chosen candidates' scorer inputs (the map at the goal ⊕ its features ⊕ h)."""
+        return x[torch.arange(len(actions)), actions]
+
+
+#: bounds of the goal head's log σ (the reference leaves σ unbounded: it reached 7.39, sending
+#: most samples outside the window, where they were clipped to its edge)
+GOAL_LOG_STD = (math.log(0.05), math.log(1.0))
+
+
+class GoalNet(_PolicyNet):
+    """The paper's head: a goal in the egocentric window, a tanh-squashed Gaussian.
+
+    The actor gives μ and a bounded log σ (:data:`GOAL_LOG_STD`) for u ∈ R²; the goal is the
+    robot's position + tanh(u) · R, R the crop's half side (``obs_cells`` / 2 crop cells, 6 m).
+    An action is u itself, so the log-probability is that of the sample taken, with the
+    squashing's Jacobian — the reference scored the unclipped sample of a clipped action.
+    Deterministic: tanh(μ). The candidates are not an input (the episode still ends when
+    the candidate search finds no goal left, as with the ranking head)."""
+
+    head = "gaussian"
+
+    def __init__(self, cfg: NetConfig | None = None):
+        super().__init__()
+        self.cfg = cfg = cfg or NetConfig(head="gaussian")
+        self._trunk_modules(cfg)
+        self.actor = nn.Sequential(nn.Linear(2 * cfg.hidden, cfg.scorer_hidden), nn.ReLU(),
+                                   nn.Linear(cfg.scorer_hidden, 4))  # fmt: skip
+        self._critic_and_init(cfg, self.actor[-1], 0.01, cfg.hidden + 2)
+
+    def forward_parts(self, obs, pose, feats, uv_global, uv_crop, mask, h):
+        """(μ ⊕ log σ (B, 4), value, h′, None, summary); the candidate inputs are ignored."""
+        _, _, s, h = self._trunk(obs, pose, h)
+        out = self.actor(torch.cat([h, s], 1))
+        lo, hi = GOAL_LOG_STD
+        log_std = lo + (hi - lo) * torch.sigmoid(out[:, 2:])
+        value = self.critic(torch.cat([h, s], 1))
+        return torch.cat([out[:, :2], log_std], 1), value.squeeze(-1), h, None, s
+
+    def log_prob(self, params, mask, actions):
+        """(log π(a) (B,) of the squashed sample, entropy of u (B,)) of ``actions`` = u (B, 2)."""
+        mu, log_std = params[:, :2], params[:, 2:]
+        u = actions.to(mu.dtype)
+        z = (u - mu) / log_std.exp()
+        logn = -0.5 * z**2 - log_std - 0.5 * math.log(2 * math.pi)
+        jac = torch.log(1 - torch.tanh(u) ** 2 + 1e-6)
+        ent = (0.5 + 0.5 * math.log(2 * math.pi) + log_std).sum(1)
+        return (logn - jac).sum(1), ent
+
+    def sample(self, params_row: torch.Tensor, rng: np.random.Generator) -> np.ndarray:
+        mu, std = params_row[:2].numpy(), params_row[2:].exp().numpy()
+        return (mu + std * rng.standard_normal(2)).astype(np.float32)
+
+    def greedy(self, params_row: torch.Tensor) -> np.ndarray:
+        return params_row[:2].numpy().astype(np.float32)
+
+    def action_log_prob(self, params_row: torch.Tensor, action) -> float:
+        a = torch.as_tensor(np.asarray(action, np.float32))[None]
+        return float(self.log_prob(params_row[None], None, a)[0][0])
+
+    def goal_xy(self, action, cands: Candidates, obs: GlobalObservation) -> tuple[float, float]:
+        x, y, _ = obs.pose_xy_yaw
+        r = self.window_half_m(obs)
+        a = np.tanh(np.asarray(action, np.float64))
+        return float(x + r * a[0]), float(y + r * a[1])
+
+    def window_half_m(self, obs: GlobalObservation) -> float:
+        """R: half the side of the egocentric crop (the window goals are drawn in)."""
+        return self.cfg.obs_cells / 2 * obs.occupancy.resolution_m * self.cfg.crop_pool
+
+    def pcp_input(self, x, s, actions):
+        """The paper's f_map(o_t) ⊕ goal: the summary and the squashed goal."""
+        return torch.cat([s, torch.tanh(actions.to(s.dtype))], 1)
+
+
+HEADS = {"rank": RankNet, "gaussian": GoalNet}
+
+
+def build_net(cfg: NetConfig) -> _PolicyNet:
+    """The network of ``cfg.head``."""
+    return HEADS[cfg.head](cfg)
 
 
 @dataclass(frozen=True)
 class DecisionInput:
-    """The network's numpy inputs for one decision (see :meth:`RankNet.forward`)."""
+    """The network's numpy inputs for one decision (see :meth:`_PolicyNet.forward`)."""
 
     obs: np.ndarray  # (2C, S, S) float32
     pose: np.ndarray  # (POSE_FEATURES,) float32
@@ -283,7 +415,7 @@ def find_model_dir(path: str = "") -> Path:
                                       "train one with `scanbot train global run` or pass its path")  # fmt: skip
 
 
-def init_from(net: RankNet, init: RankNet) -> list[str]:
+def init_from(net: _PolicyNet, init: _PolicyNet) -> list[str]:
     """Copy ``init``'s weights into ``net`` (fine-tuning): every tensor of the same shape, and
     the candidate-feature layer's weights into its first columns when ``net`` takes more
     candidate features (the new columns zero, so ``net`` starts as ``init`` does). Returns the
@@ -305,17 +437,17 @@ def init_from(net: RankNet, init: RankNet) -> list[str]:
     return own
 
 
-def save_model(directory, net: RankNet, cfg: LearnedConfig, card: dict | None = None) -> Path:
+def save_model(directory, net: _PolicyNet, cfg: LearnedConfig, card: dict | None = None) -> Path:
     """``directory/model.pt`` (state dict) + ``config.json`` (configs and ``card``)."""
     return model_files.save_model(directory, net.state_dict(), cfg.to_json(), card)
 
 
-def load_model(directory) -> tuple[RankNet, LearnedConfig, dict]:
+def load_model(directory) -> tuple[_PolicyNet, LearnedConfig, dict]:
     """(net in eval mode, config, card) from :func:`save_model`'s directory; weights are read
     with ``torch.load(weights_only=True)``."""
     state, meta = model_files.read_model(directory)
     cfg = LearnedConfig.from_json(meta["config"])
-    net = RankNet(cfg.net)
+    net = build_net(cfg.net)
     net.load_state_dict(state)
     net.eval()
     return net, cfg, meta.get("card", {})
@@ -326,7 +458,7 @@ class LearnedPolicy:
 
     name = "learned"
 
-    def __init__(self, net: RankNet, cfg: LearnedConfig, seed: int = 0):
+    def __init__(self, net: _PolicyNet, cfg: LearnedConfig, seed: int = 0):
         self.net, self.cfg = net, cfg
         self.visited: list[tuple[float, float]] = []
         self.previous_goal: tuple[float, float] | None = None
@@ -403,14 +535,25 @@ class LearnedPolicy:
         cands, logits, _ = self.scores(obs)
         if cands.count == 0:
             return None
-        if self.cfg.deterministic:
-            k = int(torch.argmax(logits))
+        net = self.net
+        if net.head == "gaussian":
+            if self.cfg.deterministic:
+                u = net.greedy(logits)
+            else:
+                std = logits[2:].exp()
+                u = (logits[:2] + std * torch.randn(2, generator=self.rng)).numpy()
+            xy = net.goal_xy(u, cands, obs)
+            info = {"action": [float(v) for v in u], "candidates": cands.count}
+            score = net.action_log_prob(logits, u)
         else:
-            p = torch.softmax(logits, 0)
-            k = int(torch.multinomial(p, 1, generator=self.rng))
-        xy = (float(cands.xy[k, 0]), float(cands.xy[k, 1]))
+            if self.cfg.deterministic:
+                k = int(torch.argmax(logits))
+            else:
+                p = torch.softmax(logits, 0)
+                k = int(torch.multinomial(p, 1, generator=self.rng))
+            xy = net.goal_xy(k, cands, obs)
+            info = {"index": k, "candidates": cands.count, **cands.info[k]}
+            score = float(torch.softmax(logits, 0)[k])
         self.visited.append(xy)
         self.previous_goal = xy
-        prob = float(torch.softmax(logits, 0)[k])
-        return RoiGoal(xy, self.name, prob, {"index": k, "candidates": cands.count,
-                                             **cands.info[k]})  # fmt: skip
+        return RoiGoal(xy, self.name, score, info)

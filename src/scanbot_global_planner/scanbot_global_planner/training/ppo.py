@@ -69,6 +69,7 @@ from scanbot_global_planner.core.candidates import find_candidates
 from scanbot_global_planner.core.learned import (
     RankNet,
     batch_inputs,
+    build_net,
     decision_input,
     find_model_dir,
     init_from,
@@ -123,6 +124,12 @@ class PPOConfig:
     """Episodes per start (scene, node, heading); ``episodes_per_update`` must be a multiple."""
     threshold_weight: float = 0.0
     """w: each decision also charged −w·(distance driven below the SC threshold) / budget."""
+    reach_weight: float = 0.0
+    """ρ: each decision also charged −ρ·(distance from its goal to where the robot stopped) /
+    budget — the paper's reachability term, for the goal head (a candidate is reachable)."""
+    head: str = ""
+    """'' keeps the initial model's head; 'gaussian' / 'rank' puts that head on the initial
+    model's trunk (encoders, GRU, critic copied; the new actor initialised) — the head ablation."""
     pcp_coef: float = 0.05
     """α_PCP: weight of the path-complexity auxiliary loss (0 = off; the paper's 0.05)."""
     spr_coef: float = 0.05
@@ -140,8 +147,11 @@ class PPOConfig:
         if not (0 < self.clip < 1 and self.target_kl > 0 and self.critic_warmup >= 0):
             raise ValueError("clip in (0, 1), target_kl > 0, critic_warmup ≥ 0")
         if min(self.value_coef, self.entropy_coef, self.threshold_weight, self.pcp_coef,
-               self.spr_coef) < 0:  # fmt: skip
-            raise ValueError("value_coef, entropy_coef, threshold_weight, pcp_coef, spr_coef ≥ 0")
+               self.spr_coef, self.reach_weight) < 0:  # fmt: skip
+            raise ValueError("value_coef, entropy_coef, threshold_weight, reach_weight, "
+                             "pcp_coef, spr_coef ≥ 0")  # fmt: skip
+        if self.head not in ("", "rank", "gaussian"):
+            raise ValueError(f"head: '', 'rank' or 'gaussian', got {self.head!r}")
         if self.advantage not in ADVANTAGES:
             raise ValueError(f"advantage: one of {ADVANTAGES}, got {self.advantage!r}")
         if self.group_size < 1 or self.episodes_per_update % self.group_size:
@@ -174,12 +184,13 @@ def below_threshold_m(env, d0: float, target_sc: float) -> float:
 
 def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: int,
             start_seed: int | None = None, threshold_weight: float = 0.0,
-            target_sc: float = 0.7) -> Episode:  # fmt: skip
+            target_sc: float = 0.7, reach_weight: float = 0.0) -> Episode:  # fmt: skip
     """One training episode with actions sampled from the policy, cut after ``max_decisions``
     (then bootstrapped from the critic's value of the next observation). The environment's
     own decision cap must lie beyond it, so that only the budget truncates a step. The start
     (node, heading) is drawn from ``start_seed`` (a fresh one from ``rng`` when None); with
-    ``threshold_weight`` w the rewards add −w·(distance below ``target_sc``) / budget."""
+    ``threshold_weight`` w the rewards add −w·(distance below ``target_sc``) / budget, with
+    ``reach_weight`` ρ −ρ·(distance from the goal to where the robot stopped) / budget."""
     if env.cfg.max_decisions <= max_decisions:
         raise ValueError(f"the environment's decision cap ({env.cfg.max_decisions}) must exceed "
                          f"max_decisions ({max_decisions})")  # fmt: skip
@@ -208,9 +219,8 @@ def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: in
         if t == max_decisions:  # cut by the decision cap: a time limit, bootstrap
             bootstrap = float(value[0])
             break
-        p = torch.softmax(logits[0], 0).numpy().astype(np.float64)
-        k = int(rng.choice(len(p), p=p / p.sum()))
-        xy = (float(cands.xy[k, 0]), float(cands.xy[k, 1]))
+        k = net.sample(logits[0], rng)
+        xy = net.goal_xy(k, cands, obs)
         visited.append(xy)
         prev = xy
         d0 = env.distance_m
@@ -218,9 +228,12 @@ def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: in
         r = float(out.reward)
         if threshold_weight:
             r -= threshold_weight * below_threshold_m(env, d0, target_sc) / budget
+        if reach_weight:  # the paper's reachability term: the goal's distance from the stop
+            x, y, _ = out.obs.pose_xy_yaw
+            r -= reach_weight * math.dist((x, y), xy) / budget
         inputs.append(_compact(di))
         actions.append(k)
-        logps.append(math.log(max(p[k], 1e-12)))
+        logps.append(max(net.action_log_prob(logits[0], k), math.log(1e-12)))
         values.append(float(value[0]))
         rewards.append(r)
         pcp.append((pcp_class(out.info["turns_left"]), pcp_class(out.info["turns_right"])))
@@ -228,7 +241,8 @@ def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: in
         obs = out.obs
         if out.truncated:  # the budget is spent (the rewards charged it): a true end
             break
-    return Episode(inputs, np.array(actions, np.int64), np.array(logps, np.float32),
+    dtype = np.int64 if net.head == "rank" else np.float32  # candidate index / goal u (2,)
+    return Episode(inputs, np.array(actions, dtype), np.array(logps, np.float32),
                    np.array(values, np.float32), np.array(rewards, np.float32), bootstrap,
                    env.auc(), np.array(pcp, np.int64).reshape(-1, 2),
                    np.array(spr, np.float32))  # fmt: skip
@@ -292,16 +306,13 @@ def ppo_update(net: RankNet, opt, episodes: list[Episode], cfg: PPOConfig, rng,
                 parts=True,
             )
             for t, live, inp, logits, value, x, summ, h_new in steps:
-                logp_all = torch.log_softmax(logits, 1)
-                a = torch.tensor([int(batch[i].actions[t]) for i in live])
-                logp = logp_all.gather(1, a[:, None]).squeeze(1)
+                a = torch.from_numpy(np.stack([batch[i].actions[t] for i in live]))
+                logp, e = net.log_prob(logits, inp["mask"], a)
                 old = torch.tensor([float(batch[i].logp[t]) for i in live])
                 adv = torch.tensor([(float(batch[i].advantages[t]) - mu) / sd for i in live])
                 ret = torch.tensor([float(batch[i].returns[t]) for i in live])
                 ratio = torch.exp(logp - old)
                 surr = torch.min(ratio * adv, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv)
-                p = logp_all.exp()
-                e = -(p * logp_all.masked_fill(~inp["mask"], 0.0)).sum(1)
                 pl = pl - surr.sum()
                 vl = vl + ((value - ret) ** 2).sum()
                 ent = ent + e.sum()
@@ -309,7 +320,7 @@ def ppo_update(net: RankNet, opt, episodes: list[Episode], cfg: PPOConfig, rng,
                 clipped += float(((ratio - 1).abs() > cfg.clip).float().sum())
                 count += len(live)
                 if use_pcp:  # the turn classes of the path to the goal taken
-                    xa = x[torch.arange(len(live)), a]
+                    xa = net.pcp_input(x, summ, a)
                     lab = torch.tensor(np.stack([batch[i].pcp[t] for i in live]))
                     pl_logits = net.pcp_logits(xa)
                     pcp_l = pcp_l + F.cross_entropy(pl_logits.reshape(-1, pl_logits.shape[-1]),
@@ -396,10 +407,15 @@ def train_ppo(cfg: PPOConfig, progress=print) -> Path:
     net, lcfg, card0 = load_model(find_model_dir(cfg.init_model))
     lcfg = dataclasses.replace(lcfg, deterministic=True)
     torch.manual_seed(cfg.seed)
-    if (cfg.pcp_coef > 0 or cfg.spr_coef > 0) and not lcfg.net.aux_heads:
-        # the auxiliary heads added to the initial model (it ranks exactly as before)
-        lcfg = dataclasses.replace(lcfg, net=dataclasses.replace(lcfg.net, aux_heads=True))
-        init, net = net, RankNet(lcfg.net)
+    want = dataclasses.replace(
+        lcfg.net, head=cfg.head or lcfg.net.head,
+        aux_heads=lcfg.net.aux_heads or cfg.pcp_coef > 0 or cfg.spr_coef > 0,
+    )  # fmt: skip
+    if want != lcfg.net:
+        # the auxiliary heads added (the model decides exactly as before), or the other head put
+        # on the initial model's trunk
+        lcfg = dataclasses.replace(lcfg, net=want)
+        init, net = net, build_net(want)
         init_from(net, init)
         net.eval()
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
@@ -434,7 +450,7 @@ def train_ppo(cfg: PPOConfig, progress=print) -> Path:
             start_seed = int(rng.integers(2**31))
             env = env_of(split, seed, cfg.max_decisions + 1)
             group = [collect(env, net, lcfg, rng, cfg.max_decisions, start_seed,
-                             cfg.threshold_weight, threshold_sc(env))
+                             cfg.threshold_weight, threshold_sc(env), cfg.reach_weight)
                      for _ in range(cfg.group_size)]  # fmt: skip
             group = [ep for ep in group if len(ep.actions)]
             if cfg.advantage == "rloo":
