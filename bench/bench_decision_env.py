@@ -26,25 +26,12 @@ sys.path.insert(0, str(HERE))
 
 from _report import write  # noqa: E402
 
-from scanbot_bringup.core.decision_env_full import FullDecisionEnv  # noqa: E402
+from scanbot_bringup.core.decision_env_full import FullDecisionEnv, backend_agreement  # noqa: E402
 from scanbot_bringup.core.episode import EpisodeConfig  # noqa: E402
 from scanbot_common.core.seeds import BUDGET_M  # noqa: E402
 from scanbot_global_planner.core.candidates import CandidateConfig, find_candidates  # noqa: E402
 from scanbot_global_planner.core.decision_env import DecisionEnvConfig, FastDecisionEnv  # noqa: E402
 from scanbot_global_planner.core.view_table import cached_table  # noqa: E402
-from scanbot_perception.core.quality_map import EXPLORATION  # noqa: E402
-
-
-def agreement(fast_q, full_q) -> tuple[float, float, float]:
-    ef = fast_q.layers[EXPLORATION] > 0
-    eu = full_q.layers[EXPLORATION] > 0
-    iou = float((ef & eu).sum() / max(1, (ef | eu).sum()))
-    nb = fast_q.cfg.num_direction_bins
-    qa, qb = fast_q.layers[2 : 2 + nb], full_q.layers[2 : 2 + nb]
-    scored = (qa > 0).any(0) | (qb > 0).any(0)
-    dq = float(np.abs(qa - qb)[:, scored].mean()) if scored.any() else 0.0
-    dq_all = float(np.abs(qa - qb)[:, ef | eu].mean()) if (ef | eu).any() else 0.0
-    return iou, dq, dq_all
 
 
 def main() -> None:
@@ -87,7 +74,7 @@ def main() -> None:
                 sc_f, sc_u = of.info["sc"], ou.info["sc"]
                 if of.truncated or ou.truncated:
                     break
-            iou, dq, dq_all = agreement(fast.qmap, full.ep.qmap)
+            iou, dq, dq_all = backend_agreement(fast.qmap, full.ep.qmap)
             rows.append({"seed": seed, "trajectory": j, "iou": iou, "quality_dabs": dq,
                          "quality_dabs_explored": dq_all, "sc_fast": fast.sc,
                          "sc_full": full.last_sc})  # fmt: skip

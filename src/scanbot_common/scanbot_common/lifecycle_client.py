@@ -54,6 +54,27 @@ def _client(node, srv_type, service: str):
     return cli
 
 
+def _endpoints(node, service: str) -> str:
+    """What the asking node's graph holds for ``service``'s DDS topics: the servers' request
+    readers and reply writers (a client is ready only when both counts are equal and non-zero,
+    rmw_fastrtps), by node — for the timeout message."""
+    try:
+        out = []
+        for kind, topic, get in (
+            ("request readers", f"rq{service}Request", node.get_subscriptions_info_by_topic),
+            ("reply writers", f"rr{service}Reply", node.get_publishers_info_by_topic),
+        ):
+            infos = get(topic, no_mangle=True)
+            names = ", ".join(
+                sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+            )
+            out.append(f"{kind} {len(infos)} ({names})")
+        nodes = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces())
+        return "; ".join(out) + f"; nodes seen: {', '.join(nodes)}"
+    except Exception as exc:  # noqa: BLE001 - a diagnostic must not hide the timeout
+        return f"(graph not readable: {exc!r})"
+
+
 def _call(node, srv_type, service: str, request, spin_until, timeout: float,
           resend: bool = True, resend_s: float | None = None):  # fmt: skip
     """The service's answer to ``request``; an unanswered request is sent again every
@@ -68,7 +89,7 @@ def _call(node, srv_type, service: str, request, spin_until, timeout: float,
         seen = sorted(n for n, _ in node.get_service_names_and_types() if "state" in n)
         raise TimeoutError(f"no {service} within {timeout:.0f} s (is the node running, "
                            "on this domain, and a managed node?); state services seen: "
-                           f"{', '.join(seen) or 'none'}")  # fmt: skip
+                           f"{', '.join(seen) or 'none'}; {_endpoints(node, service)}")  # fmt: skip
     while True:
         left = deadline - time.monotonic()
         fut = cli.call_async(request)

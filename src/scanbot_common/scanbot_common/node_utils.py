@@ -8,7 +8,9 @@ executable (ros2/demos style: spin, exit quietly on Ctrl-C or external shutdown,
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import functools
 import math
 import os
 import time
@@ -202,6 +204,41 @@ class ManagedNode(LifecycleNode):
         if not isinstance(self._autostart, bool):
             raise ValueError(f"parameter autostart: expected true/false, got {self._autostart!r}")
         self._guard_change_state()
+
+    def __init_subclass__(cls, **kwargs):
+        """A subclass constructor that raises (a refused parameter) destroys the half-built
+        node: left to the garbage collector it stays in the ROS graph — and keeps its DDS
+        participant alive — for as long as anything references it."""
+        super().__init_subclass__(**kwargs)
+        init = cls.__dict__.get("__init__")
+        if init is None:
+            return
+
+        @functools.wraps(init)
+        def guarded_init(self, *args, **kw):
+            try:
+                init(self, *args, **kw)
+            except BaseException:
+                with contextlib.suppress(Exception):
+                    self.destroy_node()
+                raise
+
+        cls.__init__ = guarded_init
+
+    def destroy_node(self) -> None:
+        """Destroy the node and its lifecycle state machine. rclpy's ``LifecycleNode`` (Jazzy)
+        leaves the state machine alive, and it holds the rcl node: the destroyed node stayed in
+        the graph (and its context's DDS participant alive) until the object was garbage
+        collected. A later context on the same domain in the same process then saw the stale
+        lifecycle services — one request reader fewer than reply writers, so rmw_fastrtps
+        reported ``/<node>/get_state`` not ready (test_nodes.py, 1 run in ~7). Idempotent."""
+        if getattr(self, "_scanbot_destroyed", False):
+            return
+        self._scanbot_destroyed = True
+        super().destroy_node()
+        machine = getattr(self, "_state_machine", None)
+        if machine is not None:
+            machine.destroy_when_not_in_use()
 
     def _guard_change_state(self) -> None:
         """rclpy (Jazzy 7.1.5) raises RCLError out of ``~/change_state`` for a transition the

@@ -145,3 +145,47 @@ def test_an_unanswered_request_is_sent_again_and_a_transition_is_not_repeated(rc
         ex.shutdown()
         asker.destroy_node()
         lossy.close()
+
+
+class _Refusing(ManagedNode):
+    def __init__(self, context):
+        super().__init__("refusing_under_test", context=context)
+        raise ValueError("a refused parameter")
+
+
+def test_destroyed_managed_nodes_leave_the_graph(ros_domain):
+    """rclpy's LifecycleNode kept its state machine — and with it the rcl node and the DDS
+    participant — alive after destroy_node(): a later context on the domain saw the stale
+    lifecycle services, and rmw_fastrtps reported the live node's get_state not ready (the
+    perception node test failed about once in seven runs). Also a node whose constructor
+    raised stayed until garbage-collected."""
+    import time
+
+    import rclpy
+    from rclpy.context import Context
+
+    first = Context()
+    rclpy.init(context=first, domain_id=ros_domain)
+    node = _Managed(first)
+    with pytest.raises(ValueError, match="refused"):
+        _Refusing(first)
+    node.destroy_node()
+    node.destroy_node()  # idempotent
+    first.try_shutdown()
+
+    second = Context()
+    rclpy.init(context=second, domain_id=ros_domain)
+    try:
+        probe = rclpy.create_node("probe", context=second)
+        ex = SingleThreadedExecutor(context=second)
+        ex.add_node(probe)
+        deadline = time.monotonic() + 3.0  # discovery of a live participant takes < 1 s here
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.1)
+        names = {n for n, _ in probe.get_node_names_and_namespaces()}
+        assert "probe" in names
+        assert not names & {"managed_under_test", "refusing_under_test"}, names
+        ex.shutdown()
+        probe.destroy_node()
+    finally:
+        second.try_shutdown()

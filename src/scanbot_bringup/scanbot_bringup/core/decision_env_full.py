@@ -13,9 +13,28 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from scanbot_bringup.core.episode import Episode, EpisodeConfig
 from scanbot_global_planner.core.decision_env import DecisionStep
 from scanbot_global_planner.core.interface import GlobalObservation, observation_of_map
+from scanbot_perception.core.quality_map import EXPLORATION, QUALITY0
+
+
+def backend_agreement(fast_qmap, full_qmap) -> tuple[float, float, float]:
+    """How far the fast backend's quality map is from the full one's after the same goals:
+    (IoU of the explored cells, mean |Δ| of the quality channels over the cells either
+    scored, the same over every explored cell) — ``bench/bench_decision_env.py``'s figures."""
+    ef = fast_qmap.layers[EXPLORATION] > 0
+    eu = full_qmap.layers[EXPLORATION] > 0
+    iou = float((ef & eu).sum() / max(1, (ef | eu).sum()))
+    nb = fast_qmap.cfg.num_direction_bins
+    qa = fast_qmap.layers[QUALITY0 : QUALITY0 + nb]
+    qb = full_qmap.layers[QUALITY0 : QUALITY0 + nb]
+    scored = (qa > 0).any(0) | (qb > 0).any(0)
+    dq = float(np.abs(qa - qb)[:, scored].mean()) if scored.any() else 0.0
+    dq_all = float(np.abs(qa - qb)[:, ef | eu].mean()) if (ef | eu).any() else 0.0
+    return iou, dq, dq_all
 
 
 class FullDecisionEnv:
