@@ -28,7 +28,7 @@ setup(
     license="Apache-2.0",
     extras_require={
         "test": ["pytest", "hypothesis"],
-        # `scanbot evaluate --backend ray` (scanbot_bringup/backends.py); pinned in requirements.txt
+        # `scanbot evaluate --backend ray` (scanbot_common/backends.py); pinned in requirements.txt
         "ray": ["ray[client]>=2.60"],
     },
     entry_points={

@@ -301,7 +301,7 @@ def main(argv=None) -> int:
             run_meta.setdefault("models", []).append({"dir": model, "sha256_16": digest})
         meta_path.write_text(json.dumps(run_meta, indent=2))
     if not args.report_only and jobs:
-        from scanbot_bringup.backends import run_jobs
+        from scanbot_common.backends import run_jobs
 
         run_jobs(jobs, run_one, args.workers, backend=args.backend, ray_address=args.ray_address)
     from scanbot_bringup.report import write_report

@@ -23,7 +23,7 @@ import numpy as np
 import psutil
 import pytest
 
-from scanbot_bringup.backends import run_jobs
+from scanbot_common.backends import run_jobs
 
 
 def draw(job: dict) -> dict:

@@ -203,3 +203,29 @@ def test_a_grouped_run_with_the_threshold_reward_trains_and_logs(env, tmp_path, 
     assert row["critic_only"] == "0" and int(row["episodes"]) in (2, 4)
     assert row["val_auc"] != "" and float(row["decisions"]) >= 2
     assert (tmp_path / "run" / "validated" / "0000" / "model.pt").is_file()
+
+
+def test_rollouts_are_the_same_on_one_worker_and_on_a_pool_of_two(env, tmp_path):
+    """An update's rollout groups are jobs with their own seeds: the episodes do not depend on
+    the number of workers (process pool) that collect them."""
+    from scanbot_common.backends import run_jobs, worker_pool
+    from scanbot_global_planner.training.ppo import rollout_group, rollout_jobs
+
+    env.table.save(tmp_path / "small_0.npz")  # the workers load it as small:0's table
+    net, lcfg = _net(6), LearnedConfig()
+    cfg = PPOConfig(cache=str(tmp_path), episodes_per_update=4, group_size=2, max_decisions=3,
+                    advantage="rloo", pcp_coef=0, spr_coef=0)  # fmt: skip
+
+    def collect_all(workers):
+        jobs = rollout_jobs(0, cfg, net, lcfg, [("small", 0)], np.random.default_rng(7))
+        with worker_pool(workers) as pool:
+            return [r["episodes"] for r in run_jobs(jobs, rollout_group, workers, pool=pool,
+                                                    progress=False)]  # fmt: skip
+
+    one, two = collect_all(1), collect_all(2)
+    assert len(one) == len(two) == 2 and all(len(g) == 2 for g in one)
+    for ga, gb in zip(one, two, strict=True):
+        for a, b in zip(ga, gb, strict=True):
+            np.testing.assert_array_equal(a.actions, b.actions)
+            np.testing.assert_allclose(a.rewards, b.rewards)
+            np.testing.assert_allclose(a.logp, b.logp, atol=1e-6)

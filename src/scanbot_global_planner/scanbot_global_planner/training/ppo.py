@@ -48,6 +48,9 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
+import io
+import json
 import math
 import time
 from dataclasses import dataclass
@@ -57,6 +60,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from scanbot_common.backends import BACKENDS, run_jobs, worker_pool
 from scanbot_common.core.model_files import (
     append_row,
     config_from_argv,
@@ -67,6 +71,7 @@ from scanbot_common.core.seeds import parse_scenes
 from scanbot_global_planner.core.aux_labels import pcp_class
 from scanbot_global_planner.core.candidates import find_candidates
 from scanbot_global_planner.core.learned import (
+    LearnedConfig,
     RankNet,
     batch_inputs,
     build_net,
@@ -136,6 +141,14 @@ class PPOConfig:
     """α_SPR: weight of the scanning-progress auxiliary loss (0 = off; the paper's 0.05)."""
     seed: int = 0
     threads: int = 1
+    rollout_workers: int = 1
+    """Processes (or Ray tasks in flight) collecting an update's rollout groups; the episodes
+    are the same for any number (each group draws from its own seed)."""
+    backend: str = "process"
+    """'process' (a local pool) or 'ray' (Ray tasks, ``ray_address``'s cluster)."""
+    ray_address: str = ""
+    """With ``backend`` 'ray': '' = RAY_ADDRESS or a local Ray, 'auto', 'ray://host:10001',
+    'local' (a private local instance)."""
 
     def __post_init__(self):
         for name in ("updates", "episodes_per_update", "max_decisions", "epochs",
@@ -150,6 +163,8 @@ class PPOConfig:
                self.spr_coef, self.reach_weight) < 0:  # fmt: skip
             raise ValueError("value_coef, entropy_coef, threshold_weight, reach_weight, "
                              "pcp_coef, spr_coef ≥ 0")  # fmt: skip
+        if self.rollout_workers < 1 or self.backend not in BACKENDS:
+            raise ValueError(f"rollout_workers ≥ 1 and backend one of {BACKENDS}")
         if self.head not in ("", "rank", "gaussian"):
             raise ValueError(f"head: '', 'rank' or 'gaussian', got {self.head!r}")
         if self.advantage not in ADVANTAGES:
@@ -395,7 +410,7 @@ def plot_curves(log_path: Path, png: Path) -> None:
 
 
 #: What a resumed run may change.
-MAY_CHANGE = ("updates", "out", "cache", "threads")
+MAY_CHANGE = ("updates", "out", "cache", "threads", "rollout_workers", "backend", "ray_address")
 
 
 def train_ppo(cfg: PPOConfig, progress=print) -> Path:
@@ -442,57 +457,111 @@ def train_ppo(cfg: PPOConfig, progress=print) -> Path:
         progress(f"validation AUC: frontier {fr_auc:.4f}, the initial model {init_auc:.4f} "
                  f"(distance to SC {THRESHOLD_SC[base['visibility']]}: "
                  f"{100 * relative_distance(init, base['frontier']):+.1f} % of frontier's)")  # fmt: skip
-    for u in range(start, cfg.updates):
-        t0 = time.perf_counter()
-        episodes = []
-        for _ in range(cfg.episodes_per_update // cfg.group_size):
-            split, seed = train_scenes[int(rng.integers(len(train_scenes)))]
-            start_seed = int(rng.integers(2**31))
-            env = env_of(split, seed, cfg.max_decisions + 1)
-            group = [collect(env, net, lcfg, rng, cfg.max_decisions, start_seed,
-                             cfg.threshold_weight, threshold_sc(env), cfg.reach_weight)
-                     for _ in range(cfg.group_size)]  # fmt: skip
-            group = [ep for ep in group if len(ep.actions)]
-            if cfg.advantage == "rloo":
-                if len(group) < 2:  # nothing to compare with
-                    continue
-                rloo(group)
-            else:
-                for ep in group:
-                    gae(ep, cfg.gamma, cfg.gae_lambda)
-            episodes += group
-        t_roll = time.perf_counter() - t0
-        critic_only = u < cfg.critic_warmup
-        st = ppo_update(net, opt, episodes, cfg, rng, critic_only) if episodes else {}
-        row = {"update": u, "critic_only": int(critic_only), "episodes": len(episodes),
-               "decisions": sum(len(e.actions) for e in episodes),
-               "train_auc": round(float(np.mean([e.auc for e in episodes])), 5),
-               "explained_variance": round(_explained_variance(episodes), 4),
-               **{k: round(v, 5) for k, v in st.items()},
-               "val_auc": "", "val_dist_rel": "",
-               "val_auc_frontier": round(fr_auc, 5), "val_auc_init": round(init_auc, 5),
-               "rollout_s": round(t_roll, 1)}  # fmt: skip
-        card = {**card0, "ppo_update": u, "ppo_from": cfg.init_model, "train": cfg.train,
-                "val": cfg.val}  # fmt: skip
-        if (u + 1) % cfg.val_every == 0 or u + 1 == cfg.updates:
-            val = validate(net, lcfg, val_scenes, env_of)
-            val_auc = float(np.mean([r["auc"] for r in val]))
-            row["val_auc"] = round(val_auc, 5)
-            row["val_dist_rel"] = round(relative_distance(val, base["frontier"]), 4)
-            # every validated model is kept (~1 MB), so a checkpoint can be chosen on validation
-            # by another criterion than the AUC best/ is chosen by (the distance, both)
-            save_model(out / "validated" / f"{u:04d}", net, lcfg,
-                       {**card, "val_auc_fast": val_auc, "val_dist_rel": row["val_dist_rel"]})  # fmt: skip
-            if val_auc > best_auc:
-                best_auc = val_auc
-                save_model(out / "best", net, lcfg, {**card, "val_auc_fast": val_auc})
-        row["wall_s"] = round(time.perf_counter() - t0, 1)
-        append_row(log_path, row)
-        save_model(out / "last", net, lcfg, card)
-        save_checkpoint(ckpt, net, opt, u, cfg)
-        plot_curves(log_path, out / "curves.png")
-        progress(" ".join(f"{k}={v}" for k, v in row.items()))
+    with worker_pool(cfg.rollout_workers, cfg.backend, cfg.ray_address or None) as pool:
+        for u in range(start, cfg.updates):
+            best_auc = _one_update(u, cfg, net, opt, lcfg, card0, rng, train_scenes, val_scenes,
+                                   env_of, base, fr_auc, init_auc, best_auc, log_path, ckpt, out,
+                                   pool, progress)  # fmt: skip
     return out / "best"
+
+
+def rollout_jobs(u: int, cfg: PPOConfig, net, lcfg, train_scenes, rng) -> list[dict]:
+    """The update's rollout groups as jobs (:func:`rollout_group`): each a scene, a start and
+    its own sampling seed drawn here, so the episodes do not depend on how many workers run
+    them or in which order."""
+    buf = io.BytesIO()
+    torch.save(net.state_dict(), buf)
+    state, net_json = buf.getvalue(), json.dumps(lcfg.to_json())
+    # what a worker keeps its network by: this one, whatever run or update it belongs to
+    key = hashlib.sha256(state + net_json.encode()).hexdigest()
+    jobs = []
+    for g in range(cfg.episodes_per_update // cfg.group_size):
+        split, seed = train_scenes[int(rng.integers(len(train_scenes)))]
+        jobs.append({"id": f"update {u} group {g}", "update": u, "split": split, "seed": seed,
+                     "start_seed": int(rng.integers(2**31)), "rng_seed": int(rng.integers(2**63)),
+                     "group_size": cfg.group_size, "max_decisions": cfg.max_decisions,
+                     "threshold_weight": cfg.threshold_weight, "reach_weight": cfg.reach_weight,
+                     "cache": cfg.cache, "lcfg": net_json, "state": state,
+                     "net_key": key})  # fmt: skip
+    return jobs
+
+
+#: a rollout worker's caches: its fast environments, and the network it was last sent
+_WORKER: dict = {}
+
+
+def rollout_group(job: dict) -> dict:
+    """One rollout group (a worker's job): ``group_size`` sampled episodes from one start of one
+    training scene, with the update's network. Returns {"id", "episodes"}."""
+    import torch
+
+    if _WORKER.get("cache") != job["cache"]:
+        _WORKER.clear()
+        _WORKER.update(cache=job["cache"], env_of=EnvCache(job["cache"]))
+    if _WORKER.get("net_key") != job["net_key"]:
+        lcfg = LearnedConfig.from_json(json.loads(job["lcfg"]))
+        net = build_net(lcfg.net)
+        net.load_state_dict(torch.load(io.BytesIO(job["state"]), weights_only=True))
+        net.eval()
+        _WORKER.update(net_key=job["net_key"], net=net, lcfg=lcfg)
+    net, lcfg = _WORKER["net"], _WORKER["lcfg"]
+    env = _WORKER["env_of"](job["split"], job["seed"], job["max_decisions"] + 1)
+    rng = np.random.default_rng(job["rng_seed"])
+    episodes = [collect(env, net, lcfg, rng, job["max_decisions"], job["start_seed"],
+                        job["threshold_weight"], threshold_sc(env), job["reach_weight"])
+                for _ in range(job["group_size"])]  # fmt: skip
+    return {"id": job["id"], "episodes": episodes}
+
+
+def _one_update(u, cfg, net, opt, lcfg, card0, rng, train_scenes, val_scenes, env_of, base,
+                fr_auc, init_auc, best_auc, log_path, ckpt, out, pool, progress) -> float:  # fmt: skip
+    """Update ``u``: the rollouts (on ``pool``'s workers), advantages, the PPO step, validation,
+    the log row, the models and the checkpoint. Returns the best validation AUC so far."""
+    t0 = time.perf_counter()
+    episodes = []
+    jobs = rollout_jobs(u, cfg, net, lcfg, train_scenes, rng)
+    for res in run_jobs(jobs, rollout_group, cfg.rollout_workers, pool=pool, progress=False):
+        group = [ep for ep in res["episodes"] if len(ep.actions)]
+        if cfg.advantage == "rloo":
+            if len(group) < 2:  # nothing to compare with
+                continue
+            rloo(group)
+        else:
+            for ep in group:
+                gae(ep, cfg.gamma, cfg.gae_lambda)
+        episodes += group
+    t_roll = time.perf_counter() - t0
+    critic_only = u < cfg.critic_warmup
+    st = ppo_update(net, opt, episodes, cfg, rng, critic_only) if episodes else {}
+    row = {"update": u, "critic_only": int(critic_only), "episodes": len(episodes),
+           "decisions": sum(len(e.actions) for e in episodes),
+           "train_auc": round(float(np.mean([e.auc for e in episodes])), 5),
+           "explained_variance": round(_explained_variance(episodes), 4),
+           **{k: round(v, 5) for k, v in st.items()},
+           "val_auc": "", "val_dist_rel": "",
+           "val_auc_frontier": round(fr_auc, 5), "val_auc_init": round(init_auc, 5),
+           "rollout_s": round(t_roll, 1)}  # fmt: skip
+    card = {**card0, "ppo_update": u, "ppo_from": cfg.init_model, "train": cfg.train,
+            "val": cfg.val}  # fmt: skip
+    if (u + 1) % cfg.val_every == 0 or u + 1 == cfg.updates:
+        val = validate(net, lcfg, val_scenes, env_of)
+        val_auc = float(np.mean([r["auc"] for r in val]))
+        row["val_auc"] = round(val_auc, 5)
+        row["val_dist_rel"] = round(relative_distance(val, base["frontier"]), 4)
+        # every validated model is kept (~1 MB), so a checkpoint can be chosen on validation
+        # by another criterion than the AUC best/ is chosen by (the distance, both)
+        save_model(out / "validated" / f"{u:04d}", net, lcfg,
+                   {**card, "val_auc_fast": val_auc, "val_dist_rel": row["val_dist_rel"]})  # fmt: skip
+        if val_auc > best_auc:
+            best_auc = val_auc
+            save_model(out / "best", net, lcfg, {**card, "val_auc_fast": val_auc})
+    row["wall_s"] = round(time.perf_counter() - t0, 1)
+    append_row(log_path, row)
+    save_model(out / "last", net, lcfg, card)
+    save_checkpoint(ckpt, net, opt, u, cfg)
+    plot_curves(log_path, out / "curves.png")
+    progress(" ".join(f"{k}={v}" for k, v in row.items()))
+    return best_auc
 
 
 def _explained_variance(episodes: list[Episode]) -> float:

@@ -1,8 +1,13 @@
-"""Run independent jobs (``scanbot evaluate``'s episodes) in a process pool or on a Ray cluster.
+"""Run independent jobs (``scanbot evaluate``'s episodes, PPO's rollouts) in a process pool or on
+a Ray cluster.
 
 ``run_jobs(jobs, fn, workers, backend=..., ray_address=...)`` calls ``fn(job)`` once per job and
 returns the summaries of the jobs that succeeded, in job order. Every job runs even when some
 fail; the failures are printed afterwards and raised as one ``SystemExit``.
+
+``with worker_pool(workers, backend, ray_address) as pool: run_jobs(..., pool=pool)`` keeps the
+workers (the process pool, the Ray connection) for several calls — a training run's one call
+per update — so what a worker caches in module globals (view tables) survives between calls.
 
 Backends:
 
@@ -57,6 +62,7 @@ import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 BACKENDS = ("process", "ray")
@@ -73,9 +79,14 @@ def run_jobs(
     backend: str = "process",
     ray_address: str | None = None,
     progress: bool = True,
+    pool: WorkerPool | None = None,
 ) -> list[dict]:
     """Run fn(job) for every job; returns the summaries of the successful ones (in job order);
-    raises SystemExit(...) listing the failures after all ran. See the module docstring."""
+    raises SystemExit(...) listing the failures after all ran. See the module docstring. With
+    ``pool`` (:func:`worker_pool`) its workers and backend are used (``workers`` and
+    ``backend`` are then ignored)."""
+    if pool is not None:
+        backend, workers = pool.backend, pool.workers
     if backend not in BACKENDS:
         raise ValueError(f"backend: one of {BACKENDS}, got {backend!r}")
     from tqdm import tqdm
@@ -101,6 +112,10 @@ def run_jobs(
         elif workers <= 1:
             for i, job in enumerate(jobs):
                 done(i, lambda job=job: fn(job))
+        elif pool is not None:
+            futs = {pool.executor.submit(fn, job): i for i, job in enumerate(jobs)}
+            for f in as_completed(futs):
+                done(futs[f], f.result)
         else:
             # forkserver, not fork: a child forked from a process with threads (gRPC after
             # Ray was used, Open3D/numba thread pools) can crash (seen: SIGSEGV in cygrpc)
@@ -119,6 +134,41 @@ def run_jobs(
     if failures:
         raise SystemExit(f"{len(failures)} episodes failed (rerun the same command to retry)")
     return [results[i] for i in sorted(results)]
+
+
+@dataclass
+class WorkerPool:
+    """Workers kept across :func:`run_jobs` calls (see :func:`worker_pool`)."""
+
+    backend: str
+    workers: int
+    executor: ProcessPoolExecutor | None = None
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int, backend: str = "process", ray_address: str | None = None):
+    """A :class:`WorkerPool` for several :func:`run_jobs` calls: ``workers`` processes
+    (forkserver, one thread each; none for ``workers <= 1``) or one Ray connection (made here
+    unless one exists, shut down at the end if made here)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: one of {BACKENDS}, got {backend!r}")
+    if backend == "ray":
+        ray = _import_ray()
+        started = not ray.is_initialized()
+        if started:
+            ray.init(address=ray_address, **_ray_init_kwargs(ray_address, workers))
+        try:
+            yield WorkerPool("ray", workers)
+        finally:
+            if started:
+                ray.shutdown()
+    elif workers <= 1:
+        yield WorkerPool("process", workers)
+    else:
+        ctx = multiprocessing.get_context("forkserver")
+        with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread,
+                                 mp_context=ctx) as ex:  # fmt: skip
+            yield WorkerPool("process", workers, ex)
 
 
 def _one_thread() -> None:
@@ -174,19 +224,27 @@ def _call(fn: Callable[[dict], dict], job: dict) -> dict:
     return fn(job)
 
 
-def _run_ray(jobs, fn, workers: int, ray_address: str | None, done) -> None:
+def _import_ray():
     try:
         import ray
     except ImportError as exc:
         raise SystemExit(
             f"--backend ray needs Ray: pip install '{RAY_PIN}' (scanbot_bringup's extra 'ray')"
         ) from exc
+    return ray
+
+
+def _ray_init_kwargs(ray_address: str | None, workers: int) -> dict:
+    if ray_address == "local":  # a private instance: no dashboard, `workers` CPUs
+        return {"include_dashboard": False, "num_cpus": workers if workers > 0 else None}
+    return {}
+
+
+def _run_ray(jobs, fn, workers: int, ray_address: str | None, done) -> None:
+    ray = _import_ray()
     started = False
     if not ray.is_initialized():
-        kwargs = {}
-        if ray_address == "local":  # a private instance: no dashboard, `workers` CPUs
-            kwargs = {"include_dashboard": False, "num_cpus": workers if workers > 0 else None}
-        ray.init(address=ray_address, **kwargs)
+        ray.init(address=ray_address, **_ray_init_kwargs(ray_address, workers))
         started = True
     try:
         task = ray.remote(_call).options(
