@@ -92,6 +92,18 @@ def main() -> None:
                 if out.truncated:
                     break
             rate["fast_with_candidates"] = k / (time.perf_counter() - t0)
+        if "fast_without_aux_labels" not in rate:  # the same goals, no PCP / SPR labels
+            bare = FastDecisionEnv(table, DecisionEnvConfig(max_distance_m=1e9, max_decisions=10**6,
+                                                            aux_labels=False))  # fmt: skip
+            with_l = FastDecisionEnv(table, DecisionEnvConfig(max_distance_m=1e9,
+                                                              max_decisions=10**6))  # fmt: skip
+            gl = table.node_xy[np.random.default_rng(seed + 1).integers(table.num_nodes, size=100)]
+            for key, e in (("fast_without_aux_labels", bare), ("fast_with_aux_labels", with_l)):
+                e.reset()
+                t0 = time.perf_counter()
+                for g in gl:
+                    e.step(g)
+                rate[key] = len(gl) / (time.perf_counter() - t0)
     iou = np.array([r["iou"] for r in rows])
     dq = np.array([r["quality_dabs"] for r in rows])
     dqa = np.array([r["quality_dabs_explored"] for r in rows])
@@ -111,6 +123,7 @@ both backends (full: GT poses, `{a.sensor}` sensor).
 |---|---|---|
 | decisions per second (env step) | {n_dec / t_fast:.1f} | {n_dec / t_full:.2f} |
 | decisions per second with the candidate search | {rate.get("fast_with_candidates", float("nan")):.1f} | – |
+| decisions per second, 100 random goals in a row: with / without the PCP + SPR labels | {rate["fast_with_aux_labels"]:.1f} / {rate["fast_without_aux_labels"]:.1f} | – |
 
 | agreement (target) | mean | worst |
 |---|---|---|

@@ -85,10 +85,9 @@ def run_jobs(
     raises SystemExit(...) listing the failures after all ran. See the module docstring. With
     ``pool`` (:func:`worker_pool`) its workers and backend are used (``workers`` and
     ``backend`` are then ignored)."""
-    if pool is not None:
-        backend, workers = pool.backend, pool.workers
-    if backend not in BACKENDS:
-        raise ValueError(f"backend: one of {BACKENDS}, got {backend!r}")
+    if pool is None:  # workers for this call only
+        with worker_pool(workers, backend, ray_address) as own:
+            return run_jobs(jobs, fn, workers, progress=progress, pool=own)
     from tqdm import tqdm
 
     t0 = time.time()
@@ -107,24 +106,15 @@ def run_jobs(
         bar.update()
 
     try:
-        if backend == "ray":
-            _run_ray(jobs, fn, workers, ray_address, done)
-        elif workers <= 1:
+        if pool.backend == "ray":
+            _run_ray(jobs, fn, pool.workers, done)
+        elif pool.executor is None:
             for i, job in enumerate(jobs):
                 done(i, lambda job=job: fn(job))
-        elif pool is not None:
+        else:
             futs = {pool.executor.submit(fn, job): i for i, job in enumerate(jobs)}
             for f in as_completed(futs):
                 done(futs[f], f.result)
-        else:
-            # forkserver, not fork: a child forked from a process with threads (gRPC after
-            # Ray was used, Open3D/numba thread pools) can crash (seen: SIGSEGV in cygrpc)
-            ctx = multiprocessing.get_context("forkserver")
-            with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread,
-                                     mp_context=ctx) as pool:  # fmt: skip
-                futs = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
-                for f in as_completed(futs):
-                    done(futs[f], f.result)
     finally:
         bar.close()
     if progress:
@@ -165,6 +155,8 @@ def worker_pool(workers: int, backend: str = "process", ray_address: str | None 
     elif workers <= 1:
         yield WorkerPool("process", workers)
     else:
+        # forkserver, not fork: a child forked from a process with threads (gRPC after Ray was
+        # used, Open3D/numba thread pools) can crash (seen: SIGSEGV in cygrpc)
         ctx = multiprocessing.get_context("forkserver")
         with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread,
                                  mp_context=ctx) as ex:  # fmt: skip
@@ -240,41 +232,32 @@ def _ray_init_kwargs(ray_address: str | None, workers: int) -> dict:
     return {}
 
 
-def _run_ray(jobs, fn, workers: int, ray_address: str | None, done) -> None:
+def _run_ray(jobs, fn, workers: int, done) -> None:
+    """The jobs as Ray tasks on the connection :func:`worker_pool` made (or found)."""
     ray = _import_ray()
-    started = False
-    if not ray.is_initialized():
-        ray.init(address=ray_address, **_ray_init_kwargs(ray_address, workers))
-        started = True
+    task = ray.remote(_call).options(num_cpus=1, runtime_env={"env_vars": dict(ONE_THREAD_ENV)})
+    limit = workers if workers > 0 else len(jobs)
+    todo = iter(range(len(jobs)))
+    pending: dict = {}  # ObjectRef → job index
+
+    def submit() -> None:
+        i = next(todo, None)
+        if i is not None:
+            pending[task.remote(fn, jobs[i])] = i
+
+    for _ in range(min(limit, len(jobs))):
+        submit()
     try:
-        task = ray.remote(_call).options(
-            num_cpus=1, runtime_env={"env_vars": dict(ONE_THREAD_ENV)}
-        )
-        limit = workers if workers > 0 else len(jobs)
-        todo = iter(range(len(jobs)))
-        pending: dict = {}  # ObjectRef → job index
-
-        def submit() -> None:
-            i = next(todo, None)
-            if i is not None:
-                pending[task.remote(fn, jobs[i])] = i
-
-        for _ in range(min(limit, len(jobs))):
-            submit()
-        try:
-            while pending:
-                ready, _ = ray.wait(list(pending), num_returns=1)
-                for ref in ready:
-                    done(pending.pop(ref), lambda ref=ref: _ray_get(ray, ref))
-                    submit()
-        except BaseException:  # Ctrl-C or a driver error: do not leave tasks running
-            for ref in pending:
-                with contextlib.suppress(Exception):  # best effort on the way out
-                    ray.cancel(ref, force=True)
-            raise
-    finally:
-        if started:
-            ray.shutdown()
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                done(pending.pop(ref), lambda ref=ref: _ray_get(ray, ref))
+                submit()
+    except BaseException:  # Ctrl-C or a driver error: do not leave tasks running
+        for ref in pending:
+            with contextlib.suppress(Exception):  # best effort on the way out
+                ray.cancel(ref, force=True)
+        raise
 
 
 def _ray_get(ray, ref):

@@ -165,3 +165,17 @@ def test_the_aux_losses_fall_when_trained_and_warmup_keeps_the_trunk(table):
     # off: the losses are not computed
     off = ppo_update(net, opt, eps, PPOConfig(epochs=1, pcp_coef=0, spr_coef=0), rng, True)
     assert off["pcp_loss"] == 0.0 and off["spr_loss"] == 0.0
+
+
+def test_without_aux_labels_the_steps_are_the_same_and_carry_none(table):
+    from scanbot_global_planner.core.decision_env import DecisionEnvConfig
+
+    on, off = FastDecisionEnv(table), FastDecisionEnv(table, DecisionEnvConfig(aux_labels=False))
+    on.reset(), off.reset()
+    goal = table.node_xy[table.num_nodes // 2]
+    a, b = on.step(goal), off.step(goal)
+    assert a.reward == b.reward and a.info["sc"] == b.info["sc"]
+    assert "quality_increase_ratio" in a.info and "turns_left" in a.info
+    assert not {"quality_increase_ratio", "turns_left", "turns_right"} & set(b.info)
+    with pytest.raises(ValueError, match="aux_labels"):
+        collect(off, RankNet(NetConfig()).eval(), LearnedConfig(), np.random.default_rng(0), 3)

@@ -76,7 +76,7 @@ class QualityIncrease:
         keep = (flat >= self.lo) & (flat < self.hi) & (np.asarray(value) > 0)
         idx = flat[keep]
         self._idx.append(idx)
-        self._old.append(self.layers.reshape(-1)[idx].copy())
+        self._old.append(self.layers.reshape(-1)[idx])  # fancy indexing: a copy
 
     def ratio(self) -> float:
         """Δ_q / n_o for the frames seen so far (0 when they saw no quality entry)."""

@@ -49,6 +49,10 @@ class DecisionEnvConfig:
     """Start with a 360° turn (all headings at the start node), as the mission does."""
     goal_snap_m: float = 0.75
     """A goal farther than this from every reachable lattice node fails (no motion)."""
+    aux_labels: bool = True
+    """Each step's ``info`` carries the auxiliary tasks' labels (``turns_left``,
+    ``turns_right``, ``quality_increase_ratio``; ~1 % of a step, docs/benchmarks.md): PPO's
+    rollouts need them, validation and DAgger leave them out."""
 
     def __post_init__(self):
         if self.reward not in REWARDS:
@@ -235,7 +239,7 @@ class FastDecisionEnv:
         reward = 0.0
         truncated = False
         reached = m is not None
-        spr = QualityIncrease(self.qmap.layers, quality)
+        spr = QualityIncrease(self.qmap.layers, quality) if cfg.aux_labels else None
         turns = (0, 0)
         if m is None:
             self.failed_goals.append(goal_xy)
@@ -260,7 +264,8 @@ class FastDecisionEnv:
                 self.node = v
                 self.curve.append((self.distance_m, self.sc))
                 done += 1
-            turns = lattice_turns(views[:done], before[:done], heading0, self.table.headings)
+            if cfg.aux_labels:
+                turns = lattice_turns(views[:done], before[:done], heading0, self.table.headings)
             if truncated:  # the budget ends on the way: charge the rest at the current SC
                 if cfg.reward == "coverage":
                     reward -= (1.0 - self.sc) * (budget - self.distance_m) / budget
@@ -281,11 +286,10 @@ class FastDecisionEnv:
             "sc_gain": self.sc - sc0,
             "distance_m": self.distance_m,
             "step_m": self.distance_m - d0,
-            # the auxiliary tasks' labels (core/aux_labels.py)
-            "turns_left": turns[0],
-            "turns_right": turns[1],
-            "quality_increase_ratio": spr.ratio(),
         }
+        if spr is not None:  # the auxiliary tasks' labels (core/aux_labels.py)
+            info.update(turns_left=turns[0], turns_right=turns[1],
+                        quality_increase_ratio=spr.ratio())  # fmt: skip
         return DecisionStep(self.observe(), reward, False, truncated, info)
 
     def finish(self) -> float:

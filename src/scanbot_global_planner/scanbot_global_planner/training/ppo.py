@@ -206,6 +206,8 @@ def collect(env, net: RankNet, lcfg, rng: np.random.Generator, max_decisions: in
     (node, heading) is drawn from ``start_seed`` (a fresh one from ``rng`` when None); with
     ``threshold_weight`` w the rewards add −w·(distance below ``target_sc``) / budget, with
     ``reach_weight`` ρ −ρ·(distance from the goal to where the robot stopped) / budget."""
+    if not getattr(env.cfg, "aux_labels", False):
+        raise ValueError("collect needs an environment with aux_labels (its steps' labels)")
     if env.cfg.max_decisions <= max_decisions:
         raise ValueError(f"the environment's decision cap ({env.cfg.max_decisions}) must exceed "
                          f"max_decisions ({max_decisions})")  # fmt: skip
@@ -497,7 +499,7 @@ def rollout_group(job: dict) -> dict:
 
     if _WORKER.get("cache") != job["cache"]:
         _WORKER.clear()
-        _WORKER.update(cache=job["cache"], env_of=EnvCache(job["cache"]))
+        _WORKER.update(cache=job["cache"], env_of=EnvCache(job["cache"], aux_labels=True))
     if _WORKER.get("net_key") != job["net_key"]:
         lcfg = LearnedConfig.from_json(json.loads(job["lcfg"]))
         net = build_net(lcfg.net)

@@ -273,17 +273,20 @@ def teacher_episode(env: FastDecisionEnv, lcfg: LearnedConfig, tcfg: TeacherConf
 
 class EnvCache:
     """``env_of(split, seed, max_decisions)``: one fast environment per scene (its view table
-    from ``cache``), its decision cap set per call; the split's evaluation budget."""
+    from ``cache``), its decision cap set per call; the split's evaluation budget; the
+    auxiliary labels in each step's info only with ``aux_labels`` (PPO's rollouts)."""
 
-    def __init__(self, cache: str):
+    def __init__(self, cache: str, aux_labels: bool = False):
         self.cache = cache
+        self.aux_labels = aux_labels
         self.envs: dict[tuple[str, int], FastDecisionEnv] = {}
 
     def __call__(self, split: str, seed: int, max_decisions: int) -> FastDecisionEnv:
         key = (split, seed)
         if key not in self.envs:
             t = cached_table(split, seed, self.cache)
-            self.envs[key] = FastDecisionEnv(t, DecisionEnvConfig(max_distance_m=BUDGET_M[split]))
+            self.envs[key] = FastDecisionEnv(t, DecisionEnvConfig(max_distance_m=BUDGET_M[split],
+                                                                  aux_labels=self.aux_labels))  # fmt: skip
         e = self.envs[key]
         e.cfg = dataclasses.replace(e.cfg, max_decisions=max_decisions)
         return e
