@@ -51,7 +51,7 @@ class DecisionEnvConfig:
     """A goal farther than this from every reachable lattice node fails (no motion)."""
     aux_labels: bool = True
     """Each step's ``info`` carries the auxiliary tasks' labels (``turns_left``,
-    ``turns_right``, ``quality_increase_ratio``; ~1 % of a step, docs/benchmarks.md): PPO's
+    ``turns_right``, ``quality_increase_ratio``; 1–13 % of a step, docs/benchmarks.md): PPO's
     rollouts need them, validation and DAgger leave them out."""
 
     def __post_init__(self):
