@@ -6,6 +6,8 @@ Network (:class:`LocalNet`), per local step (inputs: :mod:`.local_tensors`):
   object cubes, shared by both heads;
 - a **region encoder** (Conv2d over the L'×L' floor grid), sampled bilinearly at each
   candidate's position;
+- with ``patch_cells`` > 0, a **patch encoder** (3 Conv2d s2, FC → ``hidden``) over each
+  candidate's own floor patch (:mod:`.local_tensors`), fed to both heads;
 - per candidate: its features through an MLP, then
   - the **gain head**: log(1 + new object voxels) the view would add (supervised on the
     simulator's exact render of the view: the privileged teacher's quantity);
@@ -45,6 +47,7 @@ from scanbot_local_planner.core.interface import (
 from scanbot_local_planner.core.local_tensors import (
     CANDIDATE_FEATURES,
     OBJECT_CHANNELS,
+    PATCH_CHANNELS,
     REGION_CHANNELS,
     LocalTensors,
     TensorConfig,
@@ -59,10 +62,15 @@ class LocalNetConfig:
     num_features: int = len(CANDIDATE_FEATURES)
     grid_cells: int = 32
     region_cells: int = 64
+    patch_cells: int = 0
+    """Cells per side of the candidates' floor patches (0: no patch encoder, as models before
+    it); must equal the tensors' ``patch_cells``."""
 
     def __post_init__(self):
         if min(self.width, self.hidden, self.num_features) < 1:
             raise ValueError("LocalNetConfig: sizes must be ≥ 1")
+        if self.patch_cells < 0 or self.patch_cells % 8:
+            raise ValueError(f"patch_cells: 0 or a multiple of 8, got {self.patch_cells}")
 
 
 class LocalNet(nn.Module):
@@ -83,11 +91,22 @@ class LocalNet(nn.Module):
             nn.Conv2d(w, 2 * w, 3, 1, 1), nn.ReLU(),
         )  # fmt: skip
         self.cand_enc = nn.Sequential(nn.Linear(cfg.num_features, h), nn.ReLU())
-        self.gain_head = nn.Sequential(nn.Linear(2 * h, h), nn.ReLU(), nn.Linear(h, 1))
-        self.feas_head = nn.Sequential(nn.Linear(2 * h + 2 * w, h), nn.ReLU(), nn.Linear(h, 1))
+        zp = 0
+        if cfg.patch_cells:
+            zp = h
+            self.patch_enc = nn.Sequential(
+                nn.Conv2d(PATCH_CHANNELS, w, 3, 2, 1), nn.ReLU(),
+                nn.Conv2d(w, 2 * w, 3, 2, 1), nn.ReLU(),
+                nn.Conv2d(2 * w, 2 * w, 3, 2, 1), nn.ReLU(),
+                nn.Flatten(), nn.Linear(2 * w * (cfg.patch_cells // 8) ** 2, h), nn.ReLU(),
+            )  # fmt: skip
+        self.gain_head = nn.Sequential(nn.Linear(2 * h + zp, h), nn.ReLU(), nn.Linear(h, 1))
+        self.feas_head = nn.Sequential(nn.Linear(2 * h + 2 * w + zp, h), nn.ReLU(),
+                                       nn.Linear(h, 1))  # fmt: skip
 
-    def forward(self, objects, region, cand, cand_uv):
-        """objects (B, k, 5, L, L, L), region (B, 3, L', L'), cand (B, K, F), cand_uv (B, K, 2)."""
+    def forward(self, objects, region, cand, cand_uv, patch=None):
+        """objects (B, k, 5, L, L, L), region (B, 3, L', L'), cand (B, K, F), cand_uv (B, K, 2),
+        patch (B, K, 4, P, P) when the net has a patch encoder."""
         B, k = objects.shape[:2]
         K = cand.shape[1]
         if K % k:
@@ -97,18 +116,29 @@ class LocalNet(nn.Module):
         zr = F.grid_sample(self.region_enc(region), cand_uv[:, :, None, :], align_corners=False)
         zr = zr[..., 0].transpose(1, 2)  # (B, K, 2w)
         zc = self.cand_enc(cand)
-        gain = self.gain_head(torch.cat([zo, zc], -1))[..., 0]
-        feas = self.feas_head(torch.cat([zo, zr, zc], -1))[..., 0]
+        extra = []
+        if self.cfg.patch_cells:
+            P = self.cfg.patch_cells
+            if patch is None or tuple(patch.shape[2:]) != (PATCH_CHANNELS, P, P):
+                got = None if patch is None else tuple(patch.shape)
+                raise ValueError(f"this net needs patches (B, K, {PATCH_CHANNELS}, {P}, {P}), "
+                                 f"got {got}")  # fmt: skip
+            extra = [self.patch_enc(patch.flatten(0, 1)).view(B, K, -1)]
+        gain = self.gain_head(torch.cat([zo, zc, *extra], -1))[..., 0]
+        feas = self.feas_head(torch.cat([zo, zr, zc, *extra], -1))[..., 0]
         return gain, feas
 
 
 def batch_tensors(items: list[LocalTensors]) -> dict[str, torch.Tensor]:
-    return {
+    out = {
         "objects": torch.from_numpy(np.stack([t.objects for t in items])),
         "region": torch.from_numpy(np.stack([t.region for t in items])),
         "cand": torch.from_numpy(np.stack([t.cand for t in items])),
         "cand_uv": torch.from_numpy(np.stack([t.cand_uv for t in items])),
     }
+    if items and items[0].patch.size:
+        out["patch"] = torch.from_numpy(np.stack([t.patch for t in items]))
+    return out
 
 
 # ---------------------------------------------------------------------- the policy
@@ -130,6 +160,9 @@ class LearnedNbvConfig:
     """False: the map checks of the greedy policy are the mask instead (the Fig. 18 ablation)."""
 
     def __post_init__(self):
+        if self.net.patch_cells != self.tensors.patch_cells:
+            raise ValueError(f"net.patch_cells {self.net.patch_cells} ≠ tensors.patch_cells "
+                             f"{self.tensors.patch_cells}")  # fmt: skip
         if not (math.isfinite(self.min_gain_voxels) and self.min_gain_voxels >= 0):
             raise ValueError(f"min_gain_voxels: must be ≥ 0, got {self.min_gain_voxels}")
         if not 0 < self.feasible_threshold < 1:
@@ -227,7 +260,8 @@ class LearnedNbvPolicy:
                                tuple(float(v) for v in obs.roi_xy))  # fmt: skip
         cs = self.core.candidate_set(obs)
         g = self.cfg.greedy
-        return build_tensors(obs, cs, g.k_objects, g.n_views, self.history, self.cfg.tensors), cs
+        return build_tensors(obs, cs, g.k_objects, g.n_views, self.history, self.cfg.tensors,
+                             g.robot_radius_m), cs  # fmt: skip
 
     def evaluate(self, obs: LocalObservation) -> LocalStep:
         t, cs = self.tensors(obs)

@@ -21,6 +21,14 @@ reference-facts §3):
   that exist and may be chosen (inside the map, not near a view taken before).
 - **history**: the last three chosen views enter as each candidate's distance to the nearest of
   them (the paper stacks them as an input; a distance is what makes a repeat visible).
+- **patch** (k·n_v, 4, P, P), with ``patch_cells`` = P > 0: each candidate's own floor patch in
+  its frame (``patch_m`` square, from ``patch_back_m`` behind the view to the object ahead,
+  nearest sample). Channels: free, unknown, occupied, and *optimistically connected* (in the
+  robot's connected component of the cells at least a robot radius from any occupied cell,
+  unknown ones included). Half the candidates lie outside the ROI's region grid (their region
+  code is its border); the patch shows every candidate's footprint, its line of sight to the
+  object and whether unknown space could connect it to the robot — what the feasibility label
+  depends on. ``patch_cells = 0`` (models before it) builds none.
 """
 
 from __future__ import annotations
@@ -29,12 +37,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from scanbot_local_planner.core.greedy_nbv import CandidateSet
 from scanbot_local_planner.core.interface import LocalObservation
 
 OBJECT_CHANNELS = 5
 REGION_CHANNELS = 3
+PATCH_CHANNELS = 4
 MAP_CHECKS = (
     "",
     "outside map",
@@ -63,6 +73,12 @@ class TensorConfig:
     """Side of the region grid around the ROI (the paper's ROI range)."""
     history: int = 3
     """Chosen views remembered (paper: the last 3)."""
+    patch_cells: int = 0
+    """P: cells per side of each candidate's floor patch (0 = none, as models before it)."""
+    patch_m: float = 3.2
+    """Side of the candidate's patch (m)."""
+    patch_back_m: float = 0.8
+    """How far the patch reaches behind the view (the rest lies ahead, towards the object)."""
 
     def __post_init__(self):
         if self.grid_cells < 4 or self.grid_cells % 8:
@@ -75,6 +91,14 @@ class TensorConfig:
                 raise ValueError(f"{name}: must be finite and > 0, got {v}")
         if self.history < 0:
             raise ValueError(f"history: must be ≥ 0, got {self.history}")
+        if self.patch_cells < 0 or self.patch_cells % 8:
+            raise ValueError(f"patch_cells: 0 or a multiple of 8, got {self.patch_cells}")
+        for name in ("patch_m", "patch_back_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: must be finite and > 0, got {v}")
+        if self.patch_back_m >= self.patch_m:
+            raise ValueError(f"patch_back_m must be < patch_m, got {self.patch_back_m}")
 
 
 @dataclass(frozen=True)
@@ -91,6 +115,8 @@ class LocalTensors:
     """(k·n_v, 3) float64 candidate poses (map frame), row j belongs to object j // n_v."""
     travel_m: np.ndarray
     instances: tuple[int, ...]
+    patch: np.ndarray
+    """(k·n_v, 4, P, P) float32 candidate floor patches; (k·n_v, 0, 0, 0) when P = 0."""
 
 
 def _column_states(grid, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -107,6 +133,56 @@ def _column_states(grid, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
         unknown.astype(np.float32),
         (~free & ~unknown).astype(np.float32),
     )
+
+
+def optimistic_component(grid, robot_xy, robot_radius_m: float) -> np.ndarray:
+    """Bool grid: cells in the robot's connected component (8-neighbour) of the cells at least
+    ``robot_radius_m`` from every occupied cell — unknown ones count as passable, so this is
+    where the robot *could* get if the unknown floor is free. Where the robot's own cell is
+    not such a cell (noise next to it), the nearest such cell within 0.5 m stands in."""
+    blocked = grid.data >= 50
+    passable = ndimage.distance_transform_edt(~blocked) > robot_radius_m / grid.resolution_m
+    labels, _ = ndimage.label(passable, structure=np.ones((3, 3), bool))
+    rc = grid.world_to_cell(np.asarray(robot_xy, np.float64)[None])[0]
+    if not grid.in_bounds(rc[None])[0]:
+        return np.zeros_like(passable)
+    reach = int(math.ceil(0.5 / grid.resolution_m))
+    r0, c0 = max(rc[0] - reach, 0), max(rc[1] - reach, 0)
+    win = labels[r0 : rc[0] + reach + 1, c0 : rc[1] + reach + 1]
+    if labels[rc[0], rc[1]]:
+        lab = labels[rc[0], rc[1]]
+    elif win.any():
+        ii, jj = np.nonzero(win)
+        k = int(np.argmin((ii + r0 - rc[0]) ** 2 + (jj + c0 - rc[1]) ** 2))
+        lab = win[ii[k], jj[k]]
+    else:
+        return np.zeros_like(passable)
+    return labels == lab
+
+
+def candidate_patches(grid, pose: np.ndarray, connected: np.ndarray,
+                      cfg: TensorConfig) -> np.ndarray:  # fmt: skip
+    """(K, 4, P, P) float32 patches of candidates ``pose`` (K, 3) in their own frames (axis 1
+    forward along the view's heading, axis 2 to its left): free, unknown, occupied,
+    optimistically connected; outside the map reads unknown and not connected."""
+    P = cfg.patch_cells
+    cell = cfg.patch_m / P
+    fwd = (np.arange(P) + 0.5) * cell - cfg.patch_back_m  # (P,) along the heading
+    lat = (np.arange(P) + 0.5) * cell - cfg.patch_m / 2  # (P,) to the left
+    c, s = np.cos(pose[:, 2])[:, None, None], np.sin(pose[:, 2])[:, None, None]
+    u, v = fwd[None, :, None], lat[None, None, :]
+    x = pose[:, 0, None, None] + u * c - v * s
+    y = pose[:, 1, None, None] + u * s + v * c
+    rc = grid.world_to_cell(np.stack([x, y], -1).reshape(-1, 2))
+    inside = grid.in_bounds(rc)
+    val = np.full(len(rc), -1, np.int64)
+    conn = np.zeros(len(rc), bool)
+    val[inside] = grid.data[rc[inside, 0], rc[inside, 1]]
+    conn[inside] = connected[rc[inside, 0], rc[inside, 1]]
+    free = (val >= 0) & (val < 50)
+    unknown = val < 0
+    out = np.stack([free, unknown, ~free & ~unknown, conn]).astype(np.float32)
+    return out.reshape(PATCH_CHANNELS, len(pose), P, P).transpose(1, 0, 2, 3).copy()
 
 
 def object_cube(
@@ -154,8 +230,10 @@ def build_tensors(
     n_views: int,
     history: list[tuple[float, float, float]],
     cfg: TensorConfig | None = None,
+    robot_radius_m: float = 0.3,
 ) -> LocalTensors:
-    """The tensors of one local step from the observation and its candidate set."""
+    """The tensors of one local step from the observation and its candidate set
+    (``robot_radius_m``: the footprint the patches' connectivity channel clears)."""
     cfg = cfg or TensorConfig()
     L, R = cfg.grid_cells, cfg.region_cells
     om = obs.object_map
@@ -219,5 +297,12 @@ def build_tensors(
     c = (np.arange(R) + 0.5) * cfg.region_m / R - cfg.region_m / 2
     xy = np.stack(np.meshgrid(c + obs.roi_xy[0], c + obs.roi_xy[1], indexing="xy"), axis=-1)
     region = np.stack(_column_states(grid, xy)).astype(np.float32)
+    P = cfg.patch_cells
+    patch = np.ones((K, PATCH_CHANNELS, P, P), np.float32) if P else np.zeros((K, 0, 0, 0),
+                                                                               np.float32)  # fmt: skip
+    n_real = len(insts) * n_views
+    if P and n_real:
+        conn = optimistic_component(grid, obs.pose_xy_yaw[:2], robot_radius_m)
+        patch[:n_real] = candidate_patches(grid, pose[:n_real], conn, cfg)
     return LocalTensors(objects, valid, region, cand, np.clip(uv, -1, 1), mask, pose, travel,
-                        tuple(insts))  # fmt: skip
+                        tuple(insts), patch)  # fmt: skip

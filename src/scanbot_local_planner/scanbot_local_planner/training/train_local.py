@@ -40,10 +40,11 @@ from scanbot_local_planner.core.learned_nbv import (
     LearnedNbvConfig,
     LearnedNbvPolicy,
     LocalNet,
+    LocalNetConfig,
     LocalStep,
     save_model,
 )
-from scanbot_local_planner.core.local_tensors import LocalTensors
+from scanbot_local_planner.core.local_tensors import LocalTensors, TensorConfig
 from scanbot_local_planner.training.local_env import Labels, LocalEnv, LocalEnvConfig
 
 
@@ -69,8 +70,16 @@ class TrainLocalConfig:
     prior_views: str = "0-3"
     """Frames of earlier exploration before each episode's look-around (``lo-hi``, uniform):
     how much is known around the ROI (more = closer to the state after a long drive)."""
+    patch_cells: int = 24
+    """Cells per side of each candidate's floor patch (``TensorConfig.patch_cells``; 0 = none,
+    the network of runs before it)."""
     seed: int = 0
     threads: int = 1
+
+    def policy_config(self) -> LearnedNbvConfig:
+        """The policy (and network) this run trains."""
+        return LearnedNbvConfig(net=LocalNetConfig(patch_cells=self.patch_cells),
+                                tensors=TensorConfig(patch_cells=self.patch_cells))  # fmt: skip
 
     def __post_init__(self):
         if min(self.iterations, self.episodes_per_iteration, self.epochs, self.batch) < 1:
@@ -83,6 +92,7 @@ class TrainLocalConfig:
         if not (self.lr > 0 and self.alpha_mask >= 0):
             raise ValueError("lr must be > 0 and alpha_mask ≥ 0")
         self.prior_range()
+        self.policy_config()
 
     def prior_range(self) -> tuple[int, int]:
         try:
@@ -116,6 +126,7 @@ def compact(t: LocalTensors, lab: Labels) -> dict[str, np.ndarray]:
         "gain": pad(lab.gain).astype(np.float32), "reachable": pad(lab.reachable),
         "visible": pad(lab.visible), "rendered": pad(lab.rendered),
         "valid": np.repeat(t.object_valid, len(t.mask) // len(t.object_valid)),
+        **({"patch": np.packbits(t.patch > 0.5, axis=-1)} if t.patch.size else {}),
     }  # fmt: skip
 
 
@@ -127,8 +138,11 @@ def expand(c: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     obj[:, 0], obj[:, 2] = occ[:, 0], occ[:, 1]
     obj[:, 1] = c["q"].astype(np.float32) / 255
     obj[:, 3:5] = c["floor"][:, :, None].astype(np.float32)
-    return {"objects": obj, "region": c["region"].astype(np.float32), "cand": c["cand"],
-            "cand_uv": c["cand_uv"]}  # fmt: skip
+    out = {"objects": obj, "region": c["region"].astype(np.float32), "cand": c["cand"],
+           "cand_uv": c["cand_uv"]}  # fmt: skip
+    if "patch" in c:
+        out["patch"] = np.unpackbits(c["patch"], axis=-1).astype(np.float32)
+    return out
 
 
 def save_data(path: Path, steps: list[dict]) -> None:
@@ -262,8 +276,10 @@ def train_epoch(net: LocalNet, opt, data: list[dict], cfg: TrainLocalConfig, rng
     g_losses, f_losses = [], []
     for b0 in range(0, len(order), cfg.batch):
         batch = [data[i] for i in order[b0 : b0 + cfg.batch]]
-        inp = {k: torch.from_numpy(np.stack([expand(s)[k] for s in batch]))
-               for k in ("objects", "region", "cand", "cand_uv")}  # fmt: skip
+        big = [expand(s) for s in batch]
+        keys = ("objects", "region", "cand", "cand_uv", "patch") if net.cfg.patch_cells else (
+            "objects", "region", "cand", "cand_uv")  # fmt: skip
+        inp = {k: torch.from_numpy(np.stack([b[k] for b in big])) for k in keys}
         gain, feas = net(**inp)
 
         def pad(name, batch=batch):
@@ -334,12 +350,13 @@ def train(cfg: TrainLocalConfig, progress=print) -> Path:
                                         prior_views=prior))  # fmt: skip
     val_env = LocalEnv(LocalEnvConfig(scenes=tuple(parse_scenes(cfg.val, "validation")),
                                       prior_views=prior))  # fmt: skip
-    lcfg = LearnedNbvConfig()
+    lcfg = cfg.policy_config()
     torch.manual_seed(cfg.seed)
     net = LocalNet(lcfg.net)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     ckpt = out / "checkpoint.pt"
-    start_it = resume_checkpoint(ckpt, net, opt, cfg, MAY_CHANGE)
+    # runs from before the patches trained the network without them
+    start_it = resume_checkpoint(ckpt, net, opt, cfg, MAY_CHANGE, before={"patch_cells": 0})
     if start_it:
         progress(f"resuming after iteration {start_it - 1}")
     data = load_data(out / "data.npz")
