@@ -264,3 +264,96 @@ def test_learned_policy_memory_round_trips_history_and_taken_views():
     assert b.history == a.history and b.core.taken == a.core.taken
     with pytest.raises(ValueError, match="history"):
         b.restore_memory({"history": [[1.0]], "taken": []})
+
+
+def _grid(h=80, w=80, res=0.1, value=0):
+    from scanbot_common.core.grid import GridMap
+
+    return GridMap(np.full((h, w), value, np.int8), res, (-4.0, -4.0))
+
+
+def test_candidate_patch_lies_in_the_views_frame():
+    """An obstacle 1 m ahead of a view reads ahead in its patch whatever the view's heading;
+    one 1 m to its left reads left; outside the map reads unknown and not connected."""
+    from scanbot_local_planner.core.local_tensors import candidate_patches
+
+    cfg = TensorConfig(patch_cells=24)
+    cell = cfg.patch_m / cfg.patch_cells
+    g = _grid()
+    conn = np.zeros(g.data.shape, bool)
+    for yaw in (0.0, np.pi / 2, 2.0):
+        g.data[:] = 0
+        ahead = g.world_to_cell(np.array([[np.cos(yaw), np.sin(yaw)]]))[0]
+        left = g.world_to_cell(np.array([[-np.sin(yaw), np.cos(yaw)]]))[0]
+        g.data[ahead[0], ahead[1]] = 100
+        g.data[left[0], left[1]] = -1
+        p = candidate_patches(g, np.array([[0.0, 0.0, yaw]]), conn, cfg)[0]
+        assert p.shape == (4, 24, 24) and np.allclose(p[:3].sum(0), 1.0)
+        occ = np.argwhere(p[2] > 0)
+        unk = np.argwhere(p[1] > 0)
+        u = (occ[:, 0] + 0.5) * cell - cfg.patch_back_m
+        v = (occ[:, 1] + 0.5) * cell - cfg.patch_m / 2
+        assert len(occ) and np.all(np.abs(u - 1.0) < 0.15) and np.all(np.abs(v) < 0.15)
+        v = (unk[:, 1] + 0.5) * cell - cfg.patch_m / 2
+        assert len(unk) and np.all(np.abs(v - 1.0) < 0.15)
+    # a view at the map's edge facing out: what lies ahead is off the map, unknown
+    g.data[:] = 0
+    p = candidate_patches(g, np.array([[-3.95, 0.0, np.pi]]), conn, cfg)[0]
+    assert p[1, 7:].min() == 1.0 and p[1, :5].max() == 0.0 and p[0, :5].min() == 1.0
+    assert p[3].max() == 0.0
+
+
+def test_optimistic_component_crosses_unknown_not_walls():
+    """Unknown floor counts as passable, occupied cells and a gap narrower than the robot do
+    not: a room behind unknown cells is connected, one behind a wall with a 0.3 m gap is not."""
+    from scanbot_local_planner.core.local_tensors import optimistic_component
+
+    g = _grid()
+    g.data[:, 30:34] = -1  # an unknown band between x = -1 and -0.6
+    g.data[:, 50] = 100  # a wall at x = 1.0 …
+    g.data[38:41, 50] = 0  # … with a 0.3 m gap: too narrow for a 0.3 m radius
+    conn = optimistic_component(g, (-3.0, 0.0), 0.3)
+    rc = g.world_to_cell(np.array([[0.0, 0.0], [2.5, 0.0], [-3.0, 0.0]]))
+    assert conn[rc[0, 0], rc[0, 1]] and conn[rc[2, 0], rc[2, 1]]
+    assert not conn[rc[1, 0], rc[1, 1]]
+    g.data[30:50, 50] = 0  # a 2 m opening: now connected
+    conn = optimistic_component(g, (-3.0, 0.0), 0.3)
+    assert conn[rc[1, 0], rc[1, 1]]
+    # the robot next to an obstacle (its own cell too close): the nearest passable cell stands in
+    g.data[40, 12] = 100
+    assert optimistic_component(g, (-2.85, 0.05), 0.3)[rc[0, 0], rc[0, 1]]
+
+
+def test_patch_network_round_trips_and_its_tensors_match_the_node(env, tmp_path):
+    """A network with patches: equal tensors in the node and in-process, patches survive the
+    compact storage bit for bit, the model saves and loads, and a net without patches refuses
+    none where it needs them."""
+    from scanbot_local_planner.core.learned_nbv import LocalNetConfig, batch_tensors
+
+    cfg = LearnedNbvConfig(
+        net=LocalNetConfig(patch_cells=16), tensors=TensorConfig(patch_cells=16)
+    )
+    torch.manual_seed(0)
+    pol = LearnedNbvPolicy(LocalNet(cfg.net), cfg)
+    obs = env.reset(5)
+    a, cs = pol.tensors(obs)
+    assert a.patch.shape == (24, 4, 16, 16)
+    n = cs.count
+    assert np.allclose(a.patch[:n, :3].sum(1), 1.0) and np.all(a.patch[n:] == 1.0)
+    view = object_map_from_cloud(object_map_cloud(obs.object_map, "map", 0))
+    grid = cv.occupancy_to_grid(cv.grid_to_occupancy(obs.occupancy))
+    b, _ = pol.tensors(LocalObservation(view, grid, obs.pose_xy_yaw, obs.roi_xy))
+    assert np.array_equal(a.patch, b.patch)
+    lab = env.labels(cs.pose, cs.instance)
+    assert np.array_equal(expand(compact(a, lab))["patch"], a.patch)
+    save_model(tmp_path / "m", pol.net, cfg)
+    net2, cfg2, _ = load_model(tmp_path / "m")
+    assert cfg2 == cfg
+    inp = batch_tensors([a])
+    with torch.no_grad():
+        assert torch.equal(pol.net(**inp)[1], net2(**inp)[1])
+        inp.pop("patch")
+        with pytest.raises(ValueError, match="patches"):
+            net2(**inp)
+    with pytest.raises(ValueError, match="patch_cells"):
+        LearnedNbvConfig(net=LocalNetConfig(patch_cells=16))

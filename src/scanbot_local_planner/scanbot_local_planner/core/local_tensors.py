@@ -45,6 +45,7 @@ from scanbot_local_planner.core.interface import LocalObservation
 OBJECT_CHANNELS = 5
 REGION_CHANNELS = 3
 PATCH_CHANNELS = 4
+PATCH_SUPERSAMPLE = 3
 MAP_CHECKS = (
     "",
     "outside map",
@@ -164,11 +165,13 @@ def candidate_patches(grid, pose: np.ndarray, connected: np.ndarray,
                       cfg: TensorConfig) -> np.ndarray:  # fmt: skip
     """(K, 4, P, P) float32 patches of candidates ``pose`` (K, 3) in their own frames (axis 1
     forward along the view's heading, axis 2 to its left): free, unknown, occupied,
-    optimistically connected; outside the map reads unknown and not connected."""
-    P = cfg.patch_cells
-    cell = cfg.patch_m / P
-    fwd = (np.arange(P) + 0.5) * cell - cfg.patch_back_m  # (P,) along the heading
-    lat = (np.arange(P) + 0.5) * cell - cfg.patch_m / 2  # (P,) to the left
+    optimistically connected. Each patch cell pools ``PATCH_SUPERSAMPLE``² samples, so a wall
+    thinner than a patch cell still shows: occupied if any sample is, else unknown if any is
+    (off the map reads unknown), else free; connected if any sample is."""
+    P, S = cfg.patch_cells, PATCH_SUPERSAMPLE
+    cell = cfg.patch_m / (P * S)
+    fwd = (np.arange(P * S) + 0.5) * cell - cfg.patch_back_m  # along the heading
+    lat = (np.arange(P * S) + 0.5) * cell - cfg.patch_m / 2  # to the left
     c, s = np.cos(pose[:, 2])[:, None, None], np.sin(pose[:, 2])[:, None, None]
     u, v = fwd[None, :, None], lat[None, None, :]
     x = pose[:, 0, None, None] + u * c - v * s
@@ -179,10 +182,14 @@ def candidate_patches(grid, pose: np.ndarray, connected: np.ndarray,
     conn = np.zeros(len(rc), bool)
     val[inside] = grid.data[rc[inside, 0], rc[inside, 1]]
     conn[inside] = connected[rc[inside, 0], rc[inside, 1]]
-    free = (val >= 0) & (val < 50)
-    unknown = val < 0
-    out = np.stack([free, unknown, ~free & ~unknown, conn]).astype(np.float32)
-    return out.reshape(PATCH_CHANNELS, len(pose), P, P).transpose(1, 0, 2, 3).copy()
+
+    def pool(m):  # (K·P·S·P·S,) → (K, P, P): any sample of each patch cell
+        return m.reshape(len(pose), P, S, P, S).any(axis=(2, 4))
+
+    occupied = pool(val >= 50)
+    unknown = pool(val < 0) & ~occupied
+    free = ~occupied & ~unknown
+    return np.stack([free, unknown, occupied, pool(conn)], axis=1).astype(np.float32)
 
 
 def object_cube(
