@@ -36,12 +36,13 @@ from scanbot_local_planner.training.train_local import expand, load_data, run_ep
 CHECK_NAMES = ("passes", "outside", "not known free", "not connected", "taken", "line of sight")
 
 
-def record_states(scenes: str, episodes: int, prior: str, cache: Path) -> list[dict]:
+def record_states(scenes: str, episodes: int, prior: str, radius: float,
+                  cache: Path) -> list[dict]:  # fmt: skip
     if cache.exists():
         return load_data(cache)
     lo, hi = (int(v) for v in prior.split("-"))
     env = LocalEnv(LocalEnvConfig(scenes=tuple(parse_scenes(scenes, "validation")),
-                                  prior_views=(lo, hi)))  # fmt: skip
+                                  prior_views=(lo, hi), prior_radius_m=radius))  # fmt: skip
     cfg = LearnedNbvConfig(
         net=LocalNetConfig(patch_cells=24), tensors=TensorConfig(patch_cells=24)
     )
@@ -85,12 +86,16 @@ def main(argv=None) -> int:
     ap.add_argument("--models", required=True, help="comma-separated model directories")
     ap.add_argument("--scenes", default="small:90000-90009;medium:90000-90004")
     ap.add_argument("--episodes", type=int, default=60)
-    ap.add_argument("--prior-views", default="0-3")
+    ap.add_argument("--prior-views", default="0-3",
+                    help="prior frames (the training default; 6-16 with --prior-radius-m 4 is "
+                    "the evaluation's dense condition)")  # fmt: skip
+    ap.add_argument("--prior-radius-m", type=float, default=3.0)
     ap.add_argument("--cache", default="runs/local_feas_states.npz")
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
-    steps = record_states(a.scenes, a.episodes, a.prior_views, Path(a.cache))
+    steps = record_states(a.scenes, a.episodes, a.prior_views, a.prior_radius_m,
+                          Path(a.cache))  # fmt: skip
     valid = np.stack([s["valid"] for s in steps]).astype(bool)
     truth = np.stack([s["reachable"] & s["visible"] for s in steps]).astype(bool)[valid]
     check = np.stack([s["cand"][:, 8 : 8 + len(MAP_CHECKS)].argmax(-1) for s in steps])[valid]

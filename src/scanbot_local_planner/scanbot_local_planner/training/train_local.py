@@ -70,6 +70,9 @@ class TrainLocalConfig:
     prior_views: str = "0-3"
     """Frames of earlier exploration before each episode's look-around (``lo-hi``, uniform):
     how much is known around the ROI (more = closer to the state after a long drive)."""
+    prior_radius_m: float = 3.0
+    """Those frames are taken within this distance of the start (the room evaluation's dense
+    condition: 6–16 frames within 4 m)."""
     patch_cells: int = 24
     """Cells per side of each candidate's floor patch (``TensorConfig.patch_cells``; 0 = none,
     the network of runs before it)."""
@@ -91,6 +94,8 @@ class TrainLocalConfig:
                 raise ValueError(f"{name}: in [0, 1], got {getattr(self, name)}")
         if not (self.lr > 0 and self.alpha_mask >= 0):
             raise ValueError("lr must be > 0 and alpha_mask ≥ 0")
+        if not (np.isfinite(self.prior_radius_m) and self.prior_radius_m > 0):
+            raise ValueError(f"prior_radius_m: must be > 0, got {self.prior_radius_m}")
         self.prior_range()
         self.policy_config()
 
@@ -347,9 +352,11 @@ def train(cfg: TrainLocalConfig, progress=print) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     prior = cfg.prior_range()
     train_env = LocalEnv(LocalEnvConfig(scenes=tuple(parse_scenes(cfg.train, "train")),
-                                        prior_views=prior))  # fmt: skip
+                                        prior_views=prior,
+                                        prior_radius_m=cfg.prior_radius_m))  # fmt: skip
     val_env = LocalEnv(LocalEnvConfig(scenes=tuple(parse_scenes(cfg.val, "validation")),
-                                      prior_views=prior))  # fmt: skip
+                                      prior_views=prior,
+                                      prior_radius_m=cfg.prior_radius_m))  # fmt: skip
     lcfg = cfg.policy_config()
     torch.manual_seed(cfg.seed)
     net = LocalNet(lcfg.net)
