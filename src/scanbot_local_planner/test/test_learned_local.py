@@ -151,6 +151,10 @@ def test_config_rejects_nonsense():
         TensorConfig(grid_cells=30)
     with pytest.raises(ValueError):
         LocalEnvConfig(scenes=())
+    with pytest.raises(ValueError, match="prior_radius_m"):
+        TrainLocalConfig(prior_radius_m=0.0)
+    with pytest.raises(ValueError, match="patch_cells"):
+        TrainLocalConfig(patch_cells=12)
 
 
 def test_shipped_weights_run_a_local_episode(env):
