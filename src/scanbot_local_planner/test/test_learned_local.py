@@ -330,8 +330,8 @@ def test_optimistic_component_crosses_unknown_not_walls():
 
 def test_patch_network_round_trips_and_its_tensors_match_the_node(env, tmp_path):
     """A network with patches: equal tensors in the node and in-process, patches survive the
-    compact storage bit for bit, the model saves and loads, and a net without patches refuses
-    none where it needs them."""
+    compact storage bit for bit, the model saves and loads, a patch network refuses inputs
+    without patches, and a config whose net and tensors disagree on the patch is refused."""
     from scanbot_local_planner.core.learned_nbv import LocalNetConfig, batch_tensors
 
     cfg = LearnedNbvConfig(

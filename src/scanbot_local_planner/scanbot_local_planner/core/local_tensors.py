@@ -22,8 +22,8 @@ reference-facts §3):
 - **history**: the last three chosen views enter as each candidate's distance to the nearest of
   them (the paper stacks them as an input; a distance is what makes a repeat visible).
 - **patch** (k·n_v, 4, P, P), with ``patch_cells`` = P > 0: each candidate's own floor patch in
-  its frame (``patch_m`` square, from ``patch_back_m`` behind the view to the object ahead,
-  nearest sample). Channels: free, unknown, occupied, and *optimistically connected* (in the
+  its frame (``patch_m`` square, from ``patch_back_m`` behind the view to the object ahead;
+  each patch cell pools 3 × 3 samples of the grid). Channels: free, unknown, occupied, and *optimistically connected* (in the
   robot's connected component of the cells at least a robot radius from any occupied cell,
   unknown ones included). Half the candidates lie outside the ROI's region grid (their region
   code is its border); the patch shows every candidate's footprint, its line of sight to the
