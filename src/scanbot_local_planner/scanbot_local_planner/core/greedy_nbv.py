@@ -92,7 +92,9 @@ class CandidateSet:
     ``gain_m2`` (computed for every candidate), the straight-line ``travel_m`` from the robot,
     the map's obstacle clearance at the view (``clearance_m``) and its occupancy value
     (``cell``: −1 unknown or outside, 0..100); ``taken``: within the revisit distance and angle
-    of a view taken before (whatever the other checks say)."""
+    of a view taken before (whatever the other checks say); ``obstacle_distance_cells``: the
+    whole grid's distance (cells) from every cell to the nearest occupied one, as the map
+    checks computed it (the learned policy's patches reuse it)."""
 
     objects: list
     pose: np.ndarray
@@ -103,6 +105,7 @@ class CandidateSet:
     clearance_m: np.ndarray
     cell: np.ndarray
     taken: np.ndarray
+    obstacle_distance_cells: np.ndarray
 
     @property
     def count(self) -> int:
@@ -290,7 +293,7 @@ class GreedyNbvPolicy:
         return CandidateSet(objects, pose, np.asarray(inst, np.int64), tuple(why_all),
                             np.asarray(gains, np.float64), travel,
                             np.asarray(clear, np.float64), np.asarray(cells, np.int64),
-                            np.asarray(taken, bool))  # fmt: skip
+                            np.asarray(taken, bool), edt)  # fmt: skip
 
     def select(self, obs: LocalObservation) -> NbvDecision:
         cs = self.candidate_set(obs)

@@ -136,13 +136,17 @@ def _column_states(grid, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     )
 
 
-def optimistic_component(grid, robot_xy, robot_radius_m: float) -> np.ndarray:
+def optimistic_component(grid, robot_xy, robot_radius_m: float,
+                         obstacle_distance_cells: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
     """Bool grid: cells in the robot's connected component (8-neighbour) of the cells at least
     ``robot_radius_m`` from every occupied cell — unknown ones count as passable, so this is
     where the robot *could* get if the unknown floor is free. Where the robot's own cell is
-    not such a cell (noise next to it), the nearest such cell within 0.5 m stands in."""
-    blocked = grid.data >= 50
-    passable = ndimage.distance_transform_edt(~blocked) > robot_radius_m / grid.resolution_m
+    not such a cell (noise next to it), the nearest such cell within 0.5 m stands in.
+    ``obstacle_distance_cells``: the grid's distance transform to occupied cells when the
+    caller has it (:attr:`CandidateSet.obstacle_distance_cells`); else computed here."""
+    if obstacle_distance_cells is None:
+        obstacle_distance_cells = ndimage.distance_transform_edt(~(grid.data >= 50))
+    passable = obstacle_distance_cells > robot_radius_m / grid.resolution_m
     labels, _ = ndimage.label(passable, structure=np.ones((3, 3), bool))
     rc = grid.world_to_cell(np.asarray(robot_xy, np.float64)[None])[0]
     if not grid.in_bounds(rc[None])[0]:
@@ -309,7 +313,8 @@ def build_tensors(
                                                                                np.float32)  # fmt: skip
     n_real = len(insts) * n_views
     if P and n_real:
-        conn = optimistic_component(grid, obs.pose_xy_yaw[:2], robot_radius_m)
+        conn = optimistic_component(grid, obs.pose_xy_yaw[:2], robot_radius_m,
+                                    cs.obstacle_distance_cells)  # fmt: skip
         patch[:n_real] = candidate_patches(grid, pose[:n_real], conn, cfg)
     return LocalTensors(objects, valid, region, cand, np.clip(uv, -1, 1), mask, pose, travel,
                         tuple(insts), patch)  # fmt: skip

@@ -282,8 +282,9 @@ def train_epoch(net: LocalNet, opt, data: list[dict], cfg: TrainLocalConfig, rng
     for b0 in range(0, len(order), cfg.batch):
         batch = [data[i] for i in order[b0 : b0 + cfg.batch]]
         big = [expand(s) for s in batch]
-        keys = ("objects", "region", "cand", "cand_uv", "patch") if net.cfg.patch_cells else (
-            "objects", "region", "cand", "cand_uv")  # fmt: skip
+        keys = ["objects", "region", "cand", "cand_uv"] + (
+            ["patch"] if net.cfg.patch_cells else []
+        )
         inp = {k: torch.from_numpy(np.stack([b[k] for b in big])) for k in keys}
         gain, feas = net(**inp)
 
